@@ -1,0 +1,198 @@
+"""The `City`: road graph, OD demand, existing routes and design constraints.
+
+Everything downstream (route rules, simulation, the design environment) works on node *indices*
+0..n-1; node *ids* (the strings of the dataset files) appear only at the edges of the system
+(loading, CLI output, route files). Derived data that never changes for a city (adjacency,
+link lookup, all-pairs shortest times, demand marginals) is computed once, vectorised with
+SciPy csgraph, and cached on the instance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+DEFAULT_SPEED_MPS = 13.89
+"""Free-flow speed used when links.csv has no speed column (spec §1)."""
+
+
+@dataclass(frozen=True)
+class DesignConstraints:
+    """Constraints on *designed* route networks (existing routes are not held to them)."""
+
+    n_routes: int = 16
+    min_nodes: int = 2
+    max_nodes: int = 14
+
+
+@dataclass(frozen=True)
+class ExistingRoute:
+    """A route as published: its stop sequence and the road walk the bus drives.
+
+    `stops` are node indices as listed in the file; `path` is the same sequence with gaps between
+    non-adjacent consecutive stops filled by the shortest road path (spec §1).
+    """
+
+    name: str
+    stops: tuple[int, ...]
+    path: tuple[int, ...]
+
+
+@dataclass(eq=False)
+class City:
+    """A city: undirected road graph with link lengths/speeds, hourly OD demand, routes."""
+
+    name: str
+    node_ids: list[str]
+    xy: np.ndarray  # (n, 2) metres
+    link_ends: np.ndarray  # (m, 2) int node indices, undirected, each link once
+    link_length: np.ndarray  # (m,) metres
+    link_speed: np.ndarray  # (m,) m/s
+    demand: np.ndarray  # (n, n) trips per hour, zero diagonal
+    link_names: list[str] = field(default_factory=list)
+    link_time_override: np.ndarray | None = None  # (m,) seconds, when the source gives times
+    existing_routes: list[ExistingRoute] = field(default_factory=list)
+    transit_center: int | None = None
+    constraints: DesignConstraints = field(default_factory=DesignConstraints)
+    warnings: list[str] = field(default_factory=list)
+    source: str = ""
+
+    # ----- sizes -----------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_ids)
+
+    @property
+    def n_links(self) -> int:
+        return int(self.link_ends.shape[0])
+
+    @cached_property
+    def index_of(self) -> dict[str, int]:
+        """Node id (string) -> node index."""
+        return {nid: i for i, nid in enumerate(self.node_ids)}
+
+    def ids(self, indices) -> list[str]:
+        """Node indices -> node ids."""
+        return [self.node_ids[int(i)] for i in indices]
+
+    # ----- links -----------------------------------------------------------------------------
+    @cached_property
+    def link_time(self) -> np.ndarray:
+        """Free-flow travel time of each link in seconds."""
+        if self.link_time_override is not None:
+            return np.asarray(self.link_time_override, dtype=float)
+        return self.link_length / self.link_speed
+
+    @cached_property
+    def link_id_matrix(self) -> np.ndarray:
+        """(n, n) int array: link index joining i and j (both orders), -1 where none."""
+        n = self.n_nodes
+        mat = np.full((n, n), -1, dtype=np.int64)
+        u, v = self.link_ends[:, 0], self.link_ends[:, 1]
+        idx = np.arange(self.n_links)
+        mat[u, v] = idx
+        mat[v, u] = idx
+        return mat
+
+    @cached_property
+    def adjacency(self) -> sparse.csr_matrix:
+        """Symmetric CSR matrix of free-flow link times (seconds)."""
+        n = self.n_nodes
+        u, v = self.link_ends[:, 0], self.link_ends[:, 1]
+        t = self.link_time
+        return sparse.csr_matrix(
+            (np.concatenate([t, t]), (np.concatenate([u, v]), np.concatenate([v, u]))), shape=(n, n)
+        )
+
+    @cached_property
+    def neighbors(self) -> list[np.ndarray]:
+        """Sorted neighbour indices of every node."""
+        a = self.adjacency
+        return [np.sort(a.indices[a.indptr[i] : a.indptr[i + 1]]) for i in range(self.n_nodes)]
+
+    @cached_property
+    def degree(self) -> np.ndarray:
+        return np.diff(self.adjacency.indptr)
+
+    @cached_property
+    def directed_edges(self) -> np.ndarray:
+        """(2, 2m) directed edge index: each undirected link as (u,v) then (v,u)."""
+        u, v = self.link_ends[:, 0], self.link_ends[:, 1]
+        return np.stack([np.concatenate([u, v]), np.concatenate([v, u])])
+
+    def are_adjacent(self, i: int, j: int) -> bool:
+        return bool(self.link_id_matrix[i, j] >= 0)
+
+    # ----- shortest paths --------------------------------------------------------------------
+    @cached_property
+    def _shortest(self) -> tuple[np.ndarray, np.ndarray]:
+        dist, pred = csgraph.shortest_path(self.adjacency, method="D", directed=False,
+                                           return_predecessors=True)
+        return dist, pred
+
+    @property
+    def shortest_time(self) -> np.ndarray:
+        """(n, n) all-pairs free-flow shortest road travel times in seconds."""
+        return self._shortest[0]
+
+    def shortest_path(self, i: int, j: int) -> list[int]:
+        """Node indices of the free-flow shortest road path from i to j (inclusive)."""
+        pred = self._shortest[1]
+        if i == j:
+            return [i]
+        if pred[i, j] < 0:
+            raise ValueError(f"no road path between {self.node_ids[i]} and {self.node_ids[j]}")
+        path = [j]
+        while path[-1] != i:
+            path.append(int(pred[i, path[-1]]))
+        return path[::-1]
+
+    # ----- demand ----------------------------------------------------------------------------
+    @property
+    def total_demand(self) -> float:
+        return float(self.demand.sum())
+
+    @cached_property
+    def origin_totals(self) -> np.ndarray:
+        return self.demand.sum(axis=1)
+
+    @cached_property
+    def destination_totals(self) -> np.ndarray:
+        return self.demand.sum(axis=0)
+
+    @cached_property
+    def od_pairs(self) -> np.ndarray:
+        """(p, 2) int array of OD pairs with positive demand (sparse view of `demand`)."""
+        return np.argwhere(self.demand > 0)
+
+    @cached_property
+    def od_volume(self) -> np.ndarray:
+        """Demand of each row of `od_pairs`, trips per hour."""
+        p = self.od_pairs
+        return self.demand[p[:, 0], p[:, 1]]
+
+    def summary(self) -> dict:
+        """Facts a user checks first; the keys of `transitnet city show --json`."""
+        o, d = self.origin_totals, self.destination_totals
+        io, jd = int(np.argmax(o)), int(np.argmax(d))
+        return {
+            "name": self.name,
+            "nodes": self.n_nodes,
+            "links": self.n_links,
+            "od_pairs": int(len(self.od_pairs)),
+            "total_demand": float(self.total_demand),
+            "max_origin": {"node": self.node_ids[io], "demand": float(o[io])},
+            "max_destination": {"node": self.node_ids[jd], "demand": float(d[jd])},
+            "routes": len(self.existing_routes),
+            "transit_center": None if self.transit_center is None else self.node_ids[self.transit_center],
+            "constraints": {
+                "n_routes": self.constraints.n_routes,
+                "min_nodes": self.constraints.min_nodes,
+                "max_nodes": self.constraints.max_nodes,
+            },
+            "warnings": list(self.warnings),
+        }

@@ -1,0 +1,390 @@
+"""Loaders for the two city formats (spec §1), with validation that names file, line and value.
+
+* City folder (the paper's format): nodes.csv, links.csv, demand.csv, optional
+  existing_routes.json and city.json.
+* Mumford/Mandl text instances: <I>Coords.txt, <I>TravelTimes.txt, <I>Demand.txt.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import warnings as _warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.sparse import csgraph
+
+from transitnet.data.city import DEFAULT_SPEED_MPS, City, DesignConstraints, ExistingRoute
+from transitnet.errors import DataError
+
+MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
+"""Mumford instances give link times only; lengths are time × this nominal speed."""
+
+
+# ----------------------------------------------------------------------------------------------
+# small helpers
+# ----------------------------------------------------------------------------------------------
+def _read_csv(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict[str, str]]:
+    """Read a CSV as strings. `required` lists alternatives per logical column.
+
+    Returns the frame and a mapping logical name -> actual column name. Row i of the frame is
+    line i + 2 of the file (header on line 1; blank lines are kept so numbering stays exact).
+    """
+    if not path.is_file():
+        raise DataError("file not found", file=str(path))
+    try:
+        df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False,
+                         skipinitialspace=True)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot parse CSV ({exc})", file=str(path)) from None
+    except pd.errors.EmptyDataError:
+        raise DataError("file is empty", file=str(path)) from None
+    df.columns = [c.strip() for c in df.columns]
+    mapping: dict[str, str] = {}
+    for alts in required:
+        for a in alts:
+            if a in df.columns:
+                mapping[alts[0]] = a
+                break
+        else:
+            raise DataError(f"missing column {' or '.join(repr(a) for a in alts)} "
+                            f"(found {list(df.columns)})", file=str(path), line=1)
+    # drop fully blank rows (but keep numbering)
+    blank = (df.astype(str).apply(lambda c: c.str.strip()) == "").all(axis=1)
+    return df[~blank], mapping
+
+
+def _numeric(df: pd.DataFrame, col: str, path: Path, what: str) -> np.ndarray:
+    """Column as floats; first non-numeric or NaN/inf cell -> DataError naming line and value."""
+    raw = df[col].astype(str).str.strip()
+    vals = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(vals)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise DataError(f"{what} is not a finite number: {raw.iloc[k]!r}", file=str(path),
+                        line=int(df.index[k]) + 2, value=raw.iloc[k])
+    return vals
+
+
+def _line_of(df: pd.DataFrame, k: int) -> int:
+    return int(df.index[k]) + 2
+
+
+def _check_connected(n: int, ends: np.ndarray, node_ids: list[str], path: Path,
+                     allow_disconnected: bool, warnings: list[str]) -> None:
+    from scipy import sparse
+
+    if n == 0:
+        raise DataError("no nodes", file=str(path))
+    adj = sparse.coo_matrix((np.ones(len(ends)), (ends[:, 0], ends[:, 1])), shape=(n, n))
+    ncomp, labels = csgraph.connected_components(adj, directed=False)
+    if ncomp > 1:
+        sizes = np.bincount(labels)
+        main = int(np.argmax(sizes))
+        stray = [node_ids[i] for i in np.flatnonzero(labels != main)[:10]]
+        msg = (f"road graph is disconnected: {ncomp} components; nodes outside the largest "
+               f"component include {stray}")
+        if not allow_disconnected:
+            raise DataError(msg + " (pass allow_disconnected=True to accept)", file=str(path))
+        warnings.append(msg)
+
+
+# ----------------------------------------------------------------------------------------------
+# city folder
+# ----------------------------------------------------------------------------------------------
+def load_city_folder(folder: str | Path, name: str | None = None, *,
+                     transit_center: str | None = None,
+                     constraints: DesignConstraints | None = None,
+                     allow_disconnected: bool = False) -> City:
+    """Load a city folder (nodes.csv, links.csv, demand.csv[, existing_routes.json, city.json]).
+
+    `transit_center` / `constraints` override the folder's city.json (the registry passes its
+    metadata this way).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError("city folder not found", file=str(folder))
+    warnings: list[str] = []
+    meta: dict = {}
+    meta_path = folder / "city.json"
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise DataError(f"invalid JSON: {exc.msg}", file=str(meta_path), line=exc.lineno) from None
+        if not isinstance(meta, dict):
+            raise DataError("expected a JSON object", file=str(meta_path), line=1)
+
+    # --- nodes ---
+    npath = folder / "nodes.csv"
+    nodes, _ = _read_csv(npath, [["name"], ["x"], ["y"]])
+    node_ids = nodes["name"].astype(str).str.strip().tolist()
+    for k, nid in enumerate(node_ids):
+        if nid == "":
+            raise DataError("empty node name", file=str(npath), line=_line_of(nodes, k))
+    seen: dict[str, int] = {}
+    for k, nid in enumerate(node_ids):
+        if nid in seen:
+            raise DataError(f"duplicate node id {nid!r} (first on line {seen[nid]})",
+                            file=str(npath), line=_line_of(nodes, k), value=nid)
+        seen[nid] = _line_of(nodes, k)
+    xy = np.stack([_numeric(nodes, "x", npath, "x"), _numeric(nodes, "y", npath, "y")], axis=1)
+    index = {nid: i for i, nid in enumerate(node_ids)}
+    n = len(node_ids)
+
+    # --- links ---
+    lpath = folder / "links.csv"
+    links, lcols = _read_csv(lpath, [["name"], ["start"], ["end"], ["length"]])
+    link_names = links["name"].astype(str).str.strip().tolist()
+    starts = links["start"].astype(str).str.strip().tolist()
+    ends_ = links["end"].astype(str).str.strip().tolist()
+    length = _numeric(links, "length", lpath, "length")
+    if "free_flow_speed" in links.columns:
+        speed = _numeric(links, "free_flow_speed", lpath, "free_flow_speed")
+    else:
+        speed = np.full(len(links), DEFAULT_SPEED_MPS)
+    ends = np.zeros((len(links), 2), dtype=np.int64)
+    seen_names: dict[str, int] = {}
+    seen_pairs: dict[tuple[int, int], int] = {}
+    merged_reverse: list[int] = []
+    for k in range(len(links)):
+        line = _line_of(links, k)
+        for col, v in (("start", starts[k]), ("end", ends_[k])):
+            if v not in index:
+                raise DataError(f"unknown node id {v!r} in column {col!r}", file=str(lpath),
+                                line=line, value=v)
+        u, v = index[starts[k]], index[ends_[k]]
+        if u == v:
+            raise DataError(f"self-loop: link {link_names[k]!r} starts and ends at {starts[k]!r}",
+                            file=str(lpath), line=line, value=starts[k])
+        if link_names[k] in seen_names:
+            raise DataError(f"duplicate link name {link_names[k]!r} (first on line "
+                            f"{seen_names[link_names[k]]})", file=str(lpath), line=line,
+                            value=link_names[k])
+        seen_names[link_names[k]] = line
+        if (u, v) in seen_pairs:
+            raise DataError(f"duplicate link {starts[k]!r} -> {ends_[k]!r} (first on line "
+                            f"{seen_pairs[(u, v)]})", file=str(lpath), line=line,
+                            value=link_names[k])
+        seen_pairs[(u, v)] = line
+        if (v, u) in seen_pairs:
+            # a directed file lists each road twice (Sioux Falls): keep the first as the
+            # undirected link; the reverse row is merged into it
+            merged_reverse.append(k)
+        if length[k] <= 0:
+            raise DataError(f"non-positive length {length[k]!r}", file=str(lpath), line=line,
+                            value=length[k])
+        if speed[k] <= 0:
+            raise DataError(f"non-positive free_flow_speed {speed[k]!r}", file=str(lpath),
+                            line=line, value=speed[k])
+        ends[k] = (u, v)
+    if merged_reverse:
+        keep = np.setdiff1d(np.arange(len(links)), merged_reverse)
+        warnings.append(f"{lpath.name}: {len(merged_reverse)} links repeat an opposite-direction "
+                        f"link and were merged into it (links are undirected)")
+        ends, length, speed = ends[keep], length[keep], speed[keep]
+        link_names = [link_names[k] for k in keep]
+    _check_connected(n, ends, node_ids, lpath, allow_disconnected, warnings)
+
+    # --- demand ---
+    dpath = folder / "demand.csv"
+    dem, dcols = _read_csv(dpath, [["orig", "orig_node"], ["dest", "dest_node"], ["volume"]])
+    origs = dem[dcols["orig"]].astype(str).str.strip().tolist()
+    dests = dem[dcols["dest"]].astype(str).str.strip().tolist()
+    vol = _numeric(dem, "volume", dpath, "volume")
+    demand = np.zeros((n, n))
+    seen_od: dict[tuple[int, int], int] = {}
+    n_diag = 0
+    for k in range(len(dem)):
+        line = _line_of(dem, k)
+        for col, v in ((dcols["orig"], origs[k]), (dcols["dest"], dests[k])):
+            if v not in index:
+                raise DataError(f"unknown node id {v!r} in column {col!r}", file=str(dpath),
+                                line=line, value=v)
+        if vol[k] < 0:
+            raise DataError(f"negative demand {vol[k]!r}", file=str(dpath), line=line,
+                            value=vol[k])
+        i, j = index[origs[k]], index[dests[k]]
+        if (i, j) in seen_od:
+            raise DataError(f"duplicate OD pair {origs[k]!r} -> {dests[k]!r} (first on line "
+                            f"{seen_od[(i, j)]})", file=str(dpath), line=line)
+        seen_od[(i, j)] = line
+        if i == j:
+            n_diag += 1
+            continue
+        demand[i, j] = vol[k]
+    if n_diag:
+        warnings.append(f"{dpath.name}: ignored {n_diag} intra-node OD rows (orig == dest)")
+
+    # --- metadata ---
+    city_name = name or str(meta.get("name") or folder.name)
+    tc = transit_center if transit_center is not None else meta.get("transit_center")
+    tc_index = None
+    if tc is not None:
+        tc = str(tc)
+        if tc not in index:
+            raise DataError(f"transit centre {tc!r} is not a node", file=str(meta_path)
+                            if meta_path.is_file() else str(folder), value=tc)
+        tc_index = index[tc]
+    if constraints is None:
+        c = meta.get("constraints", {})
+        try:
+            constraints = DesignConstraints(**{k: int(v) for k, v in c.items()})
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"bad constraints {c!r}: {exc}", file=str(meta_path)) from None
+
+    city = City(name=city_name, node_ids=node_ids, xy=xy, link_ends=ends, link_length=length,
+                link_speed=speed, demand=demand, link_names=link_names,
+                transit_center=tc_index, constraints=constraints, warnings=warnings,
+                source=str(folder))
+
+    rpath = folder / "existing_routes.json"
+    if rpath.is_file():
+        city.existing_routes = load_existing_routes(rpath, city)
+    return city
+
+
+def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
+    """Parse a routes JSON file (`[{"name":..., "nodes":[...]}]`) as stop sequences.
+
+    Stops must be known nodes without repeats; gaps between non-adjacent consecutive stops are
+    filled with the shortest road path and reported in `city.warnings`.
+    """
+    path = Path(path)
+    text = path.read_text()
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataError(f"invalid JSON: {exc.msg}", file=str(path), line=exc.lineno) from None
+    if not isinstance(data, list):
+        raise DataError("expected a JSON list of routes", file=str(path), line=1)
+    # line of each route object: the k-th '"nodes"' key in the text
+    node_lines = [text.count("\n", 0, m.start()) + 1 for m in re.finditer(r'"nodes"', text)]
+    routes = []
+    for k, item in enumerate(data):
+        line = node_lines[k] if k < len(node_lines) else None
+        if not isinstance(item, dict) or "nodes" not in item:
+            raise DataError(f"route #{k + 1} must be an object with 'name' and 'nodes'",
+                            file=str(path), line=line)
+        rname = str(item.get("name", f"route {k + 1}"))
+        raw = item["nodes"]
+        if not isinstance(raw, list):
+            raise DataError(f"route {rname!r}: 'nodes' must be a list", file=str(path), line=line)
+        stops = []
+        for v in raw:
+            sid = str(v).strip()
+            if sid not in city.index_of:
+                raise DataError(f"route {rname!r}: unknown node id {sid!r}", file=str(path),
+                                line=line, value=sid)
+            stops.append(city.index_of[sid])
+        if len(stops) < 2:
+            raise DataError(f"route {rname!r}: needs at least 2 stops, has {len(stops)}",
+                            file=str(path), line=line)
+        if len(set(stops)) != len(stops):
+            dup = next(city.node_ids[s] for s in stops if stops.count(s) > 1)
+            raise DataError(f"route {rname!r}: stop {dup!r} appears more than once",
+                            file=str(path), line=line, value=dup)
+        walk = [stops[0]]
+        for a, b in zip(stops[:-1], stops[1:]):
+            if city.are_adjacent(a, b):
+                walk.append(b)
+                continue
+            try:
+                gap = city.shortest_path(a, b)
+            except ValueError:
+                raise DataError(f"route {rname!r}: no road between consecutive stops "
+                                f"{city.node_ids[a]!r} and {city.node_ids[b]!r}",
+                                file=str(path), line=line) from None
+            msg = (f"route {rname!r}: stops {city.node_ids[a]} -> {city.node_ids[b]} are not "
+                   f"adjacent; expanded along the shortest road path "
+                   f"{' -> '.join(city.ids(gap))}")
+            city.warnings.append(msg)
+            _warnings.warn(msg, stacklevel=2)
+            walk.extend(gap[1:])
+        routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk)))
+    return routes
+
+
+# ----------------------------------------------------------------------------------------------
+# Mumford / Mandl instances
+# ----------------------------------------------------------------------------------------------
+def _read_matrix(path: Path, n: int | None) -> np.ndarray:
+    if not path.is_file():
+        raise DataError("file not found", file=str(path))
+    rows: list[tuple[int, list[str]]] = []
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        toks = line.split()
+        if toks:
+            rows.append((lineno, toks))
+    if n is None:
+        n = len(rows)
+    if len(rows) != n:
+        raise DataError(f"expected {n} matrix rows, found {len(rows)}", file=str(path))
+    mat = np.zeros((n, n))
+    for r, (lineno, toks) in enumerate(rows):
+        if len(toks) != n:
+            raise DataError(f"expected {n} values, found {len(toks)}", file=str(path),
+                            line=lineno)
+        for c, t in enumerate(toks):
+            try:
+                v = math.inf if t.lower() == "inf" else float(t)
+            except ValueError:
+                raise DataError(f"not a number: {t!r}", file=str(path), line=lineno,
+                                value=t) from None
+            if math.isnan(v):
+                raise DataError(f"NaN value {t!r}", file=str(path), line=lineno, value=t)
+            mat[r, c] = v
+    return mat
+
+
+def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
+                 constraints: DesignConstraints | None = None) -> City:
+    """Load a Mumford/Mandl instance (`instance` is the file prefix, e.g. 'Mandl', 'Mumford3').
+
+    Node ids are "1".."n". Link times are taken as given (minutes -> seconds); lengths are
+    time × a nominal speed. Demand is the instance's (daily) trip matrix.
+    """
+    folder = Path(folder)
+    cpath = folder / f"{instance}Coords.txt"
+    tpath = folder / f"{instance}TravelTimes.txt"
+    dpath = folder / f"{instance}Demand.txt"
+    if not cpath.is_file():
+        raise DataError("file not found", file=str(cpath))
+    lines = [(i, ln.split()) for i, ln in enumerate(cpath.read_text().splitlines(), 1) if ln.split()]
+    try:
+        n = int(lines[0][1][0])
+    except (IndexError, ValueError):
+        raise DataError("first line must be the node count", file=str(cpath), line=1) from None
+    if len(lines) - 1 != n:
+        raise DataError(f"expected {n} coordinate lines, found {len(lines) - 1}", file=str(cpath))
+    xy = np.zeros((n, 2))
+    for r, (lineno, toks) in enumerate(lines[1:]):
+        try:
+            xy[r] = [float(toks[0]), float(toks[1])]
+        except (IndexError, ValueError):
+            raise DataError(f"expected 'x y', found {' '.join(toks)!r}", file=str(cpath),
+                            line=lineno) from None
+    times = _read_matrix(tpath, n)
+    demand = _read_matrix(dpath, n)
+    if (demand < 0).any():
+        i, j = np.argwhere(demand < 0)[0]
+        raise DataError(f"negative demand {demand[i, j]} at row {i + 1}, column {j + 1}",
+                        file=str(dpath), value=demand[i, j])
+    np.fill_diagonal(demand, 0.0)
+    iu, ju = np.nonzero(np.triu(np.isfinite(times) & (times > 0), k=1))
+    if not np.allclose(times[iu, ju], times[ju, iu]):
+        raise DataError("travel-time matrix is not symmetric", file=str(tpath))
+    ends = np.stack([iu, ju], axis=1).astype(np.int64)
+    t_sec = times[iu, ju] * 60.0
+    node_ids = [str(i + 1) for i in range(n)]
+    warnings: list[str] = []
+    _check_connected(n, ends, node_ids, tpath, False, warnings)
+    return City(name=name or instance.lower(), node_ids=node_ids, xy=xy, link_ends=ends,
+                link_length=t_sec * MUMFORD_NOMINAL_SPEED_MPS,
+                link_speed=np.full(len(ends), MUMFORD_NOMINAL_SPEED_MPS), demand=demand,
+                link_names=[f"{a + 1}-{b + 1}" for a, b in ends], link_time_override=t_sec,
+                constraints=constraints or DesignConstraints(), warnings=warnings,
+                source=str(folder))

@@ -1,0 +1,29 @@
+"""User-facing errors: bad input is reported with the file, line and value, never a traceback."""
+
+from __future__ import annotations
+
+
+class TransitnetError(Exception):
+    """Base class of every error the CLI reports to the user (exit code 2)."""
+
+
+class DataError(TransitnetError):
+    """Malformed or inconsistent input data.
+
+    The message names the file, the 1-based line (where known) and the offending value.
+    """
+
+    def __init__(self, message: str, file: str | None = None, line: int | None = None,
+                 value: object = None):
+        self.file, self.line, self.value = file, line, value
+        where = ""
+        if file is not None:
+            where = f"{file}"
+            if line is not None:
+                where += f", line {line}"
+            where += ": "
+        super().__init__(f"{where}{message}")
+
+
+class RouteError(TransitnetError):
+    """A route or route network that breaks the transit rules (spec §2)."""

@@ -1,0 +1,32 @@
+"""Shared test fixtures: the real datasets are read from $TRANSITNET_DATA (../shared/datasets)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+_DEFAULT = Path(__file__).resolve().parents[2] / "shared" / "datasets"
+DATA_DIR = Path(os.environ.get("TRANSITNET_DATA") or _DEFAULT).resolve()
+os.environ["TRANSITNET_DATA"] = str(DATA_DIR)
+# keep tests away from a developer's real cache
+os.environ.setdefault("TRANSITNET_CACHE", str(Path(__file__).resolve().parent / ".cache"))
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    if not DATA_DIR.is_dir():
+        pytest.fail(f"datasets not found at {DATA_DIR}; set TRANSITNET_DATA")
+    return DATA_DIR
+
+
+@pytest.fixture(scope="session")
+def bloomington(data_dir):
+    import warnings
+
+    from transitnet.data import load_city
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return load_city("bloomington")

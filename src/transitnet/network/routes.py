@@ -1,0 +1,260 @@
+"""Routes and route networks (spec §2): validation, JSON I/O and the per-route geometry.
+
+A `Route` is a tuple of node *indices* run in both directions; every node is a stop. Node ids
+appear only in messages and files, so a user can find the offending route in their own data.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from transitnet.data.city import City, DesignConstraints
+from transitnet.errors import DataError, RouteError
+
+
+@dataclass(frozen=True)
+class Route:
+    """One bus route: the node indices it visits, in order (both directions are run)."""
+
+    nodes: tuple[int, ...]
+    name: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "nodes", tuple(int(v) for v in self.nodes))
+
+    def __len__(self) -> int:
+        return len(self.nodes)
+
+
+def as_node_lists(routes) -> list[tuple[int, ...]]:
+    """Accept a RouteNetwork, Routes or plain index sequences; return index tuples."""
+    if isinstance(routes, RouteNetwork):
+        routes = routes.routes
+    out = []
+    for r in routes:
+        out.append(r.nodes if isinstance(r, Route) else tuple(int(v) for v in r))
+    return out
+
+
+class RouteNetwork:
+    """A set of routes on a city; derived arrays are cached (the network is not mutated)."""
+
+    def __init__(self, city: City, routes: Iterable[Route | Sequence[int]]):
+        self.city = city
+        rs = []
+        for k, r in enumerate(routes):
+            if not isinstance(r, Route):
+                r = Route(tuple(r), name=f"route {k + 1}")
+            rs.append(r)
+        self.routes: list[Route] = rs
+
+    # ----- construction ----------------------------------------------------------------------
+    @classmethod
+    def existing(cls, city: City) -> "RouteNetwork":
+        """The city's published routes, as the road walks the buses drive (gaps expanded)."""
+        return cls(city, [Route(r.path, r.name) for r in city.existing_routes])
+
+    @classmethod
+    def load_routes_json(cls, path, city: City, *, constraints: DesignConstraints | None = None,
+                         check: bool = True) -> "RouteNetwork":
+        return load_routes_json(path, city, constraints=constraints, check=check)
+
+    def save_routes_json(self, path) -> None:
+        save_routes_json(self, path)
+
+    def __len__(self) -> int:
+        return len(self.routes)
+
+    def __iter__(self):
+        return iter(self.routes)
+
+    def __repr__(self) -> str:
+        return f"RouteNetwork({self.city.name!r}, {len(self.routes)} routes)"
+
+    @property
+    def n_routes(self) -> int:
+        return len(self.routes)
+
+    def label(self, k: int) -> str:
+        r = self.routes[k]
+        return repr(r.name) if r.name else f"#{k + 1}"
+
+    # ----- validation ------------------------------------------------------------------------
+    def validate(self, constraints: DesignConstraints | None = None) -> "RouteNetwork":
+        """Raise RouteError unless every route is a simple walk on the road graph.
+
+        With `constraints`, also require min..max nodes per route and exactly K routes (the
+        rules for *designed* networks; existing networks are checked without them).
+        """
+        c = self.city
+        n = c.n_nodes
+        for k, r in enumerate(self.routes):
+            lab = f"route {self.label(k)}"
+            bad = [v for v in r.nodes if not 0 <= v < n]
+            if bad:
+                raise RouteError(f"{lab}: node index {bad[0]} is not a node of {c.name}")
+            if len(r.nodes) < 2:
+                raise RouteError(f"{lab}: needs at least 2 nodes, has {len(r.nodes)}")
+            seen: set[int] = set()
+            for v in r.nodes:
+                if v in seen:
+                    raise RouteError(f"{lab}: node {c.node_ids[v]} appears more than once "
+                                     f"(routes must be simple paths)")
+                seen.add(v)
+            arr = np.asarray(r.nodes)
+            gaps = np.flatnonzero(c.link_id_matrix[arr[:-1], arr[1:]] < 0)
+            if gaps.size:
+                a, b = arr[gaps[0]], arr[gaps[0] + 1]
+                raise RouteError(f"{lab}: consecutive nodes {c.node_ids[a]} and {c.node_ids[b]} "
+                                 f"are not joined by a road link")
+            if constraints is not None and not (constraints.min_nodes <= len(r.nodes)
+                                                 <= constraints.max_nodes):
+                raise RouteError(f"{lab}: has {len(r.nodes)} nodes; allowed "
+                                 f"{constraints.min_nodes}..{constraints.max_nodes}")
+        if constraints is not None and len(self.routes) != constraints.n_routes:
+            raise RouteError(f"network has {len(self.routes)} routes; {c.name} requires "
+                             f"{constraints.n_routes}")
+        return self
+
+    # ----- geometry --------------------------------------------------------------------------
+    @cached_property
+    def route_links(self) -> list[np.ndarray]:
+        """Link index of each consecutive node pair of every route (-1 if not adjacent)."""
+        mat = self.city.link_id_matrix
+        out = []
+        for r in self.routes:
+            a = np.asarray(r.nodes, dtype=np.int64)
+            out.append(mat[a[:-1], a[1:]] if len(a) > 1 else np.zeros(0, dtype=np.int64))
+        return out
+
+    def _checked_links(self, k: int) -> np.ndarray:
+        links = self.route_links[k]
+        if (links < 0).any():
+            raise RouteError(f"route {self.label(k)} is not a walk on the road graph")
+        return links
+
+    def route_times(self, dwell_s: float = 60.0) -> np.ndarray:
+        """One-way time of each route in seconds: free-flow link times + dwell × (|r| − 1)."""
+        lt = self.city.link_time
+        return np.array([lt[self._checked_links(k)].sum() + dwell_s * max(len(r.nodes) - 1, 0)
+                         for k, r in enumerate(self.routes)], dtype=float)
+
+    def route_lengths_m(self) -> np.ndarray:
+        ll = self.city.link_length
+        return np.array([ll[self._checked_links(k)].sum() for k in range(len(self.routes))],
+                        dtype=float)
+
+    @cached_property
+    def link_route_counts(self) -> np.ndarray:
+        """(m,) number of routes using each undirected link (a route counts once per link)."""
+        cnt = np.zeros(self.city.n_links, dtype=np.int64)
+        for links in self.route_links:
+            u = np.unique(links[links >= 0])
+            cnt[u] += 1
+        return cnt
+
+    @cached_property
+    def node_route_counts(self) -> np.ndarray:
+        cnt = np.zeros(self.city.n_nodes, dtype=np.int64)
+        for r in self.routes:
+            cnt[np.unique(np.asarray(r.nodes, dtype=np.int64))] += 1
+        return cnt
+
+    @property
+    def nodes_covered(self) -> int:
+        """Nodes served by at least one route."""
+        return int((self.node_route_counts > 0).sum())
+
+    @property
+    def edges_used(self) -> int:
+        """Undirected road links run by at least one route."""
+        return int((self.link_route_counts > 0).sum())
+
+    @property
+    def edges_shared(self) -> int:
+        """Undirected road links run by two or more routes."""
+        return int((self.link_route_counts > 1).sum())
+
+    def to_json(self) -> list[dict]:
+        ids = self.city.node_ids
+        return [{"name": r.name or f"route {k + 1}", "nodes": [ids[v] for v in r.nodes]}
+                for k, r in enumerate(self.routes)]
+
+
+# ----------------------------------------------------------------------------------------------
+# JSON I/O
+# ----------------------------------------------------------------------------------------------
+def load_routes_json(path, city: City, *, constraints: DesignConstraints | None = None,
+                     check: bool = True) -> RouteNetwork:
+    """Read `[{"name":..., "nodes":[ids...]}]` (ids str or int). Errors name file and line.
+
+    With `check`, routes must be simple walks on the road graph; with `constraints`, also the
+    design limits (K routes, min..max nodes).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("routes file not found", file=str(path))
+    text = path.read_text()
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataError(f"invalid JSON: {exc.msg}", file=str(path), line=exc.lineno) from None
+    if not isinstance(data, list):
+        raise DataError("expected a JSON list of routes [{\"name\": ..., \"nodes\": [...]}]",
+                        file=str(path), line=1)
+    node_lines = [text.count("\n", 0, m.start()) + 1 for m in re.finditer(r'"nodes"', text)]
+    routes = []
+    for k, item in enumerate(data):
+        line = node_lines[k] if k < len(node_lines) else None
+        if not isinstance(item, dict) or "nodes" not in item:
+            raise DataError(f"route #{k + 1} must be an object with 'name' and 'nodes'",
+                            file=str(path), line=line)
+        name = str(item.get("name", f"route {k + 1}"))
+        raw = item["nodes"]
+        if not isinstance(raw, list):
+            raise DataError(f"route {name!r}: 'nodes' must be a list", file=str(path), line=line)
+        idx = []
+        for v in raw:
+            if isinstance(v, bool) or not isinstance(v, (str, int)):
+                raise DataError(f"route {name!r}: node id {v!r} must be a string or integer",
+                                file=str(path), line=line, value=v)
+            sid = str(v).strip()
+            if sid not in city.index_of:
+                raise DataError(f"route {name!r}: unknown node id {sid!r}", file=str(path),
+                                line=line, value=sid)
+            idx.append(city.index_of[sid])
+        routes.append(Route(tuple(idx), name))
+    net = RouteNetwork(city, routes)
+    if check:
+        try:
+            net.validate(constraints)
+        except RouteError as exc:
+            raise RouteError(f"{path}: {exc}") from None
+    return net
+
+
+def save_routes_json(network: RouteNetwork, path) -> None:
+    """Write the routes as ids; atomic (temp file in the same folder + os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(network.to_json(), fh, indent=1)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

@@ -1,0 +1,42 @@
+"""Static benchmark evaluation in the Mandl/Mumford convention (spec §5).
+
+Each OD pair takes the journey minimising in-vehicle time + 5 min per transfer (no dwell, no
+waiting; ties to fewer transfers). This is `plan_paths` with dwell 0 and penalty 300 s, so the
+literature's numbers check the same path code the simulator uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from transitnet.data.city import City
+from transitnet.network.paths import plan_paths
+from transitnet.network.routes import RouteNetwork
+
+MUMFORD_TRANSFER_PENALTY_S = 300.0
+
+
+def static_evaluate(city: City, network: RouteNetwork, *,
+                    transfer_penalty_s: float = MUMFORD_TRANSFER_PENALTY_S) -> dict:
+    """ATT C_p (min, over demand with a path), d0/d1/d2/d_un (% of all demand), C_o (min)."""
+    plans = plan_paths(city, network, dwell_s=0.0, transfer_penalty_s=transfer_penalty_s)
+    vol = city.demand[plans.pairs[:, 0], plans.pairs[:, 1]]
+    total = float(vol.sum())
+    ok = plans.reachable
+    served = float(vol[ok].sum())
+    att = float((vol[ok] * plans.cost_s[ok]).sum() / served / 60.0) if served > 0 else float("nan")
+    tr = plans.n_transfers
+
+    def share(mask) -> float:
+        return float(100.0 * vol[mask].sum() / total) if total > 0 else 0.0
+
+    d0, d1, d2 = share(ok & (tr == 0)), share(ok & (tr == 1)), share(ok & (tr == 2))
+    d_un = share(~ok | (tr > 2))
+    return {
+        "att_min": att,
+        "d0": d0,
+        "d1": d1,
+        "d2": d2,
+        "d_un": d_un,
+        "route_time_min": float(network.route_times(0.0).sum() / 60.0),
+    }

@@ -37,11 +37,12 @@ def user_errors(fn):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # reported through city.warnings
                 return fn(*args, **kwargs)
-        except TransitnetError as exc:
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
-            raise typer.Exit(code=2) from None
-        except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        except (TransitnetError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+            # one line whatever the terminal width (soft_wrap), the message is not markup
+            from rich.markup import escape
+
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False,
+                              soft_wrap=True)
             raise typer.Exit(code=2) from None
 
     return wrapper
@@ -82,6 +83,93 @@ def city_show(city: str = typer.Argument(..., help="registry name (bloomington, 
               f"K={cons['n_routes']}, {cons['min_nodes']}..{cons['max_nodes']} nodes per route")
     for w in s["warnings"]:
         t.add_row("warning", w)
+    console.print(t)
+
+
+# ----- network rules (owner: network helper) ------------------------------------------------
+network_app = typer.Typer(no_args_is_help=True, help="Check route networks (Ψ, ω, frequencies, fleet).")
+app.add_typer(network_app, name="network")
+
+
+def _load_network(c, routes: str, *, design_rules: bool):
+    """`existing` -> the city's published routes (stop sequences, no L_max); else a routes file
+    held to the city's design constraints when `design_rules`."""
+    from transitnet.errors import RouteError
+    from transitnet.network import RouteNetwork, load_routes_json
+
+    if routes == "existing":
+        if not c.existing_routes:
+            raise RouteError(f"city {c.name} has no existing routes")
+        return RouteNetwork.existing(c).validate(None)
+    return load_routes_json(routes, c, constraints=c.constraints if design_rules else None)
+
+
+@network_app.command("check")
+@user_errors
+def network_check(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+                  routes: str = typer.Option(..., "--routes", help="routes JSON file, or 'existing'"),
+                  alpha: float = typer.Option(1.0, "--alpha", help="modal split α (share by bus)"),
+                  as_json: bool = typer.Option(False, "--json", help="print a JSON object instead")):
+    """Validate a route network and print Ψ, ω, per-route frequency, fleet size, route lengths."""
+    from transitnet.errors import TransitnetError
+    from transitnet.network import (bus_trips, coverage_potential, max_load_frequencies, overlap,
+                                    vehicles_per_route)
+
+    if not 0.0 <= alpha <= 1.0:
+        raise TransitnetError(f"--alpha must be in [0, 1], got {alpha}")
+    c = _load(city)
+    net = _load_network(c, routes, design_rules=True)
+    fr = max_load_frequencies(c, net, alpha)
+    veh = vehicles_per_route(c, net, fr.freq)
+    lengths, times = net.route_lengths_m(), net.route_times(60.0)
+    out = {
+        "city": c.name, "routes_source": routes, "valid": True, "alpha": alpha,
+        "psi": coverage_potential(c, net), "omega": overlap(c, net),
+        "fleet_size": int(veh.sum()), "bus_trips": bus_trips(net, fr.freq),
+        "nodes_covered": net.nodes_covered, "edges_used": net.edges_used,
+        "edges_shared": net.edges_shared,
+        "routes": [{"name": r.name or f"route {k + 1}", "nodes": c.ids(r.nodes),
+                    "n_nodes": len(r.nodes), "length_m": float(lengths[k]),
+                    "one_way_time_s": float(times[k]), "frequency": int(fr.freq[k]),
+                    "q_max": float(fr.q_max[k]), "vehicles": int(veh[k])}
+                   for k, r in enumerate(net.routes)],
+    }
+    if as_json:
+        print_json(out)
+        return
+    t = Table(title=f"{c.name}: {len(net)} routes from {routes} (α = {alpha:g})")
+    for col in ("route", "nodes", "length km", "one-way min", "max load/h", "buses/h", "vehicles"):
+        t.add_column(col, justify="left" if col == "route" else "right")
+    for r in out["routes"]:
+        t.add_row(r["name"], str(r["n_nodes"]), f"{r['length_m'] / 1000:.2f}",
+                  f"{r['one_way_time_s'] / 60:.1f}", f"{r['q_max']:.1f}", str(r["frequency"]),
+                  str(r["vehicles"]))
+    console.print(t)
+    console.print(f"valid; Ψ = {out['psi']:.4f}, ω = {out['omega']:.4f}, fleet = {out['fleet_size']} "
+                  f"vehicles, bus trips over H = {out['bus_trips']}, nodes covered "
+                  f"{out['nodes_covered']}, edges used {out['edges_used']} "
+                  f"(shared {out['edges_shared']})", highlight=False)
+
+
+@app.command("static-eval")
+@user_errors
+def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+                    routes: str = typer.Option(..., "--routes", help="routes JSON file, or 'existing'"),
+                    as_json: bool = typer.Option(False, "--json", help="print a JSON object instead")):
+    """Mumford-convention static evaluation: ATT, d0/d1/d2/d_un (%), total route time."""
+    from transitnet.network import static_evaluate
+
+    c = _load(city)
+    net = _load_network(c, routes, design_rules=False)
+    res = static_evaluate(c, net)
+    if as_json:
+        print_json(res)
+        return
+    t = Table(title=f"static evaluation: {c.name}, {len(net)} routes", show_header=False)
+    t.add_row("ATT C_p (min)", f"{res['att_min']:.2f}")
+    for k in ("d0", "d1", "d2", "d_un"):
+        t.add_row(f"{k} (%)", f"{res[k]:.2f}")
+    t.add_row("route time C_o (min)", f"{res['route_time_min']:.2f}")
     console.print(t)
 
 

@@ -1,0 +1,144 @@
+"""Sequential route construction (paper §3.2, spec §6): the rules every designer shares.
+
+A network of K routes is built one route at a time. Route k starts at the transit centre
+(`init="transit_center"`) or at a node drawn uniformly at random (`init="random"`, seeded); each
+move appends one *admissible* node, i.e. an unvisited road neighbour of the frontier (the node
+added last). A route ends when it has `max_nodes` nodes, or automatically when the frontier has
+no admissible neighbour left (no move is needed for that).
+
+Dead starts. A route whose first node has no road link could never reach the 2 nodes a route
+needs. Because a route starts with only its first node visited, every neighbour of that node is
+admissible, so this happens exactly when the start node has degree 0 (possible only in a city
+loaded with disconnected graphs allowed). We handle it up front: `random` starts draw uniformly
+from the nodes with at least one link, and a transit centre with no link is rejected when the
+builder is created (a clear `TransitnetError`). Hence every route has 2..max_nodes nodes and
+every episode yields K valid routes.
+
+`RouteBuilder` is shared by the Gymnasium environment and the heuristic designers, so both run
+under exactly the same constraints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from transitnet.data.city import City
+from transitnet.errors import TransitnetError
+
+INITS = ("transit_center", "random")
+
+
+class InvalidActionError(TransitnetError, ValueError):
+    """An action outside the current action mask (or a move after the episode ended)."""
+
+
+class RouteBuilder:
+    """Grows K routes node by node under the paper's construction rules.
+
+    Attributes after `reset`: `routes` (completed routes, tuples of node indices), `current`
+    (list of the route under construction; empty once all K routes are done), `done`.
+    """
+
+    def __init__(self, city: City, *, n_routes: int | None = None, max_nodes: int | None = None,
+                 init: str = "transit_center"):
+        if init not in INITS:
+            raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
+        n_routes = city.constraints.n_routes if n_routes is None else int(n_routes)
+        max_nodes = city.constraints.max_nodes if max_nodes is None else int(max_nodes)
+        if n_routes < 1:
+            raise TransitnetError(f"n_routes must be at least 1, got {n_routes}")
+        if int(max_nodes) < 2:
+            raise TransitnetError(f"max_nodes (L_max) must be at least 2, got {max_nodes}")
+        self.city = city
+        self.n_routes = n_routes
+        self.max_nodes = int(max_nodes)
+        self.init = init
+        self._neighbors = city.neighbors
+        self._start_pool = np.flatnonzero(np.asarray(city.degree) > 0)
+        if self._start_pool.size == 0:
+            raise TransitnetError(f"{city.name}: the road graph has no links; no route can be built")
+        if init == "transit_center":
+            tc = city.transit_center
+            if tc is None:
+                raise TransitnetError(f"{city.name} has no transit centre; use init='random'")
+            if city.degree[tc] == 0:
+                raise TransitnetError(
+                    f"{city.name}: transit centre {city.node_ids[tc]} has no road link, so a "
+                    f"route starting there would have 1 node (dead start); use init='random'")
+        self._visited = np.zeros(city.n_nodes, dtype=bool)
+        self.routes: list[tuple[int, ...]] = []
+        self.current: list[int] = []
+        self.done = True
+        self._rng = np.random.default_rng(0)
+
+    # ----- episode ---------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator) -> int:
+        """Start a new network; returns the first route's start node."""
+        self._rng = rng
+        self.routes = []
+        self.done = False
+        return self._start_route()
+
+    def _start_route(self) -> int:
+        if self.init == "transit_center":
+            s = int(self.city.transit_center)
+        else:
+            s = int(self._start_pool[self._rng.integers(self._start_pool.size)])
+        self._visited[:] = False
+        self._visited[s] = True
+        self.current = [s]
+        return s
+
+    @property
+    def frontier(self) -> int | None:
+        return self.current[-1] if self.current else None
+
+    def candidates(self) -> np.ndarray:
+        """Admissible next nodes C_t (sorted node indices); empty when the episode is done."""
+        if self.done or not self.current:
+            return np.zeros(0, dtype=np.int64)
+        nb = self._neighbors[self.current[-1]]
+        return nb[~self._visited[nb]]
+
+    def mask(self) -> np.ndarray:
+        """(n,) bool action mask m_t."""
+        m = np.zeros(self.city.n_nodes, dtype=bool)
+        m[self.candidates()] = True
+        return m
+
+    def add(self, node: int) -> tuple[bool, tuple[int, ...] | None, int | None]:
+        """Append `node` to the current route.
+
+        Returns (route_ended, finished_route or None, start node of the next route or None).
+        Raises InvalidActionError for a node outside the mask.
+        """
+        if self.done:
+            raise InvalidActionError("the episode is over (all routes are built); call reset()")
+        v = int(node)
+        cand = self.candidates()
+        if v not in cand:
+            n = self.city.n_nodes
+            what = (f"node index {v} (id {self.city.node_ids[v]})" if 0 <= v < n
+                    else f"node index {v} (the city has {n} nodes)")
+            raise InvalidActionError(
+                f"invalid action: {what} is not an admissible next node of route "
+                f"{len(self.routes) + 1}; admissible: {[int(c) for c in cand]}")
+        self.current.append(v)
+        self._visited[v] = True
+        if len(self.current) < self.max_nodes and self.candidates().size > 0:
+            return False, None, None
+        finished = tuple(self.current)
+        self.routes.append(finished)
+        if len(self.routes) >= self.n_routes:
+            self.done = True
+            self.current = []
+            return True, finished, None
+        return True, finished, self._start_route()
+
+
+def build_with_policy(builder: RouteBuilder, rng: np.random.Generator, choose) -> list[tuple[int, ...]]:
+    """Run a whole construction with `choose(builder, candidates, rng) -> node`; returns K routes."""
+    builder.reset(rng)
+    while not builder.done:
+        builder.add(choose(builder, builder.candidates(), rng))
+    return list(builder.routes)

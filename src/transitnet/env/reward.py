@@ -1,0 +1,88 @@
+"""The two-level design reward (paper §3.2 "Reward", spec §6).
+
+- R_partial = β0 Ψ − β1 ω on a step that does not end a route (Ψ, ω over the completed routes
+  plus the partial route);
+- a route that ends short of L_max adds −β2 (1 − |r_k| / L_max);
+- at each route end R_final = β3 Ψ + β4 σ − β5 τ − β6 ω from a simulation of the routes built so
+  far: σ = service rate (fraction), τ = min(mean travel time of boarded passengers / 3600 s, 1).
+
+No normalisation here: online reward normalisation belongs to the learner. `terminal_reward`
+is also the objective of the genetic designer and the `reward` column of the experiments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from transitnet.data.city import City
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward coefficients β0..β6 (defaults: paper §3.2 / spec §6)."""
+
+    beta0: float = 40.0  # Ψ in R_partial
+    beta1: float = 20.0  # ω in R_partial
+    beta2: float = 15.0  # short-route penalty
+    beta3: float = 30.0  # Ψ in R_final
+    beta4: float = 15.0  # σ in R_final
+    beta5: float = 15.0  # τ in R_final
+    beta6: float = 10.0  # ω in R_final
+
+    def partial(self, psi: float, omega: float) -> float:
+        return self.beta0 * psi - self.beta1 * omega
+
+    def short_penalty(self, n_nodes: int, max_nodes: int) -> float:
+        """The (non-negative) amount subtracted when a route ends with n_nodes < max_nodes."""
+        return self.beta2 * max(0.0, 1.0 - n_nodes / max_nodes)
+
+    def final(self, psi: float, sigma: float, tau: float, omega: float) -> float:
+        return self.beta3 * psi + self.beta4 * sigma - self.beta5 * tau - self.beta6 * omega
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def sigma_tau(result) -> tuple[float, float]:
+    """σ (fraction) and τ from a SimulationResult.
+
+    τ uses the mean travel time (wait + in-vehicle so far) of the boarded passengers; when nobody
+    boarded there is no trip to time and τ is taken as its worst value 1 (σ is then 0 as well).
+    """
+    sigma = float(result.service_rate_frac)
+    tt_s = getattr(result, "boarded_travel_time_s", None)
+    if tt_s is None:
+        tt_s = float(result.travel_time_min) * 60.0
+    tt_s = float(tt_s)
+    if not math.isfinite(tt_s) or result_boarded(result) == 0:
+        return sigma, 1.0
+    return sigma, min(tt_s / 3600.0, 1.0)
+
+
+def result_boarded(result) -> int:
+    b = getattr(result, "boarded", None)
+    if b is not None:
+        return int(b)
+    return 1 if float(result.service_rate_frac) > 0 else 0
+
+
+def terminal_reward(city: City, routes, *, alpha: float, mode: str = "fast", seed: int = 0,
+                    reward: RewardConfig | None = None, sim_config=None):
+    """Simulate `routes` and return (R_final, parts, SimulationResult).
+
+    parts = {"psi", "omega", "sigma", "tau"}; Ψ and ω are computed from the routes (spec §2).
+    """
+    from transitnet.network.coverage import coverage_potential, overlap
+    from transitnet.network.routes import RouteNetwork
+    from transitnet.sim import evaluate
+
+    reward = reward or RewardConfig()
+    net = routes if isinstance(routes, RouteNetwork) else RouteNetwork(city, routes)
+    kwargs = {} if sim_config is None else {"config": sim_config}
+    res = evaluate(city, net, alpha=alpha, mode=mode, seed=seed, **kwargs)
+    psi = coverage_potential(city, net)
+    omega = overlap(city, net)
+    sigma, tau = sigma_tau(res)
+    value = reward.final(psi, sigma, tau, omega)
+    return value, {"psi": psi, "omega": omega, "sigma": sigma, "tau": tau}, res

@@ -1,0 +1,69 @@
+"""CLI: `transitnet network check` and `transitnet static-eval`."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from transitnet.cli import app
+
+runner = CliRunner()
+
+
+def test_network_check_existing_json():
+    res = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes", "existing",
+                              "--alpha", "0.3", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["valid"] and 0 < out["psi"] <= 1 and 0 <= out["omega"] <= 1
+    assert len(out["routes"]) == 16 and out["fleet_size"] == sum(r["vehicles"] for r in out["routes"])
+    assert all(1 <= r["frequency"] <= 30 and r["length_m"] > 0 for r in out["routes"])
+
+
+def test_network_check_table():
+    res = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes", "existing"])
+    assert res.exit_code == 0, res.output
+    assert "fleet" in res.stdout and "Ψ" in res.stdout
+
+
+def test_network_check_design_rules_on_a_file(tmp_path):
+    routes = [{"name": f"r{k}", "nodes": ["1", "2", "3"]} for k in range(6)]
+    p = tmp_path / "ok.json"
+    p.write_text(json.dumps(routes))
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(p), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["routes"][0]["nodes"] == ["1", "2", "3"]
+    p.write_text(json.dumps(routes[:5]))
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(p)])
+    assert res.exit_code == 2
+    assert "network has 5 routes; mandl requires 6" in res.output
+
+
+def test_network_check_bad_routes_file_exits_2(tmp_path):
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps([{"name": "broken", "nodes": ["1", "15"]}]))  # 1 and 15 not adjacent
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(p)])
+    assert res.exit_code == 2
+    assert "route 'broken'" in res.output and "1 and 15 are not joined" in res.output
+    assert "Traceback" not in res.output
+    p.write_text(json.dumps([{"name": "ghost", "nodes": ["1", "999"]}]))
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(p)])
+    assert res.exit_code == 2 and "unknown node id '999'" in res.output and "bad.json" in res.output
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", "nope.json"])
+    assert res.exit_code == 2 and "not found" in res.output
+
+
+def test_static_eval_json(tmp_path):
+    # Mumford Table IV, Mandl best-for-operator set: C_p 15.13, C_o 63
+    sets = [[12, 4], [5, 4, 2, 1], [11, 10, 7, 15, 8, 6, 3, 2], [11, 13], [13, 14], [9, 15]]
+    p = tmp_path / "mandl_op.json"
+    p.write_text(json.dumps([{"name": f"r{k + 1}", "nodes": r} for k, r in enumerate(sets)]))
+    res = runner.invoke(app, ["static-eval", "--city", "mandl", "--routes", str(p), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert set(out) == {"att_min", "d0", "d1", "d2", "d_un", "route_time_min"}
+    assert round(out["att_min"], 2) == 15.13 and out["route_time_min"] == 63
+    assert round(out["d_un"], 2) == 1.03
+    res = runner.invoke(app, ["static-eval", "--city", "mandl", "--routes", str(p)])
+    assert res.exit_code == 0 and "ATT" in res.stdout

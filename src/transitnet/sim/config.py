@@ -1,0 +1,45 @@
+"""Simulation settings (spec §3). Every constant is a default a user can change."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Parameters of one simulation run (both movers)."""
+
+    horizon_s: float = 10_000.0
+    """H: the simulation ends (and the metrics are taken) at this time."""
+    demand_start_s: float = 1_500.0
+    demand_end_s: float = 8_500.0
+    """Passengers and cars are generated in [demand_start_s, demand_end_s)."""
+    capacity: int = 40
+    dwell_s: float = 60.0
+    """Fixed dwell at every stop, terminals included."""
+    transfer_penalty_s: float = 300.0
+    delta_n: int = 5
+    """UXsim platoon size; each car trip becomes a platoon with probability 1/delta_n."""
+    reaction_time_s: float = 1.0
+    """UXsim reaction time; the UXsim step is delta_n × reaction_time_s."""
+    load_factor: float = 1.0
+    """δ of the max-load frequency rule."""
+    f_min: int = 1
+    f_max: int = 30
+    link_times: str = "uxsim"
+    """Fast mode link travel times: "uxsim" (time-dependent table from one cached car-only UXsim
+    run of the scenario) or "free" (free-flow)."""
+    table_bin_s: float = 300.0
+    """Time bin of the time-dependent link table."""
+    uxsim_engine: str = "python"
+    """UXsim mode engine: "python" (buses held on the road by per-step hooks) or "cpp"
+    (C++ engine stepped in chunks; see transitnet.sim.uxsim_mode)."""
+    progress: bool = False
+    """Show a Rich progress bar in UXsim mode."""
+
+    @property
+    def window_s(self) -> float:
+        return self.demand_end_s - self.demand_start_s
+
+    def to_json(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,146 @@
+"""`evaluate`: frequencies → plans with headways → passengers → mover → metrics."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from transitnet.sim.config import SimConfig
+from transitnet.sim.fleet import Fleet, build_fleet
+from transitnet.sim.metrics import SimulationResult, passenger_metrics
+from transitnet.sim.passengers import Trips, bus_mask, generate_trips
+from transitnet.sim.transit import Routes, TransitState
+
+MODES = ("fast", "uxsim")
+
+_TRIPS_CACHE: dict = {}
+_TRIPS_CACHE_MAX = 16
+
+
+def trips_for(city, seed: int, config: SimConfig) -> Trips:
+    """Trips of (city, seed, window), memoised (the design loop evaluates many networks)."""
+    key = (id(city), int(seed), config.demand_start_s, config.demand_end_s)
+    hit = _TRIPS_CACHE.get(key)
+    if hit is not None and hit[0] is city:
+        return hit[1]
+    trips = generate_trips(city, seed, config)
+    if len(_TRIPS_CACHE) >= _TRIPS_CACHE_MAX:
+        _TRIPS_CACHE.pop(next(iter(_TRIPS_CACHE)))
+    _TRIPS_CACHE[key] = (city, trips)
+    return trips
+
+
+@dataclass
+class Scenario:
+    """Everything a mover needs: fleet, passengers and their plans, the trips."""
+
+    city: object
+    network: object
+    alpha: float
+    seed: int
+    config: SimConfig
+    freq: np.ndarray
+    plans: object
+    routes: Routes
+    fleet: Fleet
+    trips: Trips
+    bus: np.ndarray  # (N_trips,) bool: travels by bus
+    pax_trip: np.ndarray  # (N_bus,) index into trips of each bus passenger
+
+    def new_state(self, record: bool = False) -> TransitState:
+        plans = self.plans
+        pair = self.trips.pair[self.pax_trip]
+        return TransitState(self.city.n_nodes, self.routes, self.fleet.n_buses,
+                            self.trips.t[self.pax_trip], plans.pair_first_leg[pair],
+                            plans.pair_n_legs[pair], plans.leg_board_stop, plans.leg_alight_stop,
+                            self.config.capacity, record=record)
+
+
+def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = SimConfig()
+            ) -> Scenario:
+    """Frequencies (max-load rule), plans with the headways 3600/f, passengers, fleet."""
+    from transitnet.network.frequencies import max_load_frequencies
+    from transitnet.network.paths import plan_paths
+
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+    if network.n_routes < 1:
+        raise ValueError("the network has no routes")
+    c = config
+    fr = max_load_frequencies(city, network, alpha, capacity=c.capacity, delta=c.load_factor,
+                              f_min=c.f_min, f_max=c.f_max, dwell_s=c.dwell_s,
+                              transfer_penalty_s=c.transfer_penalty_s)
+    freq = np.asarray(fr.freq)
+    plans = plan_paths(city, network, dwell_s=c.dwell_s, transfer_penalty_s=c.transfer_penalty_s,
+                       headways_s=3600.0 / freq, pairs=city.od_pairs)
+    routes = Routes.from_lists([r.nodes for r in network.routes])
+    fleet = build_fleet(city, routes, freq, c.dwell_s)
+    trips = trips_for(city, seed, c)
+    reachable = plans.reachable & (plans.pair_n_legs > 0)
+    bus = bus_mask(trips, reachable, alpha)
+    return Scenario(city=city, network=network, alpha=float(alpha), seed=int(seed), config=c,
+                    freq=freq, plans=plans, routes=routes, fleet=fleet, trips=trips, bus=bus,
+                    pax_trip=np.flatnonzero(bus))
+
+
+def network_metrics(city, network, freq, horizon_s: float) -> dict:
+    from transitnet.network.coverage import coverage_potential, overlap
+    from transitnet.network.frequencies import bus_trips
+
+    return {
+        "psi": float(coverage_potential(city, network)),
+        "omega": float(overlap(city, network)),
+        "nodes_covered": int(network.nodes_covered),
+        "edges_used": int(network.edges_used),
+        "edges_shared": int(network.edges_shared),
+        "bus_trips": int(bus_trips(network, freq, horizon_s)),
+        "route_length_km": float(np.sum(network.route_lengths_m()) / 1000.0),
+    }
+
+
+def finish_result(sc: Scenario, state: TransitState, *, mode: str, t_start: float,
+                  cars: dict | None = None, extras: dict | None = None) -> SimulationResult:
+    c = sc.config
+    pm = passenger_metrics(state, alpha=sc.alpha, trips_total=sc.trips.n, horizon=c.horizon_s,
+                           n_buses=sc.fleet.n_buses)
+    nm = network_metrics(sc.city, sc.network, sc.freq, c.horizon_s)
+    km = nm["route_length_km"]
+    res = SimulationResult(
+        mode=mode, alpha=sc.alpha, seed=sc.seed,
+        route_efficiency=pm["completed"] / km if km > 0 else 0.0,
+        fleet_size=int(sc.fleet.n_buses), n_routes=int(sc.network.n_routes),
+        trips_total=int(sc.trips.n), frequencies=[int(f) for f in sc.freq],
+        vehicles=[int(v) for v in sc.fleet.vehicles], cars=dict(cars or {}),
+        extras=dict(extras or {}), **pm, **nm)
+    res.elapsed_s = time.perf_counter() - t_start
+    return res
+
+
+def evaluate(city, network, *, alpha: float, mode: str = "fast", seed: int = 0,
+             config: SimConfig = SimConfig(), record: bool = False, return_state: bool = False):
+    """Simulate `network` on `city` and return its `SimulationResult` (spec §4).
+
+    mode "fast": event-driven buses on the link travel-time table (`config.link_times`);
+    mode "uxsim": buses as UXsim vehicles in car traffic. Works for any network with ≥ 1 route
+    (the design environment calls it after each route). With `return_state`, returns
+    (result, scenario, transit state) for inspection and tests.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    t0 = time.perf_counter()
+    sc = prepare(city, network, alpha=alpha, seed=seed, config=config)
+    state = sc.new_state(record=record)
+    if mode == "fast":
+        from transitnet.sim.fast import run_fast
+
+        cars, extras = run_fast(sc, state)
+    else:
+        from transitnet.sim.uxsim_mode import run_uxsim
+
+        cars, extras = run_uxsim(sc, state)
+    res = finish_result(sc, state, mode=mode, t_start=t0, cars=cars, extras=extras)
+    if return_state:
+        return res, sc, state
+    return res

@@ -1,0 +1,94 @@
+"""Bus fleet and dispatch (spec §2–§3), shared by both movers.
+
+Route k runs n_k = ceil(f_k · cycle_k / 3600) vehicles, cycle_k = 2 × (Σ link free-flow times +
+dwell × (|r_k| − 1)). The vehicles are spread evenly around the cycle at t = 0: vehicle i has
+phase φ_i = i · cycle_k / n_k, vehicle 0 leaves terminal A (the first node) at t = 0 and, for
+even n_k, vehicle n_k/2 leaves terminal B at t = 0; the others start at the stop their phase
+puts them next (they wait there until the time the free-flow cycle would have them leave it).
+Every vehicle shuttles end to end until the horizon, with the dwell at every stop (terminals
+included). So the headway in each direction is cycle_k / n_k ≤ 3600 / f_k from the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from transitnet.sim.transit import Routes
+
+
+@dataclass(frozen=True)
+class Fleet:
+    routes: Routes
+    seg_dl_fwd: np.ndarray  # (Σ (n_k − 1),) directed link index of segment j, forward
+    seg_dl_bwd: np.ndarray  # same, driven backwards (node j+1 -> node j)
+    seg_time_ff: np.ndarray  # (Σ (n_k − 1),) free-flow seconds of each segment
+    cycle_s: np.ndarray  # (K,)
+    vehicles: np.ndarray  # (K,) n_k
+    bus_route: np.ndarray  # (B,)
+    bus_dir: np.ndarray  # (B,) direction of its first departure
+    bus_pos: np.ndarray  # (B,) stop position of its first departure
+    bus_t0: np.ndarray  # (B,) time of its first departure
+    dwell_s: float
+
+    @property
+    def n_buses(self) -> int:
+        return int(self.bus_route.shape[0])
+
+    @property
+    def seg_off(self) -> np.ndarray:
+        """(K,) index of route k's first segment in the seg_* arrays."""
+        return self.routes.off[:-1] - np.arange(self.routes.n_routes)
+
+
+def directed_link(city, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Directed link index (city.directed_edges order): link l as (u,v) is l, as (v,u) is l+m."""
+    lid = city.link_id_matrix[a, b]
+    if np.any(lid < 0):
+        bad = int(np.flatnonzero(lid < 0)[0])
+        raise ValueError(f"route nodes {city.node_ids[a[bad]]} and {city.node_ids[b[bad]]} "
+                         "are not joined by a link")
+    forward = city.link_ends[lid, 0] == a
+    return np.where(forward, lid, lid + city.n_links)
+
+
+def build_fleet(city, routes: Routes, freq, dwell_s: float) -> Fleet:
+    """Vehicles per route and their starting states from the frequencies (buses/h/direction)."""
+    freq = np.asarray(freq, dtype=float)
+    K = routes.n_routes
+    if freq.shape != (K,):
+        raise ValueError(f"need one frequency per route ({K}), got shape {freq.shape}")
+    fwd, bwd, tff = [], [], []
+    for k in range(K):
+        r = routes.route(k)
+        a, b = r[:-1], r[1:]
+        fwd.append(directed_link(city, a, b))
+        bwd.append(directed_link(city, b, a))
+        tff.append(city.link_time[city.link_id_matrix[a, b]])
+    cat = (lambda xs, dt: np.concatenate(xs).astype(dt)) if K else (lambda xs, dt: np.zeros(0, dt))
+    seg_fwd, seg_bwd, seg_t = cat(fwd, np.int64), cat(bwd, np.int64), cat(tff, np.float64)
+    cycle = np.array([2.0 * (t.sum() + dwell_s * (len(t))) for t in tff]) if K else np.zeros(0)
+    vehicles = np.maximum(1, np.ceil(freq * cycle / 3600.0 - 1e-9)).astype(np.int64)
+    br, bd, bp, bt = [], [], [], []
+    for k in range(K):
+        t = tff[k]
+        n = len(t) + 1
+        half = cycle[k] / 2.0
+        # departures of one free-flow cycle: (phase, dir, pos)
+        fwd_ph = np.concatenate([[0.0], np.cumsum(t[:-1] + dwell_s)]) if n > 1 else np.zeros(0)
+        bwd_ph = half + np.concatenate([[0.0], np.cumsum((t + dwell_s)[::-1][:-1])])
+        ph = np.concatenate([fwd_ph, bwd_ph, [cycle[k]]])
+        dirs = np.concatenate([np.zeros(n - 1, np.int64), np.ones(n - 1, np.int64), [0]])
+        poss = np.concatenate([np.arange(n - 1), np.arange(n - 1, 0, -1), [0]])
+        nv = int(vehicles[k])
+        phi = np.arange(nv) * (cycle[k] / nv)
+        j = np.searchsorted(ph, phi - 1e-9, side="left")
+        br.append(np.full(nv, k, np.int64))
+        bd.append(dirs[j])
+        bp.append(poss[j])
+        bt.append(np.maximum(ph[j] - phi, 0.0))
+    return Fleet(routes=routes, seg_dl_fwd=seg_fwd, seg_dl_bwd=seg_bwd, seg_time_ff=seg_t,
+                 cycle_s=cycle, vehicles=vehicles,
+                 bus_route=cat(br, np.int64), bus_dir=cat(bd, np.int64),
+                 bus_pos=cat(bp, np.int64), bus_t0=cat(bt, np.float64), dwell_s=float(dwell_s))

@@ -1,0 +1,157 @@
+"""The seven simulation metrics and the rest of spec §4, taken at t = H."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from transitnet.sim.transit import COMPLETED, ON_BOARD, WAITING, TransitState
+
+
+@dataclass
+class SimulationResult:
+    """Metrics of one simulation. Rates are fractions here and 0–100 in `to_json()`."""
+
+    mode: str
+    alpha: float
+    seed: int
+    service_rate_frac: float  # boarded / N_want
+    demand_served_frac: float  # boarded / (α × all trips generated in the window)
+    wait_time_s: float  # Σ waits (incl. current) / N_total
+    transfer_rate_frac: float  # completed with ≥ 1 transfer / completed
+    travel_time_s: float  # mean over completed + ongoing of wait + in-vehicle so far
+    route_efficiency: float  # completed / Σ one-way route km
+    fleet_size: int
+    bus_utilization_frac: float  # Σ passenger-seconds / Σ (capacity × bus-seconds)
+    psi: float
+    omega: float
+    nodes_covered: int
+    edges_used: int
+    edges_shared: int
+    bus_trips: int
+    n_routes: int
+    route_length_km: float
+    generated: int  # bus passengers generated (N_want = N_total)
+    completed: int
+    ongoing: int
+    waiting: int
+    boarded: int
+    trips_total: int  # all trips (bus + car) generated in the window
+    max_load: int
+    frequencies: list = field(default_factory=list)
+    vehicles: list = field(default_factory=list)
+    cars: dict = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+    # convenient aliases in the units of the paper's tables
+    @property
+    def service_rate(self) -> float:
+        return 100.0 * self.service_rate_frac
+
+    @property
+    def wait_time_min(self) -> float:
+        return self.wait_time_s / 60.0
+
+    @property
+    def travel_time_min(self) -> float:
+        return self.travel_time_s / 60.0
+
+    @property
+    def transfer_rate(self) -> float:
+        return 100.0 * self.transfer_rate_frac
+
+    @property
+    def bus_utilization(self) -> float:
+        return 100.0 * self.bus_utilization_frac
+
+    @property
+    def demand_served(self) -> float:
+        return 100.0 * self.demand_served_frac
+
+    def to_json(self) -> dict:
+        return {
+            "service_rate": self.service_rate,
+            "wait_time_min": self.wait_time_min,
+            "transfer_rate": self.transfer_rate,
+            "travel_time_min": self.travel_time_min,
+            "route_efficiency": self.route_efficiency,
+            "fleet_size": int(self.fleet_size),
+            "bus_utilization": self.bus_utilization,
+            "demand_served": self.demand_served,
+            "psi": self.psi,
+            "omega": self.omega,
+            "passengers": {"generated": self.generated, "completed": self.completed,
+                           "ongoing": self.ongoing, "waiting": self.waiting,
+                           "boarded": self.boarded},
+            "elapsed_s": self.elapsed_s,
+            "nodes_covered": self.nodes_covered,
+            "edges_used": self.edges_used,
+            "edges_shared": self.edges_shared,
+            "bus_trips": self.bus_trips,
+            "n_routes": self.n_routes,
+            "route_length_km": self.route_length_km,
+            "max_load": self.max_load,
+            "trips_total": self.trips_total,
+            "frequencies": [int(f) for f in self.frequencies],
+            "vehicles": [int(v) for v in self.vehicles],
+            "cars": dict(self.cars),
+            "mode": self.mode,
+            "alpha": self.alpha,
+            "seed": self.seed,
+            **({"extras": self.extras} if self.extras else {}),
+        }
+
+    def asdict(self) -> dict:
+        return asdict(self)
+
+
+def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, horizon: float,
+                      n_buses: int) -> dict:
+    """Passenger and utilisation metrics from the transit state at t = H (spec §4)."""
+    st = state.p_state
+    n_total = int(st.shape[0])
+    completed = st == COMPLETED
+    ongoing = st == ON_BOARD
+    waiting = st == WAITING
+    boarded = state.p_nboard > 0
+    n_comp, n_on, n_wait, n_board = (int(x.sum()) for x in (completed, ongoing, waiting, boarded))
+    served = completed | ongoing
+    wait_sum = float(state.p_wait.sum())
+    ivt_sum = float(state.p_ivt.sum())
+    transfers = int((completed & (state.p_nboard >= 2)).sum())
+    travel = float((state.p_wait[served] + state.p_ivt[served]).sum())
+    bus_seconds = float(n_buses) * horizon
+    return {
+        "service_rate_frac": n_board / n_total if n_total else 0.0,
+        "demand_served_frac": n_board / (alpha * trips_total) if alpha > 0 and trips_total else 0.0,
+        "wait_time_s": wait_sum / n_total if n_total else 0.0,
+        "transfer_rate_frac": transfers / n_comp if n_comp else 0.0,
+        "travel_time_s": travel / int(served.sum()) if served.any() else 0.0,
+        "bus_utilization_frac": ivt_sum / (state.capacity * bus_seconds) if bus_seconds else 0.0,
+        "generated": n_total, "completed": n_comp, "ongoing": n_on, "waiting": n_wait,
+        "boarded": n_board, "max_load": state.max_load,
+    }
+
+
+def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
+    """(label, value) rows for a Rich table."""
+    r = result
+    return [
+        ("service rate (%)", f"{r.service_rate:.2f}"),
+        ("wait time (min)", f"{r.wait_time_min:.2f}"),
+        ("transfer rate (%)", f"{r.transfer_rate:.2f}"),
+        ("travel time (min)", f"{r.travel_time_min:.2f}"),
+        ("route efficiency (pax/km)", f"{r.route_efficiency:.2f}"),
+        ("fleet size", f"{r.fleet_size}"),
+        ("bus utilization (%)", f"{r.bus_utilization:.2f}"),
+        ("demand served (%)", f"{r.demand_served:.2f}"),
+        ("Ψ / ω", f"{r.psi:.3f} / {r.omega:.3f}"),
+        ("nodes covered / edges used / shared", f"{r.nodes_covered} / {r.edges_used} / {r.edges_shared}"),
+        ("bus trips", f"{r.bus_trips}"),
+        ("passengers generated", f"{r.generated:,}"),
+        ("completed / ongoing / waiting", f"{r.completed:,} / {r.ongoing:,} / {r.waiting:,}"),
+        ("cars (intended / simulated)",
+         f"{r.cars.get('intended', 0):,} / {r.cars.get('simulated', 0):,}" if r.cars else "-"),
+        ("elapsed (s)", f"{r.elapsed_s:.3f}"),
+    ]
+

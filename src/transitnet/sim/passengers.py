@@ -1,0 +1,91 @@
+"""Trips: Poisson arrivals per OD pair in the demand window and the modal split (spec §3).
+
+All trips of a (city, seed) are drawn first, independently of the route network: per OD pair a
+Poisson number of trips with mean D_ij × window / 3600, arrival times uniform in the window (a
+Poisson process), plus two uniforms per trip — one decides the mode, one decides whether a car
+trip is carried by a UXsim platoon. Then for a network, a trip of a connected pair goes by bus
+when its mode uniform is below α; every other trip goes by car. So with one seed, every network
+sees the very same trips (common random numbers), and the bus riders of a network that connects
+more pairs are a superset of those of one that connects fewer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from transitnet.sim.config import SimConfig
+
+
+@dataclass(frozen=True)
+class Trips:
+    """All trips generated in the demand window, sorted by time."""
+
+    pair: np.ndarray  # (N,) int: row of city.od_pairs
+    origin: np.ndarray  # (N,) int node index
+    dest: np.ndarray  # (N,) int node index
+    t: np.ndarray  # (N,) float seconds
+    u_mode: np.ndarray  # (N,) uniform in [0, 1): bus when < alpha (connected pairs only)
+    u_platoon: np.ndarray  # (N,) uniform in [0, 1): a car trip is a platoon when < 1/delta_n
+
+    @property
+    def n(self) -> int:
+        return int(self.t.shape[0])
+
+
+def generate_trips(city, seed: int, config: SimConfig = SimConfig()) -> Trips:
+    """Poisson trips of every OD pair of `city` in the demand window (seeded)."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A11]))
+    pairs = city.od_pairs
+    lam = city.od_volume * (config.window_s / 3600.0)
+    counts = rng.poisson(lam)
+    pair = np.repeat(np.arange(len(pairs), dtype=np.int64), counts)
+    n = pair.shape[0]
+    t = rng.uniform(config.demand_start_s, config.demand_end_s, n)
+    u_mode = rng.random(n)
+    u_platoon = rng.random(n)
+    order = np.argsort(t, kind="stable")
+    pair, t, u_mode, u_platoon = pair[order], t[order], u_mode[order], u_platoon[order]
+    return Trips(pair=pair, origin=pairs[pair, 0].astype(np.int64), dest=pairs[pair, 1].astype(np.int64),
+                 t=t, u_mode=u_mode, u_platoon=u_platoon)
+
+
+def bus_mask(trips: Trips, reachable_by_pair: np.ndarray, alpha: float) -> np.ndarray:
+    """Trips that travel by bus: connected pair and mode uniform below alpha."""
+    return np.asarray(reachable_by_pair, dtype=bool)[trips.pair] & (trips.u_mode < alpha)
+
+
+@dataclass(frozen=True)
+class CarPlatoons:
+    """Car trips carried as UXsim platoons of delta_n vehicles."""
+
+    origin: np.ndarray
+    dest: np.ndarray
+    t: np.ndarray
+    intended_cars: int  # car trips generated (the volume the platoons stand for)
+    delta_n: int
+
+    @property
+    def n_platoons(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def simulated_cars(self) -> int:
+        return self.n_platoons * self.delta_n
+
+    def to_json(self) -> dict:
+        return {"intended": int(self.intended_cars), "simulated": int(self.simulated_cars),
+                "platoons": self.n_platoons, "delta_n": int(self.delta_n)}
+
+
+def car_platoons(trips: Trips, car: np.ndarray, delta_n: int) -> CarPlatoons:
+    """Each car trip becomes a platoon of delta_n cars with probability 1/delta_n.
+
+    The simulated car volume (platoons × delta_n) equals the car trips in expectation, unlike
+    UXsim's `adddemand`, which drops OD flows under delta_n and floors the rest (spec §3).
+    """
+    car = np.asarray(car, dtype=bool)
+    keep = car & (trips.u_platoon < 1.0 / delta_n)
+    return CarPlatoons(origin=trips.origin[keep], dest=trips.dest[keep], t=trips.t[keep],
+                       intended_cars=int(car.sum()), delta_n=int(delta_n))

@@ -1,0 +1,303 @@
+"""The transit logic, written once for both movers (spec §3).
+
+A mover (fast: `transitnet.sim.fast`; UXsim: `transitnet.sim.uxsim_mode`) produces *bus stop
+events* in time order and hands them to `TransitState.process` in one or more chunks:
+
+- kind ALIGHT at the time a bus arrives at a stop: passengers whose current leg ends there get
+  off; those with another leg join the queue of that leg at once (a transfer), the others have
+  completed their trip;
+- kind BOARD at the time a bus leaves a stop (arrival + dwell): waiting passengers board in the
+  order they joined their queue, up to the capacity, if this bus reaches their leg's alight stop
+  in its current direction (common lines: any route, any bus).
+
+Waiting passengers are indexed by queue = (stop, alight stop of their current leg), each a FIFO
+linked list, so a departure looks only at the queues towards the stops downstream of the bus
+(at most L_max − 1 of them) — never at all waiting passengers. The event loop is compiled with
+numba; the state lives in NumPy arrays so a mover can feed events chunk by chunk (UXsim mode)
+or all at once (fast mode).
+
+Times: a passenger's wait runs from joining a queue to boarding; the in-vehicle time from the
+departure of the boarding stop to the arrival at the alight stop, so with free-flow links it is
+exactly the plan's in-vehicle time (links + dwell at intermediate stops).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+ALIGHT = 0
+BOARD = 1
+
+# passenger states
+NOT_YET = 0
+WAITING = 1
+ON_BOARD = 2
+COMPLETED = 3
+
+
+@njit(cache=True)
+def _enqueue(p, q, t, p_tq, p_next, q_head, q_tail):
+    p_tq[p] = t
+    p_next[p] = -1
+    if q_tail[q] < 0:
+        q_head[q] = p
+    else:
+        p_next[q_tail[q]] = p
+    q_tail[q] = p
+
+
+@njit(cache=True)
+def _release(t_until, cur, p_t, p_leg, leg_board, leg_alight, qid, p_state, p_tq, p_next,
+             q_head, q_tail):
+    """Put every passenger generated at or before t_until into the queue of their first leg."""
+    n = p_t.shape[0]
+    i = cur[0]
+    while i < n and p_t[i] <= t_until:
+        lg = p_leg[i]
+        q = qid[leg_board[lg], leg_alight[lg]]
+        p_state[i] = WAITING
+        _enqueue(i, q, p_t[i], p_tq, p_next, q_head, q_tail)
+        i += 1
+    cur[0] = i
+
+
+@njit(cache=True)
+def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
+             r_nodes, r_off, leg_board, leg_alight, qid, capacity,
+             p_t, p_leg, p_last_leg, p_state, p_tq, p_next, p_wait, p_ivt, p_tb, p_nboard,
+             p_done, q_head, q_tail, bus_pax, bus_load, cur, stats,
+             rec_on, rec_p, rec_bus, rec_route, rec_dir, rec_pos, rec_t):
+    """Run the transit logic over a chunk of bus events (sorted by time)."""
+    n_ev = ev_t.shape[0]
+    for e in range(n_ev):
+        t = ev_t[e]
+        _release(t, cur, p_t, p_leg, leg_board, leg_alight, qid, p_state, p_tq, p_next,
+                 q_head, q_tail)
+        b = ev_bus[e]
+        k = ev_route[e]
+        pos = ev_pos[e]
+        stop = r_nodes[r_off[k] + pos]
+        if ev_kind[e] == ALIGHT:
+            load = bus_load[b]
+            j = 0
+            while j < load:
+                p = bus_pax[b, j]
+                lg = p_leg[p]
+                if leg_alight[lg] == stop:
+                    p_ivt[p] += t - p_tb[p]
+                    # remove: move the last passenger into this slot
+                    load -= 1
+                    bus_pax[b, j] = bus_pax[b, load]
+                    if lg + 1 < p_last_leg[p]:
+                        lg += 1
+                        p_leg[p] = lg
+                        p_state[p] = WAITING
+                        _enqueue(p, qid[leg_board[lg], leg_alight[lg]], t, p_tq, p_next,
+                                 q_head, q_tail)
+                    else:
+                        p_state[p] = COMPLETED
+                        p_done[p] = t
+                else:
+                    j += 1
+            bus_load[b] = load
+        else:
+            d = ev_dir[e]
+            lo = r_off[k]
+            n_k = r_off[k + 1] - lo
+            free = capacity - bus_load[b]
+            while free > 0:
+                best_q = -1
+                best_t = np.inf
+                if d == 0:
+                    j = pos + 1
+                    step = 1
+                else:
+                    j = pos - 1
+                    step = -1
+                while 0 <= j < n_k:
+                    q = qid[stop, r_nodes[lo + j]]
+                    if q >= 0:
+                        h = q_head[q]
+                        if h >= 0 and p_tq[h] < best_t:
+                            best_t = p_tq[h]
+                            best_q = q
+                    j += step
+                if best_q < 0:
+                    break
+                p = q_head[best_q]
+                q_head[best_q] = p_next[p]
+                if p_next[p] < 0:
+                    q_tail[best_q] = -1
+                p_next[p] = -1
+                p_wait[p] += t - p_tq[p]
+                p_tb[p] = t
+                p_state[p] = ON_BOARD
+                p_nboard[p] += 1
+                bus_pax[b, bus_load[b]] = p
+                bus_load[b] += 1
+                free -= 1
+                if rec_on:
+                    r = stats[1]
+                    rec_p[r] = p
+                    rec_bus[r] = b
+                    rec_route[r] = k
+                    rec_dir[r] = d
+                    rec_pos[r] = pos
+                    rec_t[r] = t
+                stats[1] += 1
+            if bus_load[b] > stats[0]:
+                stats[0] = bus_load[b]
+
+
+@njit(cache=True)
+def _finish(horizon, p_state, p_tq, p_tb, p_wait, p_ivt):
+    n = p_state.shape[0]
+    for p in range(n):
+        if p_state[p] == WAITING:
+            p_wait[p] += horizon - p_tq[p]
+        elif p_state[p] == ON_BOARD:
+            p_ivt[p] += horizon - p_tb[p]
+
+
+@dataclass
+class Routes:
+    """Route stop sequences as flat arrays (node indices)."""
+
+    nodes: np.ndarray  # (Σ n_k,) int64
+    off: np.ndarray  # (K+1,) int64
+
+    @classmethod
+    def from_lists(cls, routes) -> "Routes":
+        lens = [len(r) for r in routes]
+        off = np.zeros(len(routes) + 1, dtype=np.int64)
+        off[1:] = np.cumsum(lens)
+        nodes = (np.concatenate([np.asarray(r, dtype=np.int64) for r in routes])
+                 if routes else np.zeros(0, dtype=np.int64))
+        return cls(nodes=nodes, off=off)
+
+    @property
+    def n_routes(self) -> int:
+        return int(self.off.shape[0] - 1)
+
+    def route(self, k: int) -> np.ndarray:
+        return self.nodes[self.off[k]:self.off[k + 1]]
+
+
+class TransitState:
+    """Passengers, queues and bus loads; advanced by `process(events)`.
+
+    Parameters
+    ----------
+    n_nodes : number of city nodes.
+    routes : `Routes`.
+    n_buses : number of vehicles (ids 0..n_buses-1 in the events).
+    t_gen, first_leg, n_legs : per bus passenger (sorted by t_gen): generation time and the
+        index range of their plan's legs in the legs table.
+    leg_board, leg_alight : legs table (node indices).
+    capacity : bus capacity.
+    record : keep a log of every boarding (for tests).
+    """
+
+    def __init__(self, n_nodes: int, routes: Routes, n_buses: int, t_gen, first_leg, n_legs,
+                 leg_board, leg_alight, capacity: int, record: bool = False):
+        t_gen = np.ascontiguousarray(t_gen, dtype=np.float64)
+        if t_gen.size > 1 and np.any(np.diff(t_gen) < 0):
+            raise ValueError("passengers must be sorted by generation time")
+        self.routes = routes
+        self.capacity = int(capacity)
+        self.n_buses = int(n_buses)
+        self.leg_board = np.ascontiguousarray(leg_board, dtype=np.int64)
+        self.leg_alight = np.ascontiguousarray(leg_alight, dtype=np.int64)
+        n = t_gen.shape[0]
+        self.p_t = t_gen
+        self.p_first_leg = np.ascontiguousarray(first_leg, dtype=np.int64)
+        self.p_leg = self.p_first_leg.copy()
+        self.p_last_leg = self.p_first_leg + np.asarray(n_legs, dtype=np.int64)
+        if n and np.any(self.p_last_leg <= self.p_first_leg):
+            raise ValueError("every bus passenger needs a plan with at least one leg")
+        # queues: one per (board stop, alight stop) that a leg of a passenger uses
+        qid = np.full((n_nodes, n_nodes), -1, dtype=np.int64)
+        if n:
+            used = np.zeros(self.leg_board.shape[0], dtype=bool)
+            cnt = self.p_last_leg - self.p_first_leg
+            idx = np.repeat(self.p_first_leg, cnt) + (np.arange(cnt.sum())
+                                                      - np.repeat(np.cumsum(cnt) - cnt, cnt))
+            used[idx] = True
+            key = np.unique(self.leg_board[used] * n_nodes + self.leg_alight[used])
+            qid.flat[key] = np.arange(key.shape[0])
+            n_q = key.shape[0]
+        else:
+            n_q = 0
+        self.qid = qid
+        self.q_head = np.full(n_q, -1, dtype=np.int64)
+        self.q_tail = np.full(n_q, -1, dtype=np.int64)
+        self.p_state = np.zeros(n, dtype=np.int64)
+        self.p_tq = np.zeros(n)
+        self.p_next = np.full(n, -1, dtype=np.int64)
+        self.p_wait = np.zeros(n)
+        self.p_ivt = np.zeros(n)
+        self.p_tb = np.zeros(n)
+        self.p_nboard = np.zeros(n, dtype=np.int64)
+        self.p_done = np.full(n, np.nan)
+        self.bus_pax = np.zeros((max(self.n_buses, 1), self.capacity), dtype=np.int64)
+        self.bus_load = np.zeros(max(self.n_buses, 1), dtype=np.int64)
+        self.cur = np.zeros(1, dtype=np.int64)  # next passenger to release
+        self.stats = np.zeros(2, dtype=np.int64)  # max load seen, boardings
+        self.record = bool(record)
+        m = int((self.p_last_leg - self.p_first_leg).sum()) if (record and n) else 1
+        self.rec_p = np.zeros(m, dtype=np.int64)
+        self.rec_bus = np.zeros(m, dtype=np.int64)
+        self.rec_route = np.zeros(m, dtype=np.int64)
+        self.rec_dir = np.zeros(m, dtype=np.int64)
+        self.rec_pos = np.zeros(m, dtype=np.int64)
+        self.rec_t = np.zeros(m)
+        self.finished_at: float | None = None
+
+    @property
+    def n_passengers(self) -> int:
+        return int(self.p_t.shape[0])
+
+    def process(self, ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos) -> None:
+        """Apply a chunk of bus events (sorted by time, later than any chunk before)."""
+        if self.finished_at is not None:
+            raise RuntimeError("simulation already finished")
+        if len(ev_t) == 0:
+            return
+        _process(np.ascontiguousarray(ev_t, dtype=np.float64),
+                 np.ascontiguousarray(ev_kind, dtype=np.int64),
+                 np.ascontiguousarray(ev_bus, dtype=np.int64),
+                 np.ascontiguousarray(ev_route, dtype=np.int64),
+                 np.ascontiguousarray(ev_dir, dtype=np.int64),
+                 np.ascontiguousarray(ev_pos, dtype=np.int64),
+                 self.routes.nodes, self.routes.off, self.leg_board, self.leg_alight, self.qid,
+                 self.capacity, self.p_t, self.p_leg, self.p_last_leg, self.p_state, self.p_tq,
+                 self.p_next, self.p_wait, self.p_ivt, self.p_tb, self.p_nboard, self.p_done,
+                 self.q_head, self.q_tail, self.bus_pax, self.bus_load, self.cur, self.stats,
+                 self.record, self.rec_p, self.rec_bus, self.rec_route, self.rec_dir,
+                 self.rec_pos, self.rec_t)
+
+    def finish(self, horizon: float) -> None:
+        """Release passengers generated up to the horizon and close the books at t = H."""
+        if self.finished_at is not None:
+            return
+        _release(horizon, self.cur, self.p_t, self.p_leg, self.leg_board, self.leg_alight,
+                 self.qid, self.p_state, self.p_tq, self.p_next, self.q_head, self.q_tail)
+        _finish(float(horizon), self.p_state, self.p_tq, self.p_tb, self.p_wait, self.p_ivt)
+        self.finished_at = float(horizon)
+
+    @property
+    def max_load(self) -> int:
+        return int(self.stats[0])
+
+    @property
+    def n_boardings(self) -> int:
+        return int(self.stats[1])
+
+    def boardings(self) -> dict:
+        """Log of every boarding (only with record=True)."""
+        r = self.n_boardings if self.record else 0
+        return {"passenger": self.rec_p[:r], "bus": self.rec_bus[:r], "route": self.rec_route[:r],
+                "dir": self.rec_dir[:r], "pos": self.rec_pos[:r], "t": self.rec_t[:r]}

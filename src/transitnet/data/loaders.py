@@ -37,11 +37,19 @@ def _read_csv(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict
         raise DataError("file not found", file=str(path))
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False,
-                         skipinitialspace=True)
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot parse CSV ({exc})", file=str(path)) from None
+                         skipinitialspace=True, encoding="utf-8-sig")
     except pd.errors.EmptyDataError:
         raise DataError("file is empty", file=str(path)) from None
+    except pd.errors.ParserError as exc:
+        text = str(exc).strip()
+        m = re.search(r"line (\d+)", text)
+        raise DataError(f"cannot parse CSV: {text.splitlines()[-1] if text else exc!r}",
+                        file=str(path), line=int(m.group(1)) if m else None) from None
+    except UnicodeDecodeError as exc:
+        raise DataError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                        file=str(path)) from None
+    except OSError as exc:
+        raise DataError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
     df.columns = [c.strip() for c in df.columns]
     mapping: dict[str, str] = {}
     for alts in required:
@@ -64,9 +72,26 @@ def _numeric(df: pd.DataFrame, col: str, path: Path, what: str) -> np.ndarray:
     bad = ~np.isfinite(vals)
     if bad.any():
         k = int(np.argmax(bad))
-        raise DataError(f"{what} is not a finite number: {raw.iloc[k]!r}", file=str(path),
-                        line=int(df.index[k]) + 2, value=raw.iloc[k])
+        msg = (f"missing {what}" if raw.iloc[k] == "" else
+               f"{what} is not a finite number: {raw.iloc[k]!r}")
+        raise DataError(msg, file=str(path), line=int(df.index[k]) + 2, value=raw.iloc[k])
     return vals
+
+
+def _read_json(path: Path):
+    """Parse a JSON file; errors name the file and line. Returns (data, text)."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                        file=str(path)) from None
+    except OSError as exc:
+        raise DataError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
+    try:
+        return json.loads(text), text
+    except json.JSONDecodeError as exc:
+        raise DataError(f"invalid JSON: {exc.msg} (column {exc.colno})", file=str(path),
+                        line=exc.lineno) from None
 
 
 def _line_of(df: pd.DataFrame, k: int) -> int:
@@ -111,10 +136,7 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     meta: dict = {}
     meta_path = folder / "city.json"
     if meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise DataError(f"invalid JSON: {exc.msg}", file=str(meta_path), line=exc.lineno) from None
+        meta, _ = _read_json(meta_path)
         if not isinstance(meta, dict):
             raise DataError("expected a JSON object", file=str(meta_path), line=1)
 
@@ -142,13 +164,17 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     starts = links["start"].astype(str).str.strip().tolist()
     ends_ = links["end"].astype(str).str.strip().tolist()
     length = _numeric(links, "length", lpath, "length")
+    raw_length = links["length"].astype(str).str.strip().tolist()
     if "free_flow_speed" in links.columns:
         speed = _numeric(links, "free_flow_speed", lpath, "free_flow_speed")
+        raw_speed = links["free_flow_speed"].astype(str).str.strip().tolist()
     else:
         speed = np.full(len(links), DEFAULT_SPEED_MPS)
+        raw_speed = [str(DEFAULT_SPEED_MPS)] * len(links)
     ends = np.zeros((len(links), 2), dtype=np.int64)
     seen_names: dict[str, int] = {}
     seen_pairs: dict[tuple[int, int], int] = {}
+    row_of_pair: dict[tuple[int, int], int] = {}
     merged_reverse: list[int] = []
     for k in range(len(links)):
         line = _line_of(links, k)
@@ -166,20 +192,29 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
                             value=link_names[k])
         seen_names[link_names[k]] = line
         if (u, v) in seen_pairs:
-            raise DataError(f"duplicate link {starts[k]!r} -> {ends_[k]!r} (first on line "
-                            f"{seen_pairs[(u, v)]})", file=str(lpath), line=line,
+            raise DataError(f"duplicate link {link_names[k]!r} ({starts[k]!r} -> {ends_[k]!r}; "
+                            f"first on line {seen_pairs[(u, v)]})", file=str(lpath), line=line,
                             value=link_names[k])
         seen_pairs[(u, v)] = line
+        row_of_pair[(u, v)] = k
+        if length[k] <= 0:
+            raise DataError(f"non-positive length {raw_length[k]!r}", file=str(lpath),
+                            line=line, value=raw_length[k])
+        if speed[k] <= 0:
+            raise DataError(f"non-positive free_flow_speed {raw_speed[k]!r}", file=str(lpath),
+                            line=line, value=raw_speed[k])
         if (v, u) in seen_pairs:
             # a directed file lists each road twice (Sioux Falls): keep the first as the
-            # undirected link; the reverse row is merged into it
+            # undirected link; the reverse row is merged into it -- only if it is the same road
+            r = row_of_pair[(v, u)]
+            if (not np.isclose(length[r], length[k])
+                    or not np.isclose(speed[r], speed[k])):
+                raise DataError(f"duplicate link {link_names[k]!r} ({starts[k]!r} -> "
+                                f"{ends_[k]!r}) repeats the opposite-direction link on line "
+                                f"{seen_pairs[(v, u)]} with a different length or speed "
+                                f"(links are undirected)",
+                                file=str(lpath), line=line, value=link_names[k])
             merged_reverse.append(k)
-        if length[k] <= 0:
-            raise DataError(f"non-positive length {length[k]!r}", file=str(lpath), line=line,
-                            value=length[k])
-        if speed[k] <= 0:
-            raise DataError(f"non-positive free_flow_speed {speed[k]!r}", file=str(lpath),
-                            line=line, value=speed[k])
         ends[k] = (u, v)
     if merged_reverse:
         keep = np.setdiff1d(np.arange(len(links)), merged_reverse)
@@ -210,7 +245,8 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
         i, j = index[origs[k]], index[dests[k]]
         if (i, j) in seen_od:
             raise DataError(f"duplicate OD pair {origs[k]!r} -> {dests[k]!r} (first on line "
-                            f"{seen_od[(i, j)]})", file=str(dpath), line=line)
+                            f"{seen_od[(i, j)]})", file=str(dpath), line=line,
+                            value=f"{origs[k]},{dests[k]}")
         seen_od[(i, j)] = line
         if i == j:
             n_diag += 1
@@ -226,8 +262,9 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     if tc is not None:
         tc = str(tc)
         if tc not in index:
-            raise DataError(f"transit centre {tc!r} is not a node", file=str(meta_path)
-                            if meta_path.is_file() else str(folder), value=tc)
+            raise DataError(f"transit centre {tc!r} is not a node",
+                            file=str(folder) if transit_center is not None else str(meta_path),
+                            value=tc)
         tc_index = index[tc]
     if constraints is None:
         c = meta.get("constraints", {})
@@ -247,6 +284,25 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     return city
 
 
+def _json_list_item_lines(text: str) -> list[int]:
+    """Line (1-based) of each item of a top-level JSON list: the line of its "nodes" key when
+    the item is an object that has one, else the line where the item starts."""
+    dec = json.JSONDecoder()
+    text = text.lstrip("\ufeff")
+    pos = text.index("[") + 1
+    lines: list[int] = []
+    ws = re.compile(r"[\s,]*")
+    while True:
+        pos = ws.match(text, pos).end()
+        if pos >= len(text) or text[pos] == "]":
+            return lines
+        _, end = dec.raw_decode(text, pos)
+        m = re.compile(r'"nodes"\s*:').search(text, pos, end) if text[pos] == "{" else None
+        at = m.start() if m else pos
+        lines.append(text.count("\n", 0, at) + 1)
+        pos = end
+
+
 def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     """Parse a routes JSON file (`[{"name":..., "nodes":[...]}]`) as stop sequences.
 
@@ -254,18 +310,15 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     filled with the shortest road path and reported in `city.warnings`.
     """
     path = Path(path)
-    text = path.read_text()
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DataError(f"invalid JSON: {exc.msg}", file=str(path), line=exc.lineno) from None
+    if not path.is_file():
+        raise DataError("file not found", file=str(path))
+    data, text = _read_json(path)
     if not isinstance(data, list):
         raise DataError("expected a JSON list of routes", file=str(path), line=1)
-    # line of each route object: the k-th '"nodes"' key in the text
-    node_lines = [text.count("\n", 0, m.start()) + 1 for m in re.finditer(r'"nodes"', text)]
+    item_lines = _json_list_item_lines(text)
     routes = []
     for k, item in enumerate(data):
-        line = node_lines[k] if k < len(node_lines) else None
+        line = item_lines[k] if k < len(item_lines) else None
         if not isinstance(item, dict) or "nodes" not in item:
             raise DataError(f"route #{k + 1} must be an object with 'name' and 'nodes'",
                             file=str(path), line=line)
@@ -304,6 +357,11 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
             city.warnings.append(msg)
             _warnings.warn(msg, stacklevel=2)
             walk.extend(gap[1:])
+        if len(set(walk)) != len(walk):
+            msg = (f"route {rname!r}: the road path between its stops passes a node more than "
+                   f"once")
+            city.warnings.append(msg)
+            _warnings.warn(msg, stacklevel=2)
         routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk)))
     return routes
 
@@ -311,37 +369,56 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
 # ----------------------------------------------------------------------------------------------
 # Mumford / Mandl instances
 # ----------------------------------------------------------------------------------------------
-def _read_matrix(path: Path, n: int | None) -> np.ndarray:
+def _read_lines(path: Path) -> list[tuple[int, list[str]]]:
+    """Non-blank lines of a whitespace-separated text file as (1-based line number, tokens)."""
     if not path.is_file():
         raise DataError("file not found", file=str(path))
-    rows: list[tuple[int, list[str]]] = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
-        toks = line.split()
-        if toks:
-            rows.append((lineno, toks))
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                        file=str(path)) from None
+    except OSError as exc:
+        raise DataError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
+    return [(i, ln.split()) for i, ln in enumerate(text.splitlines(), start=1) if ln.split()]
+
+
+def _read_matrix(path: Path, n: int | None) -> tuple[np.ndarray, list[int]]:
+    """An n×n whitespace-separated matrix (`Inf` allowed). Returns it and each row's line."""
+    rows = _read_lines(path)
     if n is None:
         n = len(rows)
-    if len(rows) != n:
-        raise DataError(f"expected {n} matrix rows, found {len(rows)}", file=str(path))
+    if len(rows) > n:
+        raise DataError(f"expected {n} matrix rows, found {len(rows)} (row {n + 1} is extra)",
+                        file=str(path), line=rows[n][0], value=" ".join(rows[n][1])[:40])
+    if len(rows) < n:
+        last = rows[-1][0] if rows else 0
+        raise DataError(f"expected {n} matrix rows, found {len(rows)} (file ends after line "
+                        f"{last})", file=str(path), line=last + 1 if rows else None)
     mat = np.zeros((n, n))
     for r, (lineno, toks) in enumerate(rows):
         if len(toks) != n:
             raise DataError(f"expected {n} values, found {len(toks)}", file=str(path),
-                            line=lineno)
+                            line=lineno, value=len(toks))
         for c, t in enumerate(toks):
             try:
-                v = math.inf if t.lower() == "inf" else float(t)
+                v = math.inf if t.lower() in ("inf", "+inf") else float(t)
             except ValueError:
-                raise DataError(f"not a number: {t!r}", file=str(path), line=lineno,
-                                value=t) from None
-            if math.isnan(v):
-                raise DataError(f"NaN value {t!r}", file=str(path), line=lineno, value=t)
+                raise DataError(f"not a number: {t!r} (column {c + 1})", file=str(path),
+                                line=lineno, value=t) from None
+            if not math.isfinite(v) and not math.isinf(v):
+                raise DataError(f"NaN value {t!r} (column {c + 1})", file=str(path),
+                                line=lineno, value=t)
+            if v == -math.inf:
+                raise DataError(f"negative infinite value {t!r} (column {c + 1})",
+                                file=str(path), line=lineno, value=t)
             mat[r, c] = v
-    return mat
+    return mat, [ln for ln, _ in rows]
 
 
 def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
-                 constraints: DesignConstraints | None = None) -> City:
+                 constraints: DesignConstraints | None = None,
+                 allow_disconnected: bool = False) -> City:
     """Load a Mumford/Mandl instance (`instance` is the file prefix, e.g. 'Mandl', 'Mumford3').
 
     Node ids are "1".."n". Link times are taken as given (minutes -> seconds); lengths are
@@ -351,37 +428,64 @@ def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
     cpath = folder / f"{instance}Coords.txt"
     tpath = folder / f"{instance}TravelTimes.txt"
     dpath = folder / f"{instance}Demand.txt"
-    if not cpath.is_file():
-        raise DataError("file not found", file=str(cpath))
-    lines = [(i, ln.split()) for i, ln in enumerate(cpath.read_text().splitlines(), 1) if ln.split()]
+    lines = _read_lines(cpath)
+    if not lines or len(lines[0][1]) != 1:
+        raise DataError("first line must be the node count",
+                        file=str(cpath), line=lines[0][0] if lines else 1,
+                        value=" ".join(lines[0][1]) if lines else None)
     try:
         n = int(lines[0][1][0])
-    except (IndexError, ValueError):
-        raise DataError("first line must be the node count", file=str(cpath), line=1) from None
-    if len(lines) - 1 != n:
-        raise DataError(f"expected {n} coordinate lines, found {len(lines) - 1}", file=str(cpath))
+        if n <= 0:
+            raise ValueError
+    except ValueError:
+        raise DataError(f"node count must be a positive integer, found {lines[0][1][0]!r}",
+                        file=str(cpath), line=lines[0][0], value=lines[0][1][0]) from None
+    if len(lines) - 1 > n:
+        raise DataError(f"expected {n} coordinate lines, found {len(lines) - 1}",
+                        file=str(cpath), line=lines[n + 1][0], value=" ".join(lines[n + 1][1]))
+    if len(lines) - 1 < n:
+        raise DataError(f"expected {n} coordinate lines, found {len(lines) - 1}",
+                        file=str(cpath), line=lines[-1][0] + 1)
     xy = np.zeros((n, 2))
     for r, (lineno, toks) in enumerate(lines[1:]):
         try:
+            if len(toks) != 2:
+                raise ValueError
             xy[r] = [float(toks[0]), float(toks[1])]
-        except (IndexError, ValueError):
+            if not np.isfinite(xy[r]).all():
+                raise ValueError
+        except ValueError:
             raise DataError(f"expected 'x y', found {' '.join(toks)!r}", file=str(cpath),
-                            line=lineno) from None
-    times = _read_matrix(tpath, n)
-    demand = _read_matrix(dpath, n)
+                            line=lineno, value=" ".join(toks)) from None
+    times, tlines = _read_matrix(tpath, n)
+    demand, dlines = _read_matrix(dpath, n)
+    if not np.isfinite(demand).all():
+        i, j = np.argwhere(~np.isfinite(demand))[0]
+        raise DataError(f"infinite demand at row {i + 1}, column {j + 1}", file=str(dpath),
+                        line=dlines[i], value=demand[i, j])
     if (demand < 0).any():
         i, j = np.argwhere(demand < 0)[0]
-        raise DataError(f"negative demand {demand[i, j]} at row {i + 1}, column {j + 1}",
-                        file=str(dpath), value=demand[i, j])
+        raise DataError(f"negative demand {demand[i, j]:g} at row {i + 1}, column {j + 1}",
+                        file=str(dpath), line=dlines[i], value=demand[i, j])
     np.fill_diagonal(demand, 0.0)
-    iu, ju = np.nonzero(np.triu(np.isfinite(times) & (times > 0), k=1))
-    if not np.allclose(times[iu, ju], times[ju, iu]):
-        raise DataError("travel-time matrix is not symmetric", file=str(tpath))
+    offdiag = ~np.eye(n, dtype=bool)
+    if ((times <= 0) & offdiag).any():
+        i, j = np.argwhere((times <= 0) & offdiag)[0]
+        raise DataError(f"non-positive travel time {times[i, j]:g} at row {i + 1}, column "
+                        f"{j + 1} (use Inf for no link)", file=str(tpath), line=tlines[i],
+                        value=times[i, j])
+    asym = (times != times.T) & ~(np.isclose(times, times.T))
+    if asym.any():
+        i, j = np.argwhere(asym)[0]
+        raise DataError(f"travel-time matrix is not symmetric: row {i + 1}, column {j + 1} is "
+                        f"{times[i, j]:g} but row {j + 1}, column {i + 1} is {times[j, i]:g}",
+                        file=str(tpath), line=tlines[i], value=times[i, j])
+    iu, ju = np.nonzero(np.triu(np.isfinite(times), k=1))
     ends = np.stack([iu, ju], axis=1).astype(np.int64)
     t_sec = times[iu, ju] * 60.0
     node_ids = [str(i + 1) for i in range(n)]
     warnings: list[str] = []
-    _check_connected(n, ends, node_ids, tpath, False, warnings)
+    _check_connected(n, ends, node_ids, tpath, allow_disconnected, warnings)
     return City(name=name or instance.lower(), node_ids=node_ids, xy=xy, link_ends=ends,
                 link_length=t_sec * MUMFORD_NOMINAL_SPEED_MPS,
                 link_speed=np.full(len(ends), MUMFORD_NOMINAL_SPEED_MPS), demand=demand,

@@ -7,6 +7,7 @@ A path to a folder is loaded directly (city-folder format).
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,6 +108,31 @@ def _has_files(folder: Path, ds: Dataset) -> bool:
     return all((folder / f).is_file() for f in ds.files)
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _cache_valid(folder: Path, ds: Dataset) -> bool:
+    """True when every file of `ds` is in the cache folder with its pinned sha256.
+
+    A cached file that fails the check (damaged, truncated, edited) is removed, so that nothing
+    a later load would trust is left behind; the caller then downloads it again.
+    """
+    ok = True
+    for fname, (_, sha) in ds.files.items():
+        f = folder / fname
+        if not f.is_file():
+            ok = False
+        elif _sha256(f) != sha:
+            f.unlink(missing_ok=True)
+            ok = False
+    return ok
+
+
 def fetch_dataset(ds: Dataset, base_url: str | None = None) -> Path:
     """Download (or reuse from cache) a dataset's files, checking sha256. Returns the folder.
 
@@ -121,12 +147,18 @@ def fetch_dataset(ds: Dataset, base_url: str | None = None) -> Path:
         if base_url:
             url = f"{base_url.rstrip('/')}/{ds.folder}/{fname}"
         try:
+            # pooch downloads to a temporary file and moves it into place only when its
+            # sha256 matches; an existing file is re-verified before reuse
             pooch.retrieve(url, known_hash=f"sha256:{sha}", fname=fname, path=target,
                            progressbar=False)
         except ValueError as exc:  # pooch: hash mismatch
-            raise DataError(f"downloaded file failed its sha256 check ({exc})", file=url) from None
+            (target / fname).unlink(missing_ok=True)
+            raise DataError(f"downloaded file failed its sha256 check (expected sha256 {sha}; "
+                            f"{' '.join(str(exc).split())})", file=url) from None
         except Exception as exc:  # network errors of any kind
             raise DataError(f"download failed: {exc}", file=url) from None
+    if not _cache_valid(target, ds):  # belt and braces: never hand back unverified files
+        raise DataError("downloaded files failed their sha256 check", file=str(target))
     return target
 
 
@@ -138,7 +170,7 @@ def resolve_dataset_folder(ds: Dataset) -> Path:
         if _has_files(folder, ds):
             return folder
     cached = cache_dir() / ds.folder
-    if _has_files(cached, ds):
+    if _cache_valid(cached, ds):
         return cached
     return fetch_dataset(ds)
 

@@ -32,7 +32,7 @@ def test_existing_network_rules(bloomington, existing, capsys):
         fleets[alpha] = fleet_size(city, existing, fr.freq)
         assert fleets[alpha] == veh.sum() >= 16
         lines.append(f"alpha={alpha}: freq={fr.freq.tolist()} fleet={fleets[alpha]} "
-                     f"bus_trips={bus_trips(existing, fr.freq)}")
+                     f"bus_trips={bus_trips(city, existing, fr.freq)}")
     assert fleets[1.0] >= fleets[0.3]  # more bus demand never needs fewer buses
     with capsys.disabled():
         print("\n" + "\n".join(lines))

@@ -129,8 +129,8 @@ def test_segment_loads_frequencies_fleet_by_hand(city, net):
     assert fleet_size(city, net, [2, 2]) == 2
     assert vehicles_per_route(city, net, [6, 5]).tolist() == [2, 2]
     # bus trips: per direction ceil(2 · 10000/3600) = 6 → 2 routes × 2 directions × 6
-    assert bus_trips(net, [2, 2]) == 24
-    assert bus_trips(net, [1, 1]) == 12  # ceil(2.78) = 3 departures per direction
+    assert bus_trips(city, net, [2, 2]) == 24
+    assert bus_trips(city, net, [1, 1]) == 12  # ceil(2.78) = 3 departures per direction
 
 
 def test_static_eval_by_hand(city, net):

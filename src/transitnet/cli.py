@@ -125,7 +125,7 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     out = {
         "city": c.name, "routes_source": routes, "valid": True, "alpha": alpha,
         "psi": coverage_potential(c, net), "omega": overlap(c, net),
-        "fleet_size": int(veh.sum()), "bus_trips": bus_trips(net, fr.freq),
+        "fleet_size": int(veh.sum()), "bus_trips": bus_trips(c, net, fr.freq),
         "nodes_covered": net.nodes_covered, "edges_used": net.edges_used,
         "edges_shared": net.edges_shared,
         "routes": [{"name": r.name or f"route {k + 1}", "nodes": c.ids(r.nodes),
@@ -162,8 +162,8 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
     c = _load(city)
     net = _load_network(c, routes, design_rules=False)
     res = static_evaluate(c, net)
-    if as_json:
-        print_json(res)
+    if as_json:  # no served demand -> ATT is NaN, which JSON spells null
+        print_json({k: (None if v != v else v) for k, v in res.items()})
         return
     t = Table(title=f"static evaluation: {c.name}, {len(net)} routes", show_header=False)
     t.add_row("ATT C_p (min)", f"{res['att_min']:.2f}")

@@ -147,7 +147,7 @@ def fleet_size(city: City, network: RouteNetwork, freq, dwell_s: float = 60.0) -
     return int(vehicles_per_route(city, network, freq, dwell_s).sum())
 
 
-def bus_trips(network: RouteNetwork, freq, horizon_s: float = HORIZON_S) -> int:
+def bus_trips(city: City, network: RouteNetwork, freq, horizon_s: float = HORIZON_S) -> int:
     """Buses dispatched over the horizon (the reference's "fleet"): per route and direction,
     departures at t = 0, h, 2h, … strictly before H, i.e. ceil(f_k · H / 3600)."""
     f = np.asarray(freq, dtype=float)

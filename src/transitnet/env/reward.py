@@ -47,24 +47,15 @@ class RewardConfig:
 def sigma_tau(result) -> tuple[float, float]:
     """σ (fraction) and τ from a SimulationResult.
 
-    τ uses the mean travel time (wait + in-vehicle so far) of the boarded passengers; when nobody
-    boarded there is no trip to time and τ is taken as its worst value 1 (σ is then 0 as well).
+    τ uses the simulation's mean travel time (wait + in-vehicle time so far) of the passengers
+    who boarded a bus (completed and on board at the horizon). When nobody boarded there is no
+    trip to time and τ takes its worst value 1 (σ is then 0 as well).
     """
     sigma = float(result.service_rate_frac)
-    tt_s = getattr(result, "boarded_travel_time_s", None)
-    if tt_s is None:
-        tt_s = float(result.travel_time_min) * 60.0
-    tt_s = float(tt_s)
-    if not math.isfinite(tt_s) or result_boarded(result) == 0:
+    tt_s = float(result.travel_time_s)
+    if int(result.boarded) == 0 or not math.isfinite(tt_s):
         return sigma, 1.0
     return sigma, min(tt_s / 3600.0, 1.0)
-
-
-def result_boarded(result) -> int:
-    b = getattr(result, "boarded", None)
-    if b is not None:
-        return int(b)
-    return 1 if float(result.service_rate_frac) > 0 else 0
 
 
 def terminal_reward(city: City, routes, *, alpha: float, mode: str = "fast", seed: int = 0,

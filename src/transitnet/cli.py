@@ -173,6 +173,20 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
     console.print(t)
 
 
+@app.command("demo")
+@user_errors
+def demo_cmd(city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),
+             out: str = typer.Option("runs/demo", "--out", help="folder for the demo experiment"),
+             designs: int = typer.Option(1, "--designs", help="designs per designer in the demo experiment"),
+             ga_seconds: float = typer.Option(20.0, "--ga-seconds", help="genetic-algorithm budget per design")):
+    """The main job on the home city: data, rules, simulation, a small design experiment."""
+    from pathlib import Path
+
+    from transitnet.demo import run_demo
+
+    run_demo(console, city, Path(out), designs=designs, ga_seconds=ga_seconds)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

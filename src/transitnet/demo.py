@@ -1,0 +1,80 @@
+"""`transitnet demo` (what `make demo` runs): the main job on the home city, end to end.
+
+Load Bloomington, check its existing routes, print the network summary, simulate the existing
+network (fast mode, both modal splits) and run a small design experiment — each step the same
+code the individual commands use.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from transitnet.data import load_city
+
+METRIC_ROWS = [
+    ("service rate (%)", "service_rate", "{:.2f}"),
+    ("demand served (%)", "demand_served", "{:.2f}"),
+    ("wait time (min)", "wait_time_min", "{:.2f}"),
+    ("transfer rate (%)", "transfer_rate", "{:.2f}"),
+    ("travel time (min)", "travel_time_min", "{:.2f}"),
+    ("route efficiency (pax/km)", "route_efficiency", "{:.2f}"),
+    ("fleet size", "fleet_size", "{:d}"),
+    ("bus utilization (%)", "bus_utilization", "{:.2f}"),
+    ("Ψ", "psi", "{:.4f}"),
+    ("ω", "omega", "{:.4f}"),
+    ("elapsed (s)", "elapsed_s", "{:.3f}"),
+]
+
+
+def metrics_table(title: str, columns: dict[str, dict]) -> Table:
+    """A Rich table of simulation metrics, one column per labelled result JSON."""
+    t = Table(title=title)
+    t.add_column("metric")
+    for label in columns:
+        t.add_column(label, justify="right")
+    for name, key, fmt in METRIC_ROWS:
+        t.add_row(name, *(fmt.format(res[key]) for res in columns.values()))
+    return t
+
+
+def run_demo(console: Console, city_name: str = "bloomington", out: Path | None = None,
+             designs: int = 1, ga_seconds: float = 20.0) -> None:
+    from transitnet.network import RouteNetwork, max_load_frequencies, fleet_size
+    from transitnet.sim import evaluate
+
+    city = load_city(city_name)
+    s = city.summary()
+    console.rule(f"[bold]1. city {s['name']}")
+    console.print(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "
+                  f"{s['total_demand']:,.0f} trips/h; max origin node {s['max_origin']['node']} "
+                  f"({s['max_origin']['demand']:,.0f}), max destination node "
+                  f"{s['max_destination']['node']} ({s['max_destination']['demand']:,.0f}); "
+                  f"{s['routes']} existing routes; transit centre {s['transit_center']}")
+    for w in s["warnings"]:
+        console.print(f"[yellow]warning:[/] {w}")
+
+    console.rule("[bold]2. existing routes: rules")
+    net = RouteNetwork.existing(city)
+    net.validate(None)
+    t = Table(title="existing network")
+    t.add_column("α")
+    t.add_column("Ψ", justify="right")
+    t.add_column("ω", justify="right")
+    t.add_column("frequencies (buses/h/direction)")
+    t.add_column("fleet", justify="right")
+    from transitnet.network import coverage_potential, overlap
+
+    psi, om = coverage_potential(city, net.routes), overlap(city, net.routes)
+    for alpha in (0.3, 1.0):
+        fr = max_load_frequencies(city, net, alpha)
+        t.add_row(f"{alpha}", f"{psi:.4f}", f"{om:.4f}", " ".join(str(int(f)) for f in fr.freq),
+                  str(fleet_size(city, net, fr.freq)))
+    console.print(t)
+
+    console.rule("[bold]3. existing routes: fast-mode simulation")
+    cols = {f"α = {a}": evaluate(city, net, alpha=a, mode="fast", seed=0).to_json()
+            for a in (0.3, 1.0)}
+    console.print(metrics_table("existing network, fast mode, seed 0", cols))

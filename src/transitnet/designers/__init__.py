@@ -1,0 +1,14 @@
+"""Route-network designers: one interface, `design(city, config, seed) -> RouteNetwork`.
+
+Registered names: real_world, random_walk, greedy_demand, greedy_shortest (paper §4.2 baselines)
+and genetic (a genetic algorithm over route sets; objective = terminal reward R_final).
+"""
+
+from transitnet.designers.base import (DESIGNERS, DesignConfig, GAConfig, design, get_designer,
+                                       register)
+from transitnet.designers import heuristics as _heuristics  # noqa: F401  (registers)
+from transitnet.designers import genetic as _genetic  # noqa: F401  (registers)
+from transitnet.designers.genetic import GAResult, genetic_search
+
+__all__ = ["DESIGNERS", "DesignConfig", "GAConfig", "design", "get_designer", "register",
+           "genetic_search", "GAResult"]

@@ -1,0 +1,10 @@
+"""Experiments: design with every designer, evaluate with the same simulation seeds, report.
+
+`run_experiment(out_dir, settings)` (or the CLI `transitnet experiment`) writes results.csv,
+summary.md, bars.png, maps/*.png and designs/*.json into out_dir; see `runner`.
+"""
+
+from transitnet.experiments.runner import (ALL_DESIGNERS, ExperimentSettings, plan_jobs,
+                                           run_experiment)
+
+__all__ = ["ALL_DESIGNERS", "ExperimentSettings", "plan_jobs", "run_experiment"]

@@ -1,0 +1,224 @@
+"""Reports of an experiment: summary.md (paper Table 1 / Figure 3 layout), bars.png, maps.
+
+All figures use matplotlib's Agg backend (no display needed) and are written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+# (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3)
+METRICS = [
+    ("service_rate", "Service Rate (%)", "↑"),
+    ("wait_time_min", "Wait Time (min)", "↓"),
+    ("transfer_rate", "Transfer Rate (%)", "↓"),
+    ("travel_time_min", "Travel Time (min)", "↓"),
+    ("route_efficiency", "Route Efficiency (pax/km)", "↑"),
+    ("fleet_size", "Fleet Size", "↓"),
+    ("bus_utilization", "Bus Utilization (%)", "↑"),
+]
+EXTRA = [("reward", "Terminal reward R_final", "↑"), ("psi", "Coverage potential Ψ", "↑"),
+         ("omega", "Overlap ω", "↓"), ("demand_served", "Demand served (%)", "↑")]
+DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
+                   "greedy_demand": "Greedy demand", "greedy_shortest": "Greedy shortest",
+                   "genetic": "Genetic"}
+INIT_LABELS = {"transit_center": "transit centre start", "random": "random start"}
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save_fig(fig, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# ----------------------------------------------------------------------------------------------
+# maps (paper Figure 2 style)
+# ----------------------------------------------------------------------------------------------
+def plot_map(city, network, path, *, title: str = "") -> None:
+    """Base network in grey, each route in its own colour, the transit centre marked."""
+    plt = _mpl()
+    from matplotlib.collections import LineCollection
+
+    xy = np.asarray(city.xy, dtype=float) / 1000.0
+    fig, ax = plt.subplots(figsize=(7, 7))
+    segs = xy[np.asarray(city.link_ends)]
+    ax.add_collection(LineCollection(segs, colors="#c8c8c8", linewidths=1.0, zorder=1))
+    ax.scatter(xy[:, 0], xy[:, 1], s=8, color="#a0a0a0", zorder=2)
+    cmap = plt.get_cmap("tab20")
+    routes = list(network.routes)
+    for k, r in enumerate(routes):
+        p = xy[list(r.nodes)]
+        ax.plot(p[:, 0], p[:, 1], color=cmap(k % 20), linewidth=2.2, alpha=0.85, zorder=3,
+                solid_capstyle="round", label=r.name or f"route {k + 1}")
+        ax.scatter(p[[0, -1], 0], p[[0, -1], 1], s=18, color=cmap(k % 20), zorder=4)
+    if city.transit_center is not None:
+        c = xy[city.transit_center]
+        ax.scatter([c[0]], [c[1]], marker="*", s=320, color="black", edgecolor="white",
+                   linewidth=1.2, zorder=5, label="transit centre")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    sub = (f"{len(routes)} routes · {network.nodes_covered} nodes · {network.edges_used} edges"
+           f" ({network.edges_shared} shared)")
+    ax.set_title(f"{title}\n{sub}" if title else sub, fontsize=9)
+    if len(routes) <= 20:
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    _save_fig(fig, path)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------------------------
+# aggregation
+# ----------------------------------------------------------------------------------------------
+def _f(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def aggregate(rows: list[dict]) -> dict:
+    """{(init, alpha, designer): {metric: (mean, std, n)}}; real_world joins every init."""
+    groups: dict = defaultdict(list)
+    inits = sorted({r["init"] for r in rows if r["designer"] != "real_world"})
+    for r in rows:
+        targets = inits if r["designer"] == "real_world" else [r["init"]]
+        for init in targets or [r["init"]]:
+            groups[(init, str(r["alpha"]), r["designer"])].append(r)
+    out = {}
+    for key, rs in groups.items():
+        stats = {}
+        for col, _, _ in METRICS + EXTRA:
+            vals = np.array([_f(r.get(col)) for r in rs], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            if vals.size:
+                sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
+                stats[col] = (float(vals.mean()), sd, int(vals.size))
+        out[key] = stats
+    return out
+
+
+def _order(designers) -> list[str]:
+    known = [d for d in DESIGNER_LABELS if d in designers]
+    return known + sorted(d for d in designers if d not in DESIGNER_LABELS)
+
+
+def _cell(stat, col) -> str:
+    if stat is None:
+        return "–"
+    m, s, n = stat
+    fmt = "{:.0f}" if col == "fleet_size" and n == 1 else "{:.2f}"
+    if n == 1:
+        return fmt.format(m)
+    return f"{m:.2f} ± {s:.2f}"
+
+
+def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = None) -> str:
+    agg = aggregate(rows)
+    inits = [i for i in ("transit_center", "random") if any(k[0] == i for k in agg)]
+    inits += sorted({k[0] for k in agg} - set(inits))
+    alphas = sorted({k[1] for k in agg}, key=float)
+    lines = [f"# Experiment: {settings.city}", ""]
+    n_designs = settings.n_designs
+    total_s = sum(_f(r.get("design_s")) for r in rows if math.isfinite(_f(r.get("design_s"))))
+    total_e = sum(_f(r.get("eval_s")) for r in rows if math.isfinite(_f(r.get("eval_s"))))
+    lines += [
+        f"- evaluation: `{settings.eval_mode}` mode, simulation seed(s) "
+        f"{', '.join(str(s) for s in settings.sim_seeds)} (the same for every design)",
+        f"- {n_designs} design(s) per designer and configuration (seeds 0..{n_designs - 1}); "
+        f"real-world: the existing routes, once per α",
+        f"- genetic budget: {settings.ga_seconds:g} s"
+        + (f" or {settings.ga_evaluations} simulations" if settings.ga_evaluations else "")
+        + " per design (objective: R_final on the fast evaluator, its own simulation seed)",
+        f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"
+        + (f"; wall time of the last run {elapsed_s:.0f} s" if elapsed_s is not None else ""),
+        "- cells: mean ± sample std over designs (single designs: the value)", "",
+    ]
+    for init in inits:
+        lines += [f"## {INIT_LABELS.get(init, init).capitalize()}", ""]
+        for a in alphas:
+            ds = _order({k[2] for k in agg if k[0] == init and k[1] == a})
+            if not ds:
+                continue
+            lines += [f"### α = {a}", ""]
+            lines.append("| Metric | " + " | ".join(DESIGNER_LABELS.get(d, d) for d in ds) + " |")
+            lines.append("|---|" + "---:|" * len(ds))
+            for col, label, arrow in METRICS + EXTRA:
+                cells = [_cell(agg[(init, a, d)].get(col), col) for d in ds]
+                lines.append(f"| {label} {arrow} | " + " | ".join(cells) + " |")
+            lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def plot_bars(rows: list[dict], path, *, init: str) -> bool:
+    """Seven panels (paper Figure 3): per metric, bars per designer grouped by α (± std)."""
+    agg = aggregate(rows)
+    keys = [k for k in agg if k[0] == init]
+    if not keys:
+        return False
+    plt = _mpl()
+    alphas = sorted({k[1] for k in keys}, key=float)
+    ds = _order({k[2] for k in keys})
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7))
+    cmap = plt.get_cmap("tab10")
+    width = 0.8 / max(len(ds), 1)
+    for ax, (col, label, arrow) in zip(axes.flat, METRICS + [EXTRA[0]]):
+        for j, d in enumerate(ds):
+            means, sds = [], []
+            for a in alphas:
+                st = agg.get((init, a, d), {}).get(col)
+                means.append(st[0] if st else np.nan)
+                sds.append(st[1] if st else 0.0)
+            x = np.arange(len(alphas)) + (j - (len(ds) - 1) / 2) * width
+            ax.bar(x, means, width, yerr=sds, capsize=2, color=cmap(j % 10),
+                   label=DESIGNER_LABELS.get(d, d))
+        ax.set_xticks(np.arange(len(alphas)))
+        ax.set_xticklabels([f"α = {a}" for a in alphas])
+        ax.set_title(f"{label} {arrow}", fontsize=10)
+        ax.grid(axis="y", alpha=0.3)
+    axes.flat[0].legend(fontsize=8, loc="lower left")
+    fig.suptitle(f"Designs with {INIT_LABELS.get(init, init)} (mean ± std over designs)")
+    fig.tight_layout()
+    _save_fig(fig, path)
+    plt.close(fig)
+    return True
+
+
+def write_reports(out: Path, rows: list[dict], settings, *, elapsed_s: float | None = None) -> None:
+    from transitnet.experiments.runner import atomic_write_text
+
+    out = Path(out)
+    atomic_write_text(out / "summary.md", summary_markdown(rows, settings, elapsed_s=elapsed_s))
+    inits = sorted({r["init"] for r in rows if r["designer"] != "real_world"})
+    for init in inits:
+        plot_bars(rows, out / f"bars_{init}.png", init=init)
+    main = "random" if "random" in inits else (inits[0] if inits else None)
+    if main is not None:
+        plot_bars(rows, out / "bars.png", init=main)
+    elif rows:  # only real-world rows
+        plot_bars(rows, out / "bars.png", init=rows[0]["init"])

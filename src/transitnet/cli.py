@@ -187,6 +187,52 @@ def demo_cmd(city: str = typer.Option("bloomington", "--city", help="registry na
     run_demo(console, city, Path(out), designs=designs, ga_seconds=ga_seconds)
 
 
+@app.command("experiment", context_settings={"allow_extra_args": True,
+                                             "ignore_unknown_options": True})
+@user_errors
+def experiment_cmd(
+        ctx: typer.Context,
+        city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),
+        alpha: list[float] = typer.Option([0.3, 1.0], "--alpha", help="modal split(s), e.g. --alpha 0.3 1.0"),
+        init: list[str] = typer.Option(["transit_center", "random"], "--init",
+                                       help="route start(s): transit_center, random"),
+        designs: int = typer.Option(5, "--designs", help="designs per designer and configuration (seeds 0..N-1)"),
+        designers: str = typer.Option("real_world,random_walk,greedy_demand,greedy_shortest,genetic",
+                                      "--designers", help="comma-separated designer names"),
+        eval_mode: str = typer.Option("uxsim", "--eval-mode", help="evaluation simulation: uxsim or fast"),
+        sim_seed: list[int] = typer.Option([0], "--sim-seed", help="simulation seed(s), the same for every design"),
+        ga_seconds: float = typer.Option(60.0, "--ga-seconds", help="genetic-algorithm time budget per design (s)"),
+        ga_evaluations: Optional[int] = typer.Option(None, "--ga-evaluations",
+                                                     help="genetic-algorithm simulation budget per design"),
+        jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes"),
+        maps: bool = typer.Option(True, "--maps/--no-maps", help="draw a map of every design"),
+        out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
+    """Design with every designer, evaluate every design, write results.csv, summary.md, figures."""
+    from transitnet.errors import TransitnetError
+    from transitnet.experiments import ExperimentSettings, run_experiment
+
+    # `--alpha 0.3 1.0 --init transit_center random`: click gives each flag its first value and
+    # leaves the rest in ctx.args; names go to --init, numbers to --alpha
+    alphas, inits = list(alpha), [i for v in init for i in v.split(",") if i]
+    for extra in ctx.args:
+        if extra in ("transit_center", "random"):
+            inits.append(extra)
+            continue
+        try:
+            alphas.append(float(extra))
+        except ValueError:
+            raise TransitnetError(f"unexpected argument {extra!r}") from None
+    settings = ExperimentSettings(
+        city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
+        n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
+        eval_mode=eval_mode, sim_seeds=tuple(sim_seed), ga_seconds=ga_seconds,
+        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs)
+    run_experiment(out, settings, console=console)
+    from pathlib import Path
+
+    sys.stdout.write((Path(out) / "summary.md").read_text())
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

@@ -20,6 +20,8 @@ class SimConfig:
     transfer_penalty_s: float = 300.0
     delta_n: int = 5
     """UXsim platoon size; each car trip becomes a platoon with probability 1/delta_n."""
+    jam_density: float = 0.2
+    """UXsim jam density (veh/m per lane, its default); a platoon takes delta_n / jam_density m."""
     reaction_time_s: float = 1.0
     """UXsim reaction time; the UXsim step is delta_n × reaction_time_s."""
     load_factor: float = 1.0
@@ -31,9 +33,18 @@ class SimConfig:
     run of the scenario) or "free" (free-flow)."""
     table_bin_s: float = 300.0
     """Time bin of the time-dependent link table."""
+    fast_bus_queueing: bool = True
+    """Fast mode: buses queue on one-lane links (no overtaking; a bus waits behind a bus
+    dwelling at the stop ahead), as UXsim's buses do."""
+    fast_uxsim_steps: bool = True
+    """Fast mode: bus link times on UXsim's step grid (see fast.bus_link_times)."""
+    fast_queue_gap_s: float = 0.0
+    """Fast mode: time between a bus leaving a stop and the queued bus behind reaching it."""
     uxsim_engine: str = "python"
     """UXsim mode engine: "python" (buses held on the road by per-step hooks) or "cpp"
     (C++ engine stepped in chunks; see transitnet.sim.uxsim_mode)."""
+    uxsim_cars: bool = True
+    """UXsim mode: simulate the car trips (False: buses alone; a diagnostic)."""
     progress: bool = False
     """Show a Rich progress bar in UXsim mode."""
 

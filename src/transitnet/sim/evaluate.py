@@ -76,7 +76,7 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     plans = plan_paths(city, network, dwell_s=c.dwell_s, transfer_penalty_s=c.transfer_penalty_s,
                        headways_s=3600.0 / freq, pairs=city.od_pairs)
     routes = Routes.from_lists([r.nodes for r in network.routes])
-    fleet = build_fleet(city, routes, freq, c.dwell_s)
+    fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s)
     trips = trips_for(city, seed, c)
     reachable = plans.reachable & (plans.pair_n_legs > 0)
     bus = bus_mask(trips, reachable, alpha)

@@ -12,6 +12,8 @@ one car-only UXsim run of the scenario (`linktable.py`, cached on disk).
 
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 from numba import njit
 
@@ -68,10 +70,213 @@ def _bus_events(fill, out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     return c
 
 
-def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float):
+_ARRIVE = 0
+_RELEASE = 1
+
+
+@njit(cache=True)
+def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, wl_head,
+           wl_tail, wl_next, link_cap, heap, seq):
+    """Bus x (the head of link dl) leaves the stop at its end at time t. The bus behind it
+    may now reach the stop; a bus waiting to enter dl may now enter. Returns (waiter to admit
+    or -1, seq)."""
+    h = nxt_on[x]
+    head[dl] = h
+    if h < 0:
+        tail[dl] = -1
+    nxt_on[x] = -1
+    occ[dl] -= 1
+    last_leave[dl] = t
+    if h >= 0:
+        ta = t_free[h]
+        if ta < t + gap:
+            ta = t + gap
+        if ta <= horizon:
+            heapq.heappush(heap, (ta, seq, _ARRIVE, h))
+            seq += 1
+    w = -1
+    if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
+        w = wl_head[dl]
+        wl_head[dl] = wl_next[w]
+        if wl_head[dl] < 0:
+            wl_tail[dl] = -1
+        wl_next[w] = -1
+    return w, seq
+
+
+@njit(cache=True)
+def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
+                       bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
+                       table, bin_s, dwell, horizon, link_cap, gap, hold_extra):
+    """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE events).
+
+    Each directed link is a FIFO: no overtaking, and a bus reaches the stop at the link's end
+    only after the bus ahead of it has left that stop (+ gap). A link holds at most
+    link_cap[dl] buses (its length over a platoon's jam spacing); a bus whose dwell is over
+    but whose next link is full waits at its stop — still blocking its own link — until a bus
+    leaves the next link (spillback). At a terminal the bus leaves the road while it dwells.
+    A bus physically leaves its stop hold_extra[next link] after its dwell (UXsim step grid,
+    see `bus_link_times`). Returns the number of events, or -1 when the output arrays are too small.
+    """
+    nb = table.shape[1]
+    n_dl = table.shape[0]
+    cap = out_t.shape[0]
+    B = bus_route.shape[0]
+    head = np.full(n_dl, -1, np.int64)
+    tail = np.full(n_dl, -1, np.int64)
+    nxt_on = np.full(B, -1, np.int64)
+    occ = np.zeros(n_dl, np.int64)
+    wl_head = np.full(n_dl, -1, np.int64)
+    wl_tail = np.full(n_dl, -1, np.int64)
+    wl_next = np.full(B, -1, np.int64)
+    last_leave = np.full(n_dl, -np.inf)
+    cur_link = np.full(B, -1, np.int64)
+    want = np.full(B, -1, np.int64)
+    t_free = np.zeros(B)
+    cur_dir = bus_dir.copy()
+    cur_pos = bus_pos.copy()
+    heap = [(0.0, 0, 0, 0)]
+    heap.pop()
+    seq = 0
+    for b in range(B):
+        if bus_t0[b] <= horizon:
+            heap.append((bus_t0[b], seq, _RELEASE, b))
+            seq += 1
+    heapq.heapify(heap)
+    c = 0
+    while len(heap) > 0:
+        t, _s, typ, b = heapq.heappop(heap)
+        k = bus_route[b]
+        n = r_off[k + 1] - r_off[k]
+        so = seg_off[k]
+        d = cur_dir[b]
+        pos = cur_pos[b]
+        if c >= cap:
+            return -1
+        out_t[c] = t
+        out_bus[c] = b
+        out_route[c] = k
+        out_dir[c] = d
+        if typ == _RELEASE:
+            out_kind[c] = BOARD
+            out_pos[c] = pos
+            c += 1
+            if d == 0:
+                nl = seg_fwd[so + pos]
+            else:
+                nl = seg_bwd[so + pos - 1]
+            want[b] = nl
+            if occ[nl] < link_cap[nl] and wl_head[nl] < 0:
+                w = b
+            else:
+                w = -1
+                if wl_tail[nl] < 0:
+                    wl_head[nl] = b
+                else:
+                    wl_next[wl_tail[nl]] = b
+                wl_tail[nl] = b
+            # admit w into the link it wants; the slot it frees may admit a waiter, and so on
+            while w >= 0:
+                x = w
+                w = -1
+                nl = want[x]
+                want[x] = -1
+                prev = cur_link[x]
+                if prev >= 0:
+                    w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
+                                    nxt_on, occ, last_leave, t_free, wl_head, wl_tail, wl_next,
+                                    link_cap, heap, seq)
+                if tail[nl] < 0:
+                    head[nl] = x
+                else:
+                    nxt_on[tail[nl]] = x
+                tail[nl] = x
+                occ[nl] += 1
+                ib = int(t / bin_s)
+                if ib >= nb:
+                    ib = nb - 1
+                t_free[x] = t + table[nl, ib]
+                cur_link[x] = nl
+                if head[nl] == x:
+                    ta = t_free[x]
+                    if ta < last_leave[nl] + gap:
+                        ta = last_leave[nl] + gap
+                    if ta <= horizon:
+                        heapq.heappush(heap, (ta, seq, _ARRIVE, x))
+                        seq += 1
+        else:
+            out_kind[c] = ALIGHT
+            nxt = pos + 1 if d == 0 else pos - 1
+            out_pos[c] = nxt
+            c += 1
+            cur_pos[b] = nxt
+            if (d == 0 and nxt == n - 1) or (d == 1 and nxt == 0):
+                cur_dir[b] = 1 - d
+                # the run ends: the bus leaves the road while it dwells at the terminal
+                dl = cur_link[b]
+                cur_link[b] = -1
+                w, seq = _leave(b, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave,
+                                t_free, wl_head, wl_tail, wl_next, link_cap, heap, seq)
+                while w >= 0:
+                    x = w
+                    w = -1
+                    nl = want[x]
+                    want[x] = -1
+                    prev = cur_link[x]
+                    if prev >= 0:
+                        w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
+                                        nxt_on, occ, last_leave, t_free, wl_head, wl_tail,
+                                        wl_next, link_cap, heap, seq)
+                    if tail[nl] < 0:
+                        head[nl] = x
+                    else:
+                        nxt_on[tail[nl]] = x
+                    tail[nl] = x
+                    occ[nl] += 1
+                    ib = int(t / bin_s)
+                    if ib >= nb:
+                        ib = nb - 1
+                    t_free[x] = t + table[nl, ib]
+                    cur_link[x] = nl
+                    if head[nl] == x:
+                        ta = t_free[x]
+                        if ta < last_leave[nl] + gap:
+                            ta = last_leave[nl] + gap
+                        if ta <= horizon:
+                            heapq.heappush(heap, (ta, seq, _ARRIVE, x))
+                            seq += 1
+            if t + dwell <= horizon:
+                heapq.heappush(heap, (t + dwell, seq, _RELEASE, b))
+                seq += 1
+    return c
+
+
+def bus_link_times(city, table: np.ndarray, step_s: float) -> np.ndarray:
+    """Bus link times on UXsim's step grid: the free-flow time rounded up to whole steps (what
+    a UXsim bus takes, see `uxsim_mode`), plus the congestion in `table` (its time above free
+    flow)."""
+    from transitnet.sim.fleet import link_steps
+
+    ff = np.concatenate([city.link_time, city.link_time])
+    n, _ = link_steps(city, step_s)
+    delay = np.maximum(table - ff[:, None], 0.0)
+    return n[:, None] * step_s + delay
+
+
+def link_capacity(city, config) -> np.ndarray:
+    """Buses a directed link holds in a jam: length / (Δn / jam density) (UXsim defaults)."""
+    L = np.concatenate([city.link_length, city.link_length])
+    spacing = config.delta_n / config.jam_density
+    return np.maximum(np.ceil(L / spacing - 1e-9), 1).astype(np.int64)
+
+
+def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
+               queueing: bool = False, gap_s: float = 0.0, link_cap=None, hold_extra=None):
     """All stop events of the fleet up to the horizon, sorted by (time, ALIGHT before BOARD, bus).
 
-    Returns (t, kind, bus, route, dir, pos) arrays.
+    Buses are independent (`queueing=False`: one compiled pass per bus) or queue on one-lane
+    links (`queueing=True`: a heap of link-entry events). Returns (t, kind, bus, route, dir,
+    pos) arrays.
     """
     table = np.ascontiguousarray(table, dtype=np.float64)
     if table.ndim == 1:
@@ -81,9 +286,24 @@ def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float):
             float(bin_s), float(fleet.dwell_s), float(horizon))
     z_f, z_i = np.zeros(0), np.zeros(0, dtype=np.int64)
     n = _bus_events(False, z_f, z_i, z_i, z_i, z_i, z_i, *args)
-    t = np.empty(n)
-    kind, bus, route, d, pos = (np.empty(n, dtype=np.int64) for _ in range(5))
-    _bus_events(True, t, kind, bus, route, d, pos, *args)
+    if queueing:
+        cap = n + 64
+        while True:
+            t = np.empty(cap)
+            kind, bus, route, d, pos = (np.empty(cap, dtype=np.int64) for _ in range(5))
+            lc = (np.full(table.shape[0], 1 << 30, dtype=np.int64) if link_cap is None
+                  else np.ascontiguousarray(link_cap, dtype=np.int64))
+            he = (np.zeros(table.shape[0]) if hold_extra is None
+                  else np.ascontiguousarray(hold_extra, dtype=np.float64))
+            n = _bus_events_queued(t, kind, bus, route, d, pos, *args, lc, float(gap_s), he)
+            if n >= 0:
+                break
+            cap *= 2
+        t, kind, bus, route, d, pos = t[:n], kind[:n], bus[:n], route[:n], d[:n], pos[:n]
+    else:
+        t = np.empty(n)
+        kind, bus, route, d, pos = (np.empty(n, dtype=np.int64) for _ in range(5))
+        _bus_events(True, t, kind, bus, route, d, pos, *args)
     order = np.lexsort((bus, kind, t))
     return t[order], kind[order], bus[order], route[order], d[order], pos[order]
 
@@ -110,8 +330,20 @@ def link_table_for(sc):
 def run_fast(sc, state):
     """Fast mover: all bus stop events from the link table, then the transit logic over them."""
     table, bin_s, source = link_table_for(sc)
-    ev = bus_events(sc.fleet, table, bin_s, sc.config.horizon_s)
+    c = sc.config
+    hold_extra = None
+    if c.fast_uxsim_steps:
+        from transitnet.sim.fleet import link_steps
+
+        step = c.delta_n * c.reaction_time_s
+        table = bus_link_times(sc.city, table, step)
+        n_ff, n_ux = link_steps(sc.city, step)
+        hold_extra = (n_ff - n_ux) * step
+    ev = bus_events(sc.fleet, table, bin_s, c.horizon_s, queueing=c.fast_bus_queueing,
+                    gap_s=c.fast_queue_gap_s, link_cap=link_capacity(sc.city, c),
+                    hold_extra=hold_extra)
     state.process(*ev)
+    state.bus_event_log = np.column_stack(ev)
     state.finish(sc.config.horizon_s)
     n_car = int((~sc.bus).sum())
     return {"intended": n_car, "simulated": 0}, {"link_times": source, "bus_events": int(len(ev[0]))}

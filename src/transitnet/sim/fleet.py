@@ -53,8 +53,27 @@ def directed_link(city, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(forward, lid, lid + city.n_links)
 
 
-def build_fleet(city, routes: Routes, freq, dwell_s: float) -> Fleet:
-    """Vehicles per route and their starting states from the frequencies (buses/h/direction)."""
+def link_steps(city, step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per directed link: (steps of the free-flow time rounded up, steps UXsim needs from the
+    step a held bus is moved onto the link to the step it is at the link's end).
+
+    UXsim moves a bus that has been standing at a stop onto its next link with one step of
+    travel carried over and then drives it in the same step, so it reaches the end after
+    max(ceil(L / (u·Δt)) − 2, 0) steps; a vehicle starting from a node's queue reaches it
+    ceil(L / (u·Δt)) steps after its departure step.
+    """
+    L = np.concatenate([city.link_length, city.link_length])
+    ff = np.concatenate([city.link_time, city.link_time])
+    n = np.ceil(ff / step_s - 1e-9).astype(np.int64)
+    n_ux = np.ceil(L / ((L / ff) * step_s) - 1e-9).astype(np.int64)
+    return n, np.maximum(n_ux - 2, 0)
+
+
+def build_fleet(city, routes: Routes, freq, dwell_s: float, step_s: float = 0.0) -> Fleet:
+    """Vehicles per route and their starting states from the frequencies (buses/h/direction).
+
+    With step_s > 0 the first departures are put on the step grid (rounded up), as a UXsim
+    vehicle can only depart at a step."""
     freq = np.asarray(freq, dtype=float)
     K = routes.n_routes
     if freq.shape != (K,):
@@ -87,7 +106,10 @@ def build_fleet(city, routes: Routes, freq, dwell_s: float) -> Fleet:
         br.append(np.full(nv, k, np.int64))
         bd.append(dirs[j])
         bp.append(poss[j])
-        bt.append(np.maximum(ph[j] - phi, 0.0))
+        t0 = np.maximum(ph[j] - phi, 0.0)
+        if step_s > 0:
+            t0 = np.ceil(t0 / step_s - 1e-9) * step_s
+        bt.append(t0)
     return Fleet(routes=routes, seg_dl_fwd=seg_fwd, seg_dl_bwd=seg_bwd, seg_time_ff=seg_t,
                  cycle_s=cycle, vehicles=vehicles,
                  bus_route=cat(br, np.int64), bus_dir=cat(bd, np.int64),

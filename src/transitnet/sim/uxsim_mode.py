@@ -43,6 +43,7 @@ class _EventSink:
         self.state = state
         self.heap: list = []  # (t, kind, bus, route, dir, pos)
         self.n = 0
+        self.log: list = []
 
     def push(self, t, kind, bus, route, d, pos):
         heapq.heappush(self.heap, (float(t), int(kind), int(bus), int(route), int(d), int(pos)))
@@ -54,6 +55,7 @@ class _EventSink:
         while h and h[0][0] <= t_until:
             out.append(heapq.heappop(h))
         if out:
+            self.log.extend(out)
             a = np.array(out)
             self.state.process(a[:, 0], a[:, 1].astype(np.int64), a[:, 2].astype(np.int64),
                                a[:, 3].astype(np.int64), a[:, 4].astype(np.int64),
@@ -61,17 +63,28 @@ class _EventSink:
 
 
 class _PythonBuses:
-    """Buses in the Python engine, held at stops by per-step vehicle hooks."""
+    """Buses in the Python engine, held at stops by per-step vehicle hooks.
 
-    def __init__(self, W, fleet, sink, horizon):
+    A bus that reaches the end of a link is at a stop: ALIGHT now, BOARD after the dwell. It is
+    then moved on (its next link withheld until then) at the step that puts it at the next stop
+    after the free-flow time rounded up to whole steps — UXsim would otherwise carry a step of
+    travel over from the wait and make a held bus faster than free flow (`fleet.link_steps`).
+    """
+
+    def __init__(self, W, city, fleet, sink, horizon):
+        from transitnet.sim.fleet import link_steps
+
         self.W, self.fleet, self.sink, self.H = W, fleet, sink, horizon
         self.dt = float(W.DELTAT)
-        self.dwell = float(fleet.dwell_s)
+        self.dwell_steps = int(round(fleet.dwell_s / self.dt))
         self.routes = fleet.routes
         self.seg_off = fleet.seg_off
+        n_ff, n_ux = link_steps(city, self.dt)
+        self.extra = (n_ff - n_ux).tolist()  # steps added to the dwell before entering a link
         self.links = {}  # directed link index -> UXsim Link
         self.runs = 0
-        self.info = {}  # vehicle name -> [bus, route, dir, positions list, next index, hold_until]
+        # vehicle name -> [bus, route, dir, positions, dls, next index, release step, last link]
+        self.info = {}
 
     def _link(self, dl):
         lk = self.links.get(dl)
@@ -97,38 +110,40 @@ class _PythonBuses:
         self.sink.push(t_dep, BOARD, b, k, d, pos)
         name = f"bus{b}_{self.runs}"
         self.runs += 1
-        # a vehicle departing at step s enters its first link at step s+1
         veh = self.W.addVehicle(str(int(nodes[positions[0]])), str(int(nodes[positions[-1]])),
-                                max(t_dep - self.dt, 0.0), name=name, user_function=self._hook)
+                                float(t_dep), name=name, user_function=self._hook)
         veh.enforce_route([self._link(dl) for dl in dls])
-        self.info[name] = [b, k, d, positions, 1, None, None]
+        self.info[name] = [b, k, d, positions, dls, 1, -1, None]
 
     def _hook(self, veh):
-        if veh.state not in ("run", "end"):
+        st = veh.state
+        if st != "run" and st != "end":
             return
         inf = self.info[veh.name]
-        b, k, d, positions, nxt, hold_until, last_link = inf
+        nxt = inf[5]
+        if nxt < 0:
+            return
         T = self.W.T
         t = T * self.dt
-        if veh.state == "end" or veh.flag_waiting_for_trip_end:
-            if nxt is not None and nxt < len(positions):
-                pos = positions[-1]
-                self.sink.push(t, ALIGHT, b, k, d, pos)
-                inf[4] = None  # done
-                self.start_run(b, 1 - d, pos, t + self.dwell)
+        b, k, d, positions = inf[0], inf[1], inf[2], inf[3]
+        if st == "end" or veh.flag_waiting_for_trip_end:
+            pos = positions[-1]
+            self.sink.push(t, ALIGHT, b, k, d, pos)
+            inf[5] = -1  # run done
+            self.start_run(b, 1 - d, pos, t + self.dwell_steps * self.dt)
             return
         link = veh.link
         if link is None or veh.x < link.length:
             return
-        if last_link is not link:  # just reached the stop at the end of this link
+        if inf[7] is not link:  # just reached the stop at the end of this link
             pos = positions[nxt]
             self.sink.push(t, ALIGHT, b, k, d, pos)
-            self.sink.push(t + self.dwell, BOARD, b, k, d, pos)
-            inf[4] = nxt + 1
-            inf[5] = hold_until = t + self.dwell
-            inf[6] = link
-        # the node moves the bus on at the next step: release one step before the dwell ends
-        if (T + 1) * self.dt < hold_until - 1e-9:
+            self.sink.push(t + self.dwell_steps * self.dt, BOARD, b, k, d, pos)
+            inf[5] = nxt + 1
+            inf[6] = T + self.dwell_steps + self.extra[inf[4][nxt]]
+            inf[7] = link
+        # the node moves the bus on at the next step: withhold the link until then
+        if T + 1 < inf[6]:
             veh.route_next_link = None
 
 
@@ -141,7 +156,7 @@ class _CppBuses:
         self.dwell = float(fleet.dwell_s)
         self.routes = fleet.routes
         self.seg_off = fleet.seg_off
-        self.active = []  # (vehicle, bus, route, dir, arrival pos)
+        self.active = []  # (vehicle, bus, route, dir, arrival pos, route length)
         self.n_seg = 0
 
     def start_segment(self, b, d, pos, t_dep):
@@ -157,8 +172,9 @@ class _CppBuses:
             dl, nxt = int(f.seg_dl_bwd[so + pos - 1]), pos - 1
         nodes = self.routes.route(k)
         self.sink.push(t_dep, BOARD, b, k, d, pos)
-        veh = self.W.addVehicle(str(int(nodes[pos])), str(int(nodes[nxt])),
-                                max(t_dep - self.dt, 0.0), name=f"bus{b}_{self.n_seg}")
+        t_dep = max(t_dep, getattr(self.W, "T", 0) * self.dt)
+        veh = self.W.addVehicle(str(int(nodes[pos])), str(int(nodes[nxt])), float(t_dep),
+                                name=f"bus{b}_{self.n_seg}")
         veh.enforce_route([self.W.get_link(str(dl))])
         self.n_seg += 1
         self.active.append((veh, b, k, d, nxt, n))
@@ -193,9 +209,10 @@ def run_uxsim(sc, state):
     fleet = sc.fleet
     with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("ignore")
-        add_cars(W, platoons)
+        if c.uxsim_cars:
+            add_cars(W, platoons)
         if engine == "python":
-            buses = _PythonBuses(W, fleet, sink, H)
+            buses = _PythonBuses(W, sc.city, fleet, sink, H)
             for b in range(fleet.n_buses):
                 buses.start_run(b, int(fleet.bus_dir[b]), int(fleet.bus_pos[b]),
                                 float(fleet.bus_t0[b]))
@@ -226,6 +243,7 @@ def run_uxsim(sc, state):
             progress[0].stop()
     sink.flush(H)
     state.finish(H)
+    state.bus_event_log = np.array(sink.log).reshape(-1, 6)
     extras = {"engine": engine, "bus_events": int(sink.n), "uxsim_step_s": float(W.DELTAT)}
     return platoons.to_json(), extras
 

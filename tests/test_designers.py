@@ -1,0 +1,148 @@
+"""Designers: one interface, the paper's construction rules, seeded, valid networks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from env_helpers import hand_city
+from transitnet.designers import DESIGNERS, DesignConfig, GAConfig, design, genetic_search
+from transitnet.env import terminal_reward
+from transitnet.errors import TransitnetError
+
+HEURISTICS = ["random_walk", "greedy_demand", "greedy_shortest"]
+
+
+def test_registry_names():
+    assert {"real_world", "random_walk", "greedy_demand", "greedy_shortest",
+            "genetic"} <= set(DESIGNERS)
+    with pytest.raises(TransitnetError, match="unknown designer"):
+        design("nope", hand_city())
+
+
+@pytest.mark.parametrize("name", HEURISTICS)
+@pytest.mark.parametrize("init", ["transit_center", "random"])
+def test_heuristics_give_valid_seeded_networks(bloomington, name, init):
+    cfg = DesignConfig(init=init)
+    net = design(name, bloomington, cfg, seed=3)
+    net.validate(bloomington.constraints)
+    assert len(net) == 16 and all(2 <= len(r) <= 14 for r in net.routes)
+    if init == "transit_center":
+        assert all(r.nodes[0] == bloomington.transit_center for r in net.routes)
+    again = design(name, bloomington, cfg, seed=3)
+    assert [r.nodes for r in again.routes] == [r.nodes for r in net.routes]
+
+
+def test_random_designs_differ_by_seed(bloomington):
+    cfg = DesignConfig(init="random")
+    a = design("random_walk", bloomington, cfg, seed=0)
+    b = design("random_walk", bloomington, cfg, seed=1)
+    assert [r.nodes for r in a.routes] != [r.nodes for r in b.routes]
+
+
+def _sym(c):
+    d = c.demand.copy()
+    np.fill_diagonal(d, 0)
+    return d + d.T
+
+
+def test_greedy_demand_takes_the_argmax_each_step(bloomington):
+    c = bloomington
+    sym = _sym(c)
+    for r in design("greedy_demand", c, DesignConfig(init="random"), seed=5).routes:
+        nodes = list(r.nodes)
+        for t in range(1, len(nodes)):
+            cur = nodes[:t]
+            cand = [v for v in c.neighbors[cur[-1]] if v not in cur]
+            scores = {v: sym[v, cur].sum() for v in cand}
+            assert scores[nodes[t]] == pytest.approx(max(scores.values()))
+
+
+def test_greedy_shortest_takes_the_nearest_each_step(bloomington):
+    c = bloomington
+    for r in design("greedy_shortest", c, DesignConfig(init="random"), seed=5).routes:
+        nodes = list(r.nodes)
+        for t in range(1, len(nodes)):
+            cur = nodes[:t]
+            cand = [v for v in c.neighbors[cur[-1]] if v not in cur]
+            dist = {v: c.link_length[c.link_id_matrix[cur[-1], v]] for v in cand}
+            assert dist[nodes[t]] == pytest.approx(min(dist.values()))
+
+
+def test_hand_city_greedy_demand_by_hand():
+    # from centre 1: scores D1j + Dj1 for j in {0, 2, 4}: 8, 5, 4 -> 0; then from 0 (cur {1, 0}):
+    # candidate 3: D31 + D13 + D30 + D03 = 0 + 0 + 2 + 2 = 4 -> 3; then 4 (only candidate)
+    net = design("greedy_demand", hand_city(1, 4), DesignConfig(init="transit_center"), seed=0)
+    assert net.routes[0].nodes == (1, 0, 3, 4)
+
+
+def test_real_world_is_the_existing_network(bloomington):
+    net = design("real_world", bloomington)
+    assert len(net) == 16
+    assert [r.nodes for r in net.routes] == [r.path for r in bloomington.existing_routes]
+    with pytest.raises(TransitnetError, match="no existing routes"):
+        design("real_world", hand_city())
+
+
+def _acceptable(c, routes, tc=None):
+    keys = {min(tuple(r), tuple(r)[::-1]) for r in routes}
+    assert len(keys) == len(routes), "duplicate routes"
+    owner = {}
+    parent = list(range(len(routes)))
+
+    def find(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i, r in enumerate(routes):
+        for v in r:
+            if v in owner:
+                parent[find(i)] = find(owner[v])
+            owner.setdefault(v, i)
+    assert len({find(i) for i in range(len(routes))}) == 1, "transit network not connected"
+    if tc is not None:
+        assert all(tc in (r[0], r[-1]) for r in routes)
+
+
+@pytest.mark.parametrize("init", ["transit_center", "random"])
+def test_genetic_small_budget_is_valid_and_seeded(bloomington, init):
+    cfg = DesignConfig(init=init, alpha=0.3, progress=False,
+                       ga=GAConfig(time_budget_s=1e9, max_evaluations=60, population=10))
+    res = genetic_search(bloomington, cfg, seed=2)
+    assert res.evaluations == 60
+    routes = [list(r) for r in res.routes]
+    from transitnet.network.routes import RouteNetwork
+
+    RouteNetwork(bloomington, routes).validate(bloomington.constraints)
+    _acceptable(bloomington, routes, bloomington.transit_center if init == "transit_center" else None)
+    # the best found is at least as good as the best seeding construction
+    assert res.fitness >= max(res.seed_fitness.values()) - 1e-9
+    v, _, _ = terminal_reward(bloomington, routes, alpha=0.3, mode="fast",
+                              seed=cfg.ga.fitness_seed_offset + 2)
+    assert v == pytest.approx(res.fitness)
+    again = genetic_search(bloomington, cfg, seed=2)
+    assert again.routes == res.routes and again.fitness == res.fitness
+
+
+def test_genetic_stops_at_time_budget(bloomington):
+    import time
+
+    cfg = DesignConfig(init="random", progress=False, ga=GAConfig(time_budget_s=1.5, population=8))
+    t = time.perf_counter()
+    genetic_search(bloomington, cfg, seed=0)
+    assert time.perf_counter() - t < 6.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", [0.3, 1.0])
+@pytest.mark.parametrize("init", ["transit_center", "random"])
+def test_genetic_beats_every_greedy_baseline(bloomington, alpha, init):
+    """Terminal reward R_final (fast evaluator, evaluation seed 0) of the GA design vs greedy."""
+    cfg = DesignConfig(init=init, alpha=alpha, progress=False, ga=GAConfig(time_budget_s=60))
+    score = {}
+    for name in ("greedy_demand", "greedy_shortest", "genetic"):
+        net = design(name, bloomington, cfg, seed=0)
+        score[name], _, _ = terminal_reward(bloomington, net, alpha=alpha, mode="fast", seed=0)
+    print(alpha, init, score)
+    assert score["genetic"] > max(score["greedy_demand"], score["greedy_shortest"])

@@ -1,0 +1,85 @@
+"""`transitnet experiment`: files, columns, resumability (fast mode, tiny budget)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from typer.testing import CliRunner
+
+from transitnet.cli import app
+
+runner = CliRunner()
+ARGS = ["experiment", "--city", "bloomington", "--alpha", "0.3", "1.0", "--init",
+        "transit_center", "random", "--designs", "1",
+        "--designers", "real_world,random_walk,greedy_demand,greedy_shortest,genetic",
+        "--eval-mode", "fast", "--ga-evaluations", "12", "--ga-seconds", "60"]
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_experiment_cli_files_and_resume(tmp_path, data_dir):
+    out = tmp_path / "exp"
+    res = runner.invoke(app, ARGS + ["--out", str(out)])
+    assert res.exit_code == 0, res.output
+    rows = _rows(out / "results.csv")
+    # per α: real_world once + 4 designers × 2 inits × 1 seed
+    assert len(rows) == 2 * (1 + 4 * 2 * 1)
+    cols = list(rows[0])
+    assert cols[:5] == ["designer", "alpha", "init", "seed", "reward"]
+    for key in ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
+                "route_efficiency", "fleet_size", "bus_utilization", "demand_served", "psi",
+                "omega", "passengers.generated", "passengers.completed", "passengers.ongoing",
+                "passengers.waiting"):
+        assert key in cols
+    keys = {(r["designer"], r["alpha"], r["init"], r["seed"]) for r in rows}
+    assert ("real_world", "1.0", "existing", "0") in keys
+    assert ("genetic", "0.3", "random", "0") in keys
+    for r in rows:
+        assert float(r["reward"]) == float(r["reward"])  # finite numbers
+        assert (out / "designs" / f"{r['designer']}__{r['init']}__a{r['alpha']}__s{r['seed']}.json").is_file()
+    assert len(list((out / "maps").glob("*.png"))) == len(rows)
+    assert (out / "bars.png").stat().st_size > 0
+    summary = (out / "summary.md").read_text()
+    assert "## Transit centre start" in summary and "## Random start" in summary
+    assert "Service Rate (%)" in summary and "Genetic" in summary
+    designs = json.loads((out / "designs" / "genetic__random__a0.3__s0.json").read_text())
+    assert len(designs) == 16
+
+    # resume: nothing to do, rows unchanged
+    before = (out / "results.csv").read_text()
+    res = runner.invoke(app, ARGS + ["--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "0 design(s) to run" in res.output
+    assert (out / "results.csv").read_text() == before
+
+    # drop two rows (as if interrupted): a rerun adds exactly those back, reusing saved designs
+    lines = before.splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:-2]))
+    res = runner.invoke(app, ARGS + ["--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "2 design(s) to run" in res.output
+    again = _rows(out / "results.csv")
+    assert len(again) == len(rows)
+    by_key = {(r["designer"], r["alpha"], r["init"], r["seed"]): r["reward"] for r in again}
+    for r in rows:
+        assert float(by_key[(r["designer"], r["alpha"], r["init"], r["seed"])]) == \
+            float(r["reward"])
+
+    # a different evaluation mode into the same folder is refused with one clear line
+    res = runner.invoke(app, [a if a != "fast" else "uxsim" for a in ARGS] + ["--out", str(out)])
+    assert res.exit_code == 2
+    assert "different experiment" in res.output
+
+
+def test_experiment_cli_bad_input(tmp_path, data_dir):
+    res = runner.invoke(app, ["experiment", "--city", "bloomington", "--designers", "bogus",
+                              "--eval-mode", "fast", "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2 and "unknown designer" in res.output
+    res = runner.invoke(app, ["experiment", "--city", "mandl", "--designers", "random_walk",
+                              "--init", "transit_center", "--eval-mode", "fast",
+                              "--out", str(tmp_path / "y")])
+    assert res.exit_code == 2 and "no transit centre" in res.output

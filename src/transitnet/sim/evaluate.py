@@ -95,7 +95,7 @@ def network_metrics(city, network, freq, horizon_s: float) -> dict:
         "nodes_covered": int(network.nodes_covered),
         "edges_used": int(network.edges_used),
         "edges_shared": int(network.edges_shared),
-        "bus_trips": int(bus_trips(network, freq, horizon_s)),
+        "bus_trips": int(bus_trips(city, network, freq, horizon_s=horizon_s)),
         "route_length_km": float(np.sum(network.route_lengths_m()) / 1000.0),
     }
 
@@ -144,3 +144,21 @@ def evaluate(city, network, *, alpha: float, mode: str = "fast", seed: int = 0,
     if return_state:
         return res, sc, state
     return res
+
+
+def warmup() -> None:
+    """Load the compiled kernels (numba cache) on a tiny city, so that a timed evaluation
+    measures the simulation, not start-up."""
+    import numpy as _np
+
+    from transitnet.data.city import City
+    from transitnet.network.routes import RouteNetwork
+
+    dem = _np.zeros((3, 3))
+    dem[0, 2] = 30.0
+    city = City(name="warmup", node_ids=["0", "1", "2"], xy=_np.array([[0.0, 0], [600, 0], [1200, 0]]),
+                link_ends=_np.array([[0, 1], [1, 2]]), link_length=_np.array([600.0, 600.0]),
+                link_speed=_np.array([10.0, 10.0]), demand=dem)
+    evaluate(city, RouteNetwork(city, [(0, 1, 2)]), alpha=1.0, mode="fast",
+             config=SimConfig(link_times="free", horizon_s=2000.0, demand_start_s=0.0,
+                              demand_end_s=1500.0))

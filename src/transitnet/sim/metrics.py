@@ -151,7 +151,8 @@ def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
         ("passengers generated", f"{r.generated:,}"),
         ("completed / ongoing / waiting", f"{r.completed:,} / {r.ongoing:,} / {r.waiting:,}"),
         ("cars (intended / simulated)",
-         f"{r.cars.get('intended', 0):,} / {r.cars.get('simulated', 0):,}" if r.cars else "-"),
+         (f"{r.cars.get('intended', 0):,} / {r.cars.get('simulated', 0):,}" if r.mode == "uxsim"
+          else f"{r.cars.get('intended', 0):,} / not simulated (fast mode)") if r.cars else "-"),
         ("elapsed (s)", f"{r.elapsed_s:.3f}"),
     ]
 

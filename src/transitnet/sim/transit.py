@@ -69,7 +69,7 @@ def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
              r_nodes, r_off, leg_board, leg_alight, qid, capacity,
              p_t, p_leg, p_last_leg, p_state, p_tq, p_next, p_wait, p_ivt, p_tb, p_nboard,
              p_done, q_head, q_tail, bus_pax, bus_load, cur, stats,
-             rec_on, rec_p, rec_bus, rec_route, rec_dir, rec_pos, rec_t):
+             rec_on, rec_p, rec_bus, rec_route, rec_dir, rec_pos, rec_t, rec_leg, rec_load):
     """Run the transit logic over a chunk of bus events (sorted by time)."""
     n_ev = ev_t.shape[0]
     for e in range(n_ev):
@@ -147,6 +147,8 @@ def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
                     rec_dir[r] = d
                     rec_pos[r] = pos
                     rec_t[r] = t
+                    rec_leg[r] = p_leg[p]
+                    rec_load[r] = bus_load[b]
                 stats[1] += 1
             if bus_load[b] > stats[0]:
                 stats[0] = bus_load[b]
@@ -254,6 +256,8 @@ class TransitState:
         self.rec_dir = np.zeros(m, dtype=np.int64)
         self.rec_pos = np.zeros(m, dtype=np.int64)
         self.rec_t = np.zeros(m)
+        self.rec_leg = np.zeros(m, dtype=np.int64)
+        self.rec_load = np.zeros(m, dtype=np.int64)
         self.finished_at: float | None = None
 
     @property
@@ -277,7 +281,7 @@ class TransitState:
                  self.p_next, self.p_wait, self.p_ivt, self.p_tb, self.p_nboard, self.p_done,
                  self.q_head, self.q_tail, self.bus_pax, self.bus_load, self.cur, self.stats,
                  self.record, self.rec_p, self.rec_bus, self.rec_route, self.rec_dir,
-                 self.rec_pos, self.rec_t)
+                 self.rec_pos, self.rec_t, self.rec_leg, self.rec_load)
 
     def finish(self, horizon: float) -> None:
         """Release passengers generated up to the horizon and close the books at t = H."""
@@ -300,4 +304,5 @@ class TransitState:
         """Log of every boarding (only with record=True)."""
         r = self.n_boardings if self.record else 0
         return {"passenger": self.rec_p[:r], "bus": self.rec_bus[:r], "route": self.rec_route[:r],
-                "dir": self.rec_dir[:r], "pos": self.rec_pos[:r], "t": self.rec_t[:r]}
+                "dir": self.rec_dir[:r], "pos": self.rec_pos[:r], "t": self.rec_t[:r],
+                "leg": self.rec_leg[:r], "load_after": self.rec_load[:r]}

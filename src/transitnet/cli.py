@@ -173,6 +173,22 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
     console.print(t)
 
 
+@app.command("simulate")
+@user_errors
+def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+                 routes: str = typer.Option(..., "--routes", help="routes JSON file, or 'existing'"),
+                 alpha: float = typer.Option(..., "--alpha", help="modal split α (share by bus)"),
+                 mode: str = typer.Option("fast", "--mode", help="uxsim | fast"),
+                 seed: int = typer.Option(0, "--seed", help="passenger/car generation seed"),
+                 json_out: Optional[str] = typer.Option(None, "--json", help="write the metrics JSON here"),
+                 engine: str = typer.Option("python", "--engine", help="UXsim engine: python | cpp")):
+    """Simulate a route network: the seven metrics, demand served, Ψ, ω (spec §3–§4)."""
+    from transitnet.sim.cli_support import simulate_command
+
+    simulate_command(console, _load, _load_network, city=city, routes=routes, alpha=alpha,
+                     mode=mode, seed=seed, json_out=json_out, engine=engine)
+
+
 @app.command("demo")
 @user_errors
 def demo_cmd(city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),

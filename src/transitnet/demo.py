@@ -78,3 +78,18 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     cols = {f"α = {a}": evaluate(city, net, alpha=a, mode="fast", seed=0).to_json()
             for a in (0.3, 1.0)}
     console.print(metrics_table("existing network, fast mode, seed 0", cols))
+
+    if out is None:
+        return
+    console.rule("[bold]4. design experiment (fast mode)")
+    from transitnet.experiments import ExperimentSettings, run_experiment
+
+    settings = ExperimentSettings(city=city_name, alphas=(0.3, 1.0),
+                                  inits=("transit_center", "random"), n_designs=designs,
+                                  eval_mode="fast", ga_seconds=ga_seconds)
+    run_experiment(out, settings, console=console)
+    console.print(f"results: {out / 'results.csv'}, figures: {out / 'bars.png'}, "
+                  f"{out / 'maps'}/, designs: {out / 'designs'}/", highlight=False)
+    import sys
+
+    sys.stdout.write((Path(out) / "summary.md").read_text())

@@ -75,11 +75,42 @@ _RELEASE = 1
 
 
 @njit(cache=True)
-def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, wl_head,
-           wl_tail, wl_next, link_cap, heap, seq):
-    """Bus x (the head of link dl) leaves the stop at its end at time t. The bus behind it
-    may now reach the stop; a bus waiting to enter dl may now enter. Returns (waiter to admit
-    or -1, seq)."""
+def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link, table,
+           bin_s, gap, heap, seq):
+    """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's end."""
+    nb = table.shape[1]
+    nxt_on[x] = -1
+    if tail[nl] < 0:
+        head[nl] = x
+    else:
+        nxt_on[tail[nl]] = x
+    tail[nl] = x
+    occ[nl] += 1
+    ib = int(t / bin_s)
+    if ib >= nb:
+        ib = nb - 1
+    t_free[x] = t + table[nl, ib]
+    cur_link[x] = nl
+    if head[nl] == x:
+        ta = t_free[x]
+        if ta < last_leave[nl] + gap:
+            ta = last_leave[nl] + gap
+        if ta <= horizon:
+            heapq.heappush(heap, (ta, seq, _ARRIVE, x))
+            seq += 1
+    return seq
+
+
+@njit(cache=True)
+def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
+           want, wl_head, wl_tail, wl_next, g_head, g_tail, dl_start, link_cap, table, bin_s,
+           heap, seq):
+    """Bus x (the head of link dl) leaves the stop at its end at time t.
+
+    The bus behind it may now reach the stop. The freed place goes first to the buses
+    queued to depart from dl's start node (UXsim generates before it transfers; the node's
+    departure queue is one FIFO, so its head blocks the rest), then to a bus waiting at the end
+    of another link to enter dl. Returns (that waiter or -1, seq)."""
     h = nxt_on[x]
     head[dl] = h
     if h < 0:
@@ -94,6 +125,19 @@ def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, 
         if ta <= horizon:
             heapq.heappush(heap, (ta, seq, _ARRIVE, h))
             seq += 1
+    s = dl_start[dl]
+    while g_head[s] >= 0:
+        g = g_head[s]
+        nl = want[g]
+        if occ[nl] >= link_cap[nl]:
+            break
+        g_head[s] = wl_next[g]
+        if g_head[s] < 0:
+            g_tail[s] = -1
+        wl_next[g] = -1
+        want[g] = -1
+        seq = _enter(g, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
+                     table, bin_s, gap, heap, seq)
     w = -1
     if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
         w = wl_head[dl]
@@ -107,18 +151,20 @@ def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, 
 @njit(cache=True)
 def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                        bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
-                       table, bin_s, dwell, horizon, link_cap, gap, hold_extra):
+                       table, bin_s, dwell, horizon, link_cap, gap, hold_extra, r_nodes,
+                       dl_start, n_nodes):
     """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE events).
 
     Each directed link is a FIFO: no overtaking, and a bus reaches the stop at the link's end
     only after the bus ahead of it has left that stop (+ gap). A link holds at most
     link_cap[dl] buses (its length over a platoon's jam spacing); a bus whose dwell is over
     but whose next link is full waits at its stop — still blocking its own link — until a bus
-    leaves the next link (spillback). At a terminal the bus leaves the road while it dwells.
+    leaves the next link (spillback). A bus that starts a run (at t = 0, or after the dwell at a
+    terminal, where it leaves the road) departs through its node's FIFO departure queue.
     A bus physically leaves its stop hold_extra[next link] after its dwell (UXsim step grid,
-    see `bus_link_times`). Returns the number of events, or -1 when the output arrays are too small.
+    see `bus_link_times`). Returns the number of events, or -1 when the output arrays are too
+    small.
     """
-    nb = table.shape[1]
     n_dl = table.shape[0]
     cap = out_t.shape[0]
     B = bus_route.shape[0]
@@ -129,6 +175,8 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     wl_head = np.full(n_dl, -1, np.int64)
     wl_tail = np.full(n_dl, -1, np.int64)
     wl_next = np.full(B, -1, np.int64)
+    g_head = np.full(n_nodes, -1, np.int64)
+    g_tail = np.full(n_nodes, -1, np.int64)
     last_leave = np.full(n_dl, -np.inf)
     cur_link = np.full(B, -1, np.int64)
     want = np.full(B, -1, np.int64)
@@ -166,6 +214,20 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
             else:
                 nl = seg_bwd[so + pos - 1]
             want[b] = nl
+            if cur_link[b] < 0:
+                # off the road (run start): through the node's departure queue
+                node = r_nodes[r_off[k] + pos]
+                if g_head[node] < 0 and occ[nl] < link_cap[nl]:
+                    want[b] = -1
+                    seq = _enter(b, nl, t, horizon, head, tail, nxt_on, occ, last_leave,
+                                 t_free, cur_link, table, bin_s, gap, heap, seq)
+                else:
+                    if g_tail[node] < 0:
+                        g_head[node] = b
+                    else:
+                        wl_next[g_tail[node]] = b
+                    g_tail[node] = b
+                continue
             if occ[nl] < link_cap[nl] and wl_head[nl] < 0:
                 w = b
             else:
@@ -175,35 +237,19 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                 else:
                     wl_next[wl_tail[nl]] = b
                 wl_tail[nl] = b
-            # admit w into the link it wants; the slot it frees may admit a waiter, and so on
+            # admit w into the link it wants; the place it frees may admit a waiter, and so on
             while w >= 0:
                 x = w
-                w = -1
                 nl = want[x]
                 want[x] = -1
                 prev = cur_link[x]
-                if prev >= 0:
-                    w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
-                                    nxt_on, occ, last_leave, t_free, wl_head, wl_tail, wl_next,
-                                    link_cap, heap, seq)
-                if tail[nl] < 0:
-                    head[nl] = x
-                else:
-                    nxt_on[tail[nl]] = x
-                tail[nl] = x
-                occ[nl] += 1
-                ib = int(t / bin_s)
-                if ib >= nb:
-                    ib = nb - 1
-                t_free[x] = t + table[nl, ib]
-                cur_link[x] = nl
-                if head[nl] == x:
-                    ta = t_free[x]
-                    if ta < last_leave[nl] + gap:
-                        ta = last_leave[nl] + gap
-                    if ta <= horizon:
-                        heapq.heappush(heap, (ta, seq, _ARRIVE, x))
-                        seq += 1
+                cur_link[x] = -1
+                w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail, nxt_on,
+                                occ, last_leave, t_free, cur_link, want, wl_head, wl_tail,
+                                wl_next, g_head, g_tail, dl_start, link_cap, table, bin_s,
+                                heap, seq)
+                seq = _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
+                             cur_link, table, bin_s, gap, heap, seq)
         else:
             out_kind[c] = ALIGHT
             nxt = pos + 1 if d == 0 else pos - 1
@@ -216,35 +262,20 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                 dl = cur_link[b]
                 cur_link[b] = -1
                 w, seq = _leave(b, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave,
-                                t_free, wl_head, wl_tail, wl_next, link_cap, heap, seq)
+                                t_free, cur_link, want, wl_head, wl_tail, wl_next, g_head,
+                                g_tail, dl_start, link_cap, table, bin_s, heap, seq)
                 while w >= 0:
                     x = w
-                    w = -1
                     nl = want[x]
                     want[x] = -1
                     prev = cur_link[x]
-                    if prev >= 0:
-                        w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
-                                        nxt_on, occ, last_leave, t_free, wl_head, wl_tail,
-                                        wl_next, link_cap, heap, seq)
-                    if tail[nl] < 0:
-                        head[nl] = x
-                    else:
-                        nxt_on[tail[nl]] = x
-                    tail[nl] = x
-                    occ[nl] += 1
-                    ib = int(t / bin_s)
-                    if ib >= nb:
-                        ib = nb - 1
-                    t_free[x] = t + table[nl, ib]
-                    cur_link[x] = nl
-                    if head[nl] == x:
-                        ta = t_free[x]
-                        if ta < last_leave[nl] + gap:
-                            ta = last_leave[nl] + gap
-                        if ta <= horizon:
-                            heapq.heappush(heap, (ta, seq, _ARRIVE, x))
-                            seq += 1
+                    cur_link[x] = -1
+                    w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
+                                    nxt_on, occ, last_leave, t_free, cur_link, want, wl_head,
+                                    wl_tail, wl_next, g_head, g_tail, dl_start, link_cap, table,
+                                    bin_s, heap, seq)
+                    seq = _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave,
+                                 t_free, cur_link, table, bin_s, gap, heap, seq)
             if t + dwell <= horizon:
                 heapq.heappush(heap, (t + dwell, seq, _RELEASE, b))
                 seq += 1
@@ -271,7 +302,8 @@ def link_capacity(city, config) -> np.ndarray:
 
 
 def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
-               queueing: bool = False, gap_s: float = 0.0, link_cap=None, hold_extra=None):
+               queueing: bool = False, gap_s: float = 0.0, link_cap=None, hold_extra=None,
+               dl_start=None, n_nodes: int = 0):
     """All stop events of the fleet up to the horizon, sorted by (time, ALIGHT before BOARD, bus).
 
     Buses are independent (`queueing=False`: one compiled pass per bus) or queue on one-lane
@@ -295,7 +327,9 @@ def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
                   else np.ascontiguousarray(link_cap, dtype=np.int64))
             he = (np.zeros(table.shape[0]) if hold_extra is None
                   else np.ascontiguousarray(hold_extra, dtype=np.float64))
-            n = _bus_events_queued(t, kind, bus, route, d, pos, *args, lc, float(gap_s), he)
+            n = _bus_events_queued(t, kind, bus, route, d, pos, *args, lc, float(gap_s), he,
+                                   fleet.routes.nodes, np.ascontiguousarray(dl_start, dtype=np.int64),
+                                   int(n_nodes))
             if n >= 0:
                 break
             cap *= 2
@@ -341,7 +375,8 @@ def run_fast(sc, state):
         hold_extra = (n_ff - n_ux) * step
     ev = bus_events(sc.fleet, table, bin_s, c.horizon_s, queueing=c.fast_bus_queueing,
                     gap_s=c.fast_queue_gap_s, link_cap=link_capacity(sc.city, c),
-                    hold_extra=hold_extra)
+                    hold_extra=hold_extra, dl_start=sc.city.directed_edges[0],
+                    n_nodes=sc.city.n_nodes)
     state.process(*ev)
     state.bus_event_log = np.column_stack(ev)
     state.finish(sc.config.horizon_s)

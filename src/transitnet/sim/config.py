@@ -43,6 +43,8 @@ class SimConfig:
     uxsim_engine: str = "python"
     """UXsim mode engine: "python" (buses held on the road by per-step hooks) or "cpp"
     (C++ engine stepped in chunks; see transitnet.sim.uxsim_mode)."""
+    uxsim_random_seed: int | None = None
+    """UXsim's own random seed (node merges, car route choice); None: the simulation seed."""
     uxsim_cars: bool = True
     """UXsim mode: simulate the car trips (False: buses alone; a diagnostic)."""
     progress: bool = False

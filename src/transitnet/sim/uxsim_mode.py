@@ -204,12 +204,14 @@ def run_uxsim(sc, state):
         raise RuntimeError("UXsim's C++ engine is not available on this platform")
     H = float(c.horizon_s)
     platoons = car_platoons(sc.trips, ~sc.bus, c.delta_n)
-    W = build_world(sc.city, c, cpp=(engine == "cpp"), seed=sc.seed)
+    W = build_world(sc.city, c, cpp=(engine == "cpp"),
+                    seed=sc.seed if c.uxsim_random_seed is None else c.uxsim_random_seed)
     sink = _EventSink(state)
     fleet = sc.fleet
     with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("ignore")
-        if c.uxsim_cars:
+        lazy = engine == "python"
+        if c.uxsim_cars and not lazy:
             add_cars(W, platoons)
         if engine == "python":
             buses = _PythonBuses(W, sc.city, fleet, sink, H)
@@ -225,10 +227,19 @@ def run_uxsim(sc, state):
             chunk = max(float(W.DELTAT), np.floor(c.dwell_s / W.DELTAT) * W.DELTAT)
         W.finalize_scenario()
     progress = _progress(c.progress, H)
+    # Python engine: UXsim updates every living vehicle at every step, departed or not, so the
+    # cars are added chunk by chunk, shortly before they depart (not all at t = 0)
+    car_o, car_d = platoons.origin.astype(str), platoons.dest.astype(str)
+    car_t = np.asarray(platoons.t, dtype=float)
+    next_car = 0 if (c.uxsim_cars and lazy) else car_t.shape[0]
     try:
         while True:
             with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
                 warnings.simplefilter("ignore")
+                t_end = W.T * float(W.DELTAT) + chunk + float(W.DELTAT)
+                while next_car < car_t.shape[0] and car_t[next_car] < t_end:
+                    W.addVehicle(car_o[next_car], car_d[next_car], float(car_t[next_car]))
+                    next_car += 1
                 done = W.exec_simulation(duration_t2=chunk)
             t_now = W.T * float(W.DELTAT)
             if engine == "cpp":

@@ -72,12 +72,14 @@ def _bus_events(fill, out_t, out_kind, out_bus, out_route, out_dir, out_pos,
 
 _ARRIVE = 0
 _RELEASE = 1
+_ADMIT = 2
 
 
 @njit(cache=True)
-def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link, table,
-           bin_s, gap, heap, seq):
-    """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's end."""
+def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
+           blocked_until, step, table, bin_s, gap, heap, seq):
+    """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's end.
+    The next vehicle can enter once x has moved on (one step later)."""
     nb = table.shape[1]
     nxt_on[x] = -1
     if tail[nl] < 0:
@@ -86,6 +88,8 @@ def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_l
         nxt_on[tail[nl]] = x
     tail[nl] = x
     occ[nl] += 1
+    if t + step > blocked_until[nl]:
+        blocked_until[nl] = t + step
     ib = int(t / bin_s)
     if ib >= nb:
         ib = nb - 1
@@ -103,20 +107,19 @@ def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_l
 
 @njit(cache=True)
 def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
-           want, wl_head, wl_tail, wl_next, g_head, g_tail, dl_start, link_cap, table, bin_s,
-           heap, seq):
-    """Bus x (the head of link dl) leaves the stop at its end at time t.
-
-    The bus behind it may now reach the stop. The freed place goes first to the buses
-    queued to depart from dl's start node (UXsim generates before it transfers; the node's
-    departure queue is one FIFO, so its head blocks the rest), then to a bus waiting at the end
-    of another link to enter dl. Returns (that waiter or -1, seq)."""
+           link_cap, blocked_until, step, heap, seq):
+    """Bus x (the head of link dl) leaves the stop at its end at time t. The bus behind it may
+    now reach the stop. If the link was full (jammed to its entrance), its entrance frees
+    only when the backward wave has moved every remaining bus up one place (one step each);
+    then an ADMIT event lets a waiting bus in."""
+    full = occ[dl] >= link_cap[dl]
     h = nxt_on[x]
     head[dl] = h
     if h < 0:
         tail[dl] = -1
     nxt_on[x] = -1
     occ[dl] -= 1
+    cur_link[x] = -1
     last_leave[dl] = t
     if h >= 0:
         ta = t_free[h]
@@ -125,45 +128,32 @@ def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, 
         if ta <= horizon:
             heapq.heappush(heap, (ta, seq, _ARRIVE, h))
             seq += 1
-    s = dl_start[dl]
-    while g_head[s] >= 0:
-        g = g_head[s]
-        nl = want[g]
-        if occ[nl] >= link_cap[nl]:
-            break
-        g_head[s] = wl_next[g]
-        if g_head[s] < 0:
-            g_tail[s] = -1
-        wl_next[g] = -1
-        want[g] = -1
-        seq = _enter(g, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
-                     table, bin_s, gap, heap, seq)
-    w = -1
-    if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
-        w = wl_head[dl]
-        wl_head[dl] = wl_next[w]
-        if wl_head[dl] < 0:
-            wl_tail[dl] = -1
-        wl_next[w] = -1
-    return w, seq
+    t_f = t + occ[dl] * step if full else t
+    if t_f > blocked_until[dl]:
+        blocked_until[dl] = t_f
+    if blocked_until[dl] <= horizon:
+        heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
+        seq += 1
+    return seq
 
 
 @njit(cache=True)
 def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                        bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
                        table, bin_s, dwell, horizon, link_cap, gap, hold_extra, r_nodes,
-                       dl_start, n_nodes):
-    """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE events).
+                       dl_start, n_nodes, step):
+    """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE / ADMIT events).
 
     Each directed link is a FIFO: no overtaking, and a bus reaches the stop at the link's end
     only after the bus ahead of it has left that stop (+ gap). A link holds at most
-    link_cap[dl] buses (its length over a platoon's jam spacing); a bus whose dwell is over
-    but whose next link is full waits at its stop — still blocking its own link — until a bus
-    leaves the next link (spillback). A bus that starts a run (at t = 0, or after the dwell at a
-    terminal, where it leaves the road) departs through its node's FIFO departure queue.
-    A bus physically leaves its stop hold_extra[next link] after its dwell (UXsim step grid,
-    see `bus_link_times`). Returns the number of events, or -1 when the output arrays are too
-    small.
+    link_cap[dl] buses (its length over a platoon's jam spacing); a bus whose dwell is over but
+    whose next link is full waits at its stop — still blocking its own link — until there is
+    room (spillback). A bus that starts a run (at t = 0, or after the dwell at a terminal, where
+    it leaves the road) departs through its node's FIFO departure queue, whose head blocks the
+    rest, and which goes before buses waiting on the road (UXsim generates before it
+    transfers). A link takes one new vehicle per step. A bus physically leaves its stop
+    hold_extra[next link] after its dwell (UXsim step grid, see `bus_link_times`).
+    Returns the number of events, or -1 when the output arrays are too small.
     """
     n_dl = table.shape[0]
     cap = out_t.shape[0]
@@ -172,6 +162,7 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     tail = np.full(n_dl, -1, np.int64)
     nxt_on = np.full(B, -1, np.int64)
     occ = np.zeros(n_dl, np.int64)
+    blocked_until = np.full(n_dl, -np.inf)
     wl_head = np.full(n_dl, -1, np.int64)
     wl_tail = np.full(n_dl, -1, np.int64)
     wl_next = np.full(B, -1, np.int64)
@@ -194,6 +185,47 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     c = 0
     while len(heap) > 0:
         t, _s, typ, b = heapq.heappop(heap)
+        if typ == _ADMIT:
+            dl = b
+            if t < blocked_until[dl] - 1e-9:
+                continue  # a later ADMIT of this link is scheduled
+            # 1. the departure queue of the link's start node (head first; it blocks the rest)
+            node = dl_start[dl]
+            while g_head[node] >= 0:
+                g = g_head[node]
+                nl = want[g]
+                if occ[nl] >= link_cap[nl]:
+                    break
+                if t < blocked_until[nl] - 1e-9:
+                    heapq.heappush(heap, (blocked_until[nl], seq, _ADMIT, nl))
+                    seq += 1
+                    break
+                g_head[node] = wl_next[g]
+                if g_head[node] < 0:
+                    g_tail[node] = -1
+                wl_next[g] = -1
+                want[g] = -1
+                seq = _enter(g, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
+                             cur_link, blocked_until, step, table, bin_s, gap, heap, seq)
+            # 2. a bus waiting on the road to enter dl
+            if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
+                if t < blocked_until[dl] - 1e-9:
+                    heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
+                    seq += 1
+                else:
+                    x = wl_head[dl]
+                    wl_head[dl] = wl_next[x]
+                    if wl_head[dl] < 0:
+                        wl_tail[dl] = -1
+                    wl_next[x] = -1
+                    want[x] = -1
+                    seq = _leave(x, cur_link[x], t, gap, horizon, head, tail, nxt_on, occ,
+                                 last_leave, t_free, cur_link, link_cap, blocked_until, step,
+                                 heap, seq)
+                    seq = _enter(x, dl, t, horizon, head, tail, nxt_on, occ, last_leave,
+                                 t_free, cur_link, blocked_until, step, table, bin_s, gap,
+                                 heap, seq)
+            continue
         k = bus_route[b]
         n = r_off[k + 1] - r_off[k]
         so = seg_off[k]
@@ -213,43 +245,41 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                 nl = seg_fwd[so + pos]
             else:
                 nl = seg_bwd[so + pos - 1]
-            want[b] = nl
+            free = occ[nl] < link_cap[nl]
+            open_now = free and t >= blocked_until[nl] - 1e-9
             if cur_link[b] < 0:
                 # off the road (run start): through the node's departure queue
                 node = r_nodes[r_off[k] + pos]
-                if g_head[node] < 0 and occ[nl] < link_cap[nl]:
-                    want[b] = -1
+                if g_head[node] < 0 and open_now:
                     seq = _enter(b, nl, t, horizon, head, tail, nxt_on, occ, last_leave,
-                                 t_free, cur_link, table, bin_s, gap, heap, seq)
+                                 t_free, cur_link, blocked_until, step, table, bin_s, gap,
+                                 heap, seq)
                 else:
+                    want[b] = nl
                     if g_tail[node] < 0:
                         g_head[node] = b
                     else:
                         wl_next[g_tail[node]] = b
                     g_tail[node] = b
-                continue
-            if occ[nl] < link_cap[nl] and wl_head[nl] < 0:
-                w = b
+                    if free:
+                        heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
+                        seq += 1
+            elif open_now and wl_head[nl] < 0:
+                seq = _leave(b, cur_link[b], t + hold_extra[nl], gap, horizon, head, tail,
+                             nxt_on, occ, last_leave, t_free, cur_link, link_cap,
+                             blocked_until, step, heap, seq)
+                seq = _enter(b, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
+                             cur_link, blocked_until, step, table, bin_s, gap, heap, seq)
             else:
-                w = -1
+                want[b] = nl
                 if wl_tail[nl] < 0:
                     wl_head[nl] = b
                 else:
                     wl_next[wl_tail[nl]] = b
                 wl_tail[nl] = b
-            # admit w into the link it wants; the place it frees may admit a waiter, and so on
-            while w >= 0:
-                x = w
-                nl = want[x]
-                want[x] = -1
-                prev = cur_link[x]
-                cur_link[x] = -1
-                w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail, nxt_on,
-                                occ, last_leave, t_free, cur_link, want, wl_head, wl_tail,
-                                wl_next, g_head, g_tail, dl_start, link_cap, table, bin_s,
-                                heap, seq)
-                seq = _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
-                             cur_link, table, bin_s, gap, heap, seq)
+                if free:
+                    heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
+                    seq += 1
         else:
             out_kind[c] = ALIGHT
             nxt = pos + 1 if d == 0 else pos - 1
@@ -259,23 +289,9 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
             if (d == 0 and nxt == n - 1) or (d == 1 and nxt == 0):
                 cur_dir[b] = 1 - d
                 # the run ends: the bus leaves the road while it dwells at the terminal
-                dl = cur_link[b]
-                cur_link[b] = -1
-                w, seq = _leave(b, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave,
-                                t_free, cur_link, want, wl_head, wl_tail, wl_next, g_head,
-                                g_tail, dl_start, link_cap, table, bin_s, heap, seq)
-                while w >= 0:
-                    x = w
-                    nl = want[x]
-                    want[x] = -1
-                    prev = cur_link[x]
-                    cur_link[x] = -1
-                    w, seq = _leave(x, prev, t + hold_extra[nl], gap, horizon, head, tail,
-                                    nxt_on, occ, last_leave, t_free, cur_link, want, wl_head,
-                                    wl_tail, wl_next, g_head, g_tail, dl_start, link_cap, table,
-                                    bin_s, heap, seq)
-                    seq = _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave,
-                                 t_free, cur_link, table, bin_s, gap, heap, seq)
+                seq = _leave(b, cur_link[b], t, gap, horizon, head, tail, nxt_on, occ,
+                             last_leave, t_free, cur_link, link_cap, blocked_until, step, heap,
+                             seq)
             if t + dwell <= horizon:
                 heapq.heappush(heap, (t + dwell, seq, _RELEASE, b))
                 seq += 1
@@ -303,7 +319,7 @@ def link_capacity(city, config) -> np.ndarray:
 
 def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
                queueing: bool = False, gap_s: float = 0.0, link_cap=None, hold_extra=None,
-               dl_start=None, n_nodes: int = 0):
+               dl_start=None, n_nodes: int = 0, step_s: float = 0.0):
     """All stop events of the fleet up to the horizon, sorted by (time, ALIGHT before BOARD, bus).
 
     Buses are independent (`queueing=False`: one compiled pass per bus) or queue on one-lane
@@ -329,7 +345,7 @@ def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
                   else np.ascontiguousarray(hold_extra, dtype=np.float64))
             n = _bus_events_queued(t, kind, bus, route, d, pos, *args, lc, float(gap_s), he,
                                    fleet.routes.nodes, np.ascontiguousarray(dl_start, dtype=np.int64),
-                                   int(n_nodes))
+                                   int(n_nodes), float(step_s))
             if n >= 0:
                 break
             cap *= 2
@@ -376,7 +392,8 @@ def run_fast(sc, state):
     ev = bus_events(sc.fleet, table, bin_s, c.horizon_s, queueing=c.fast_bus_queueing,
                     gap_s=c.fast_queue_gap_s, link_cap=link_capacity(sc.city, c),
                     hold_extra=hold_extra, dl_start=sc.city.directed_edges[0],
-                    n_nodes=sc.city.n_nodes)
+                    n_nodes=sc.city.n_nodes,
+                    step_s=(c.delta_n * c.reaction_time_s) if c.fast_uxsim_steps else 0.0)
     state.process(*ev)
     state.bus_event_log = np.column_stack(ev)
     state.finish(sc.config.horizon_s)

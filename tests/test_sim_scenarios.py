@@ -83,7 +83,7 @@ def test_transfer_scenario():
     # passengers waiting at H after a transfer count as boarded (spec §4)
     mid = (st.p_state == 1) & (st.p_nboard == 1)
     assert res.boarded == int((st.p_nboard > 0).sum())
-    assert res.boarded >= res.completed + res.ongoing + int(mid.sum()) - 0
+    assert res.boarded >= res.completed + res.ongoing + int(mid.sum())
 
 
 def test_capacity_bound_leaves_passengers_behind():

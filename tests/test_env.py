@@ -204,3 +204,25 @@ def test_mask_is_unvisited_neighbours_of_frontier(init, seed, picks, k, lmax):
             assert len(env.routes) == k
             assert not obs["action_mask"].any()
             break
+
+
+def test_tau_uses_everyone_who_boarded(bloomington):
+    """τ (spec §6) averages wait + in-vehicle time over all who boarded, transfers in progress too."""
+    import numpy as np
+
+    from transitnet.env.reward import sigma_tau
+    from transitnet.network import RouteNetwork
+    from transitnet.sim import evaluate
+
+    res, _, state = evaluate(bloomington, RouteNetwork.existing(bloomington), alpha=1.0,
+                             mode="fast", seed=0, return_state=True)
+    boarded = state.p_nboard > 0
+    expect = float((state.p_wait[boarded] + state.p_ivt[boarded]).mean())
+    assert res.boarded_travel_time_s == pytest.approx(expect)
+    # there are boarded passengers who are neither completed nor on board (waiting to transfer),
+    # so this differs from the travel-time metric over completed + ongoing
+    assert res.boarded > res.completed + res.ongoing
+    sigma, tau = sigma_tau(res)
+    assert tau == pytest.approx(min(expect / 3600.0, 1.0))
+    assert sigma == pytest.approx(res.boarded / res.generated)
+    assert np.isfinite(tau)

@@ -47,12 +47,13 @@ class RewardConfig:
 def sigma_tau(result) -> tuple[float, float]:
     """σ (fraction) and τ from a SimulationResult.
 
-    τ uses the simulation's mean travel time (wait + in-vehicle time so far) of the passengers
-    who boarded a bus (completed and on board at the horizon). When nobody boarded there is no
-    trip to time and τ takes its worst value 1 (σ is then 0 as well).
+    τ uses the mean travel time (wait + in-vehicle time so far) of every passenger who boarded
+    a bus — completed, on board, or waiting for a transfer at the horizon (spec §6, the paper's
+    1/N_boarded Σ τ_p). When nobody boarded there is no trip to time and τ takes its worst
+    value 1 (σ is then 0 as well).
     """
     sigma = float(result.service_rate_frac)
-    tt_s = float(result.travel_time_s)
+    tt_s = float(result.boarded_travel_time_s)
     if int(result.boarded) == 0 or not math.isfinite(tt_s):
         return sigma, 1.0
     return sigma, min(tt_s / 3600.0, 1.0)

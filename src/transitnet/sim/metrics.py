@@ -37,6 +37,7 @@ class SimulationResult:
     boarded: int
     trips_total: int  # all trips (bus + car) generated in the window
     max_load: int
+    boarded_travel_time_s: float = 0.0  # mean over all who boarded (τ of the reward, spec §6)
     frequencies: list = field(default_factory=list)
     vehicles: list = field(default_factory=list)
     cars: dict = field(default_factory=dict)
@@ -127,6 +128,8 @@ def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, ho
         "wait_time_s": wait_sum / n_total if n_total else 0.0,
         "transfer_rate_frac": transfers / n_comp if n_comp else 0.0,
         "travel_time_s": travel / int(served.sum()) if served.any() else 0.0,
+        "boarded_travel_time_s": float((state.p_wait[boarded] + state.p_ivt[boarded]).sum())
+        / n_board if n_board else 0.0,
         "bus_utilization_frac": ivt_sum / (state.capacity * bus_seconds) if bus_seconds else 0.0,
         "generated": n_total, "completed": n_comp, "ongoing": n_on, "waiting": n_wait,
         "boarded": n_board, "max_load": state.max_load,

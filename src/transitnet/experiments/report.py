@@ -6,12 +6,12 @@ All figures use matplotlib's Agg backend (no display needed) and are written ato
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+from transitnet.atomic import atomic_path
 
 # (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3)
 METRICS = [
@@ -41,19 +41,8 @@ def _mpl():
 
 
 def _save_fig(fig, path: Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -210,7 +199,7 @@ def plot_bars(rows: list[dict], path, *, init: str) -> bool:
 
 
 def write_reports(out: Path, rows: list[dict], settings, *, elapsed_s: float | None = None) -> None:
-    from transitnet.experiments.runner import atomic_write_text
+    from transitnet.atomic import atomic_write_text
 
     out = Path(out)
     atomic_write_text(out / "summary.md", summary_markdown(rows, settings, elapsed_s=elapsed_s))

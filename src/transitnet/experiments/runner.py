@@ -22,13 +22,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from transitnet.atomic import atomic_write_text
 from transitnet.errors import TransitnetError
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
@@ -78,27 +77,6 @@ def _fmt_alpha(a) -> str:
     """0.3 -> "0.3", 1 -> "1.0" (the spelling of the paper and of results.csv)."""
     s = f"{float(a):g}"
     return s if any(ch in s for ch in ".e") else s + ".0"
-
-
-# ----------------------------------------------------------------------------------------------
-# atomic file helpers
-# ----------------------------------------------------------------------------------------------
-def atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -177,7 +155,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     """Design (or reload) and evaluate one design; returns its results row."""
     from transitnet.designers import design
     from transitnet.env.reward import RewardConfig, sigma_tau
-    from transitnet.network.routes import RouteNetwork, load_routes_json
+    from transitnet.network.routes import load_routes_json
     from transitnet.sim import evaluate
 
     path = out / "designs" / f"{job.name}.json"

@@ -7,9 +7,7 @@ appear only in messages and files, so a user can find the offending route in the
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -17,6 +15,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from transitnet.atomic import atomic_write_text
 from transitnet.data.city import City, DesignConstraints
 from transitnet.errors import DataError, RouteError
 
@@ -245,16 +244,4 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
 def save_routes_json(network: RouteNetwork, path) -> None:
     """Write the routes as ids; atomic (temp file in the same folder + os.replace)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(network.to_json(), fh, indent=1)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_text(path, json.dumps(network.to_json(), indent=1) + "\n")

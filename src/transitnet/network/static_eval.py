@@ -7,7 +7,6 @@ literature's numbers check the same path code the simulator uses.
 
 from __future__ import annotations
 
-import numpy as np
 
 from transitnet.data.city import City
 from transitnet.network.paths import plan_paths

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
+from transitnet.atomic import atomic_path
 from transitnet.errors import TransitnetError
 
 
@@ -15,15 +14,10 @@ def write_json_atomic(path, obj) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise TransitnetError(f"--json: folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
+    with atomic_path(path, make_parents=False) as tmp:
+        with open(tmp, "w") as f:
             json.dump(obj, f, indent=2)
             f.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def simulate_command(console, load_city, load_network, *, city, routes, alpha, mode, seed,

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from transitnet.atomic import atomic_path
 from transitnet.sim.config import SimConfig
 
 _MEM: dict = {}
@@ -99,16 +99,9 @@ def car_link_table(city, alpha: float, seed: int, config: SimConfig = SimConfig(
         except Exception:  # corrupt cache file: recompute
             pass
     table, bin_s, _info = compute_car_link_table(city, alpha, seed, config)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, table=table, bin_s=bin_s)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     _MEM[key] = (table, bin_s)
     return table, bin_s
 

@@ -75,7 +75,20 @@ def _omega(s: int, e: int, k_eff: int) -> float:
     return float((s - e) / (e * (k_eff - 1)))
 
 
-class CoverageTracker:
+class _GrowingRoutes:
+    """Shared by the trackers: a whole route is its start plus one extension per node."""
+
+    def add_route(self, nodes) -> None:
+        nodes = list(nodes)
+        if not nodes:
+            return
+        self.start_route(nodes[0])
+        for v in nodes[1:]:
+            self.extend(v)
+        self.end_route()
+
+
+class CoverageTracker(_GrowingRoutes):
     """Ψ while routes grow node by node.
 
     State per transit component c: row sums R_c = Σ_{i∈c} D_i·, column sums C_c = Σ_{j∈c} D_·j
@@ -156,15 +169,6 @@ class CoverageTracker:
         self._current = None
         self._frontier = None
 
-    def add_route(self, nodes) -> None:
-        nodes = list(nodes)
-        if not nodes:
-            return
-        self.start_route(nodes[0])
-        for v in nodes[1:]:
-            self.extend(v)
-        self.end_route()
-
     @property
     def value(self) -> float:
         if self._total <= 0:
@@ -177,7 +181,7 @@ class CoverageTracker:
         return self._label.copy()
 
 
-class OverlapTracker:
+class OverlapTracker(_GrowingRoutes):
     """ω while routes grow node by node: keeps S = Σ c_e, E = #covered links and K_eff (O(1))."""
 
     def __init__(self, city: City, routes=None):
@@ -227,15 +231,6 @@ class OverlapTracker:
     def end_route(self) -> None:
         self._cur_links = None
         self._frontier = None
-
-    def add_route(self, nodes) -> None:
-        nodes = list(nodes)
-        if not nodes:
-            return
-        self.start_route(nodes[0])
-        for v in nodes[1:]:
-            self.extend(v)
-        self.end_route()
 
     @property
     def value(self) -> float:

@@ -67,3 +67,24 @@ def test_static_eval_json(tmp_path):
     assert round(out["d_un"], 2) == 1.03
     res = runner.invoke(app, ["static-eval", "--city", "mandl", "--routes", str(p)])
     assert res.exit_code == 0 and "ATT" in res.stdout
+
+
+def test_network_check_constraints_from_the_command_line(tmp_path):
+    """Mandl's metadata says K = 6; a 4-route set is refused unless --n-routes 4 is given."""
+    routes = [["1", "2", "3", "6", "8", "10", "11", "13"], ["9", "15", "6", "4", "12", "11", "13", "14"],
+              ["14", "10", "7", "15", "6", "4", "2", "1"], ["12", "11", "10", "8", "6", "4", "5", "2"]]
+    f = tmp_path / "mandl4.json"
+    f.write_text(json.dumps([{"name": f"r{k}", "nodes": r} for k, r in enumerate(routes)]))
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(f), "--json"])
+    assert res.exit_code == 2
+    assert "4 routes" in res.output and "requires 6" in res.output
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(f), "--json",
+                              "--n-routes", "4"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["valid"] is True
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(f),
+                              "--n-routes", "4", "--max-nodes", "7"])
+    assert res.exit_code == 2 and "8 nodes" in res.output
+    res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(f),
+                              "--min-nodes", "9", "--max-nodes", "8"])
+    assert res.exit_code == 2 and "exceeds" in res.output

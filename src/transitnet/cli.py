@@ -91,9 +91,26 @@ network_app = typer.Typer(no_args_is_help=True, help="Check route networks (Ψ, 
 app.add_typer(network_app, name="network")
 
 
-def _load_network(c, routes: str, *, design_rules: bool):
+def _design_constraints(c, n_routes=None, min_nodes=None, max_nodes=None):
+    """The city's design constraints (K, L_min, L_max) with any command-line overrides."""
+    from dataclasses import replace
+
+    from transitnet.errors import TransitnetError
+
+    over = {k: v for k, v in (("n_routes", n_routes), ("min_nodes", min_nodes),
+                              ("max_nodes", max_nodes)) if v is not None}
+    for k, v in over.items():
+        if v < 1:
+            raise TransitnetError(f"--{k.replace('_', '-')} must be at least 1, got {v}")
+    cons = replace(c.constraints, **over)
+    if cons.min_nodes > cons.max_nodes:
+        raise TransitnetError(f"min nodes {cons.min_nodes} exceeds max nodes {cons.max_nodes}")
+    return cons
+
+
+def _load_network(c, routes: str, *, design_rules: bool, constraints=None):
     """`existing` -> the city's published routes (stop sequences, no L_max); else a routes file
-    held to the city's design constraints when `design_rules`."""
+    held to the design constraints (the city's unless given) when `design_rules`."""
     from transitnet.errors import RouteError
     from transitnet.network import RouteNetwork, load_routes_json
 
@@ -101,7 +118,9 @@ def _load_network(c, routes: str, *, design_rules: bool):
         if not c.existing_routes:
             raise RouteError(f"city {c.name} has no existing routes")
         return RouteNetwork.existing(c).validate(None)
-    return load_routes_json(routes, c, constraints=c.constraints if design_rules else None)
+    if design_rules and constraints is None:
+        constraints = c.constraints
+    return load_routes_json(routes, c, constraints=constraints if design_rules else None)
 
 
 @network_app.command("check")
@@ -109,8 +128,17 @@ def _load_network(c, routes: str, *, design_rules: bool):
 def network_check(city: str = typer.Option(..., "--city", help="registry name or city folder"),
                   routes: str = typer.Option(..., "--routes", help="routes JSON file, or 'existing'"),
                   alpha: float = typer.Option(1.0, "--alpha", help="modal split α (share by bus)"),
-                  as_json: bool = typer.Option(False, "--json", help="print a JSON object instead")):
-    """Validate a route network and print Ψ, ω, per-route frequency, fleet size, route lengths."""
+                  as_json: bool = typer.Option(False, "--json", help="print a JSON object instead"),
+                  n_routes: Optional[int] = typer.Option(None, "--n-routes",
+                                                         help="routes K (default: the city's)"),
+                  min_nodes: Optional[int] = typer.Option(None, "--min-nodes",
+                                                          help="min nodes per route (default: the city's)"),
+                  max_nodes: Optional[int] = typer.Option(None, "--max-nodes",
+                                                          help="max nodes per route (default: the city's)")):
+    """Validate a route network and print Ψ, ω, per-route frequency, fleet size, route lengths.
+
+    A routes file is held to the design constraints K, L_min, L_max (the city's metadata unless
+    given here); `existing` routes are checked as stop sequences only."""
     from transitnet.errors import TransitnetError
     from transitnet.network import (bus_trips, coverage_potential, max_load_frequencies, overlap,
                                     vehicles_per_route)
@@ -118,7 +146,8 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     if not 0.0 <= alpha <= 1.0:
         raise TransitnetError(f"--alpha must be in [0, 1], got {alpha}")
     c = _load(city)
-    net = _load_network(c, routes, design_rules=True)
+    net = _load_network(c, routes, design_rules=True,
+                        constraints=_design_constraints(c, n_routes, min_nodes, max_nodes))
     fr = max_load_frequencies(c, net, alpha)
     veh = vehicles_per_route(c, net, fr.freq)
     lengths, times = net.route_lengths_m(), net.route_times(60.0)

@@ -146,3 +146,30 @@ def test_genetic_beats_every_greedy_baseline(bloomington, alpha, init):
         score[name], _, _ = terminal_reward(bloomington, net, alpha=alpha, mode="fast", seed=0)
     print(alpha, init, score)
     assert score["genetic"] > max(score["greedy_demand"], score["greedy_shortest"])
+
+
+@pytest.mark.parametrize("name", HEURISTICS)
+def test_heuristics_meet_min_nodes_on_mumford(data_dir, name):
+    """Mumford3 requires 12..25 nodes per route; dead ends below 12 are built again."""
+    import warnings
+
+    from transitnet.data import load_city
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        c = load_city("mumford3")
+    assert c.constraints.min_nodes == 12
+    for seed in range(2):
+        net = design(name, c, DesignConfig(init="random"), seed=seed)
+        net.validate(c.constraints)
+        assert min(len(r) for r in net.routes) >= 12
+
+
+def test_heuristic_that_cannot_reach_min_nodes_raises():
+    from transitnet.data.city import DesignConstraints
+
+    c = hand_city(2, 6)
+    c.constraints = DesignConstraints(2, 7, 8)  # 7 nodes in a 6-node city: impossible
+    for name in HEURISTICS:
+        with pytest.raises(TransitnetError, match="short of L_min = 7"):
+            design(name, c, DesignConfig(init="transit_center"), seed=0)

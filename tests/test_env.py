@@ -226,3 +226,55 @@ def test_tau_uses_everyone_who_boarded(bloomington):
     assert tau == pytest.approx(min(expect / 3600.0, 1.0))
     assert sigma == pytest.approx(res.boarded / res.generated)
     assert np.isfinite(tau)
+
+
+def _min_city(min_nodes: int, max_nodes: int, n_routes: int = 3):
+    from transitnet.data.city import DesignConstraints
+
+    c = hand_city(n_routes, max_nodes)
+    c.constraints = DesignConstraints(n_routes, min_nodes, max_nodes)
+    return c
+
+
+def test_route_below_min_nodes_is_reported():
+    """L_min > 2: the paper's construction still ends a route at a dead end; info says so."""
+    env = RouteDesignEnv(_min_city(5, 6), alpha=1.0)
+    assert env.min_nodes == 5
+    _, info = env.reset(seed=0)
+    assert info["below_min_nodes"] is False
+    for a in (4, 5):
+        _, _, _, _, info = env.step(a)
+        assert not info["route_ended"] and info["below_min_nodes"] is False
+    _, _, _, _, info = env.step(2)  # 1-4-5-2: every neighbour of 2 is on the route
+    assert info["route_ended"] and info["route_length"] == 4
+    assert info["below_min_nodes"] is True
+    for a in (0, 3, 4, 5):  # 1-0-3-4-5 reaches 5 nodes, then 2 ends it at 6 = L_max
+        env.step(a)
+    _, _, _, _, info = env.step(2)
+    assert info["route_ended"] and info["route_length"] == 6
+    assert info["below_min_nodes"] is False
+    # an explicit min_nodes overrides the city's; L_min > L_max is refused
+    assert RouteDesignEnv(_min_city(5, 6), min_nodes=3).min_nodes == 3
+    with pytest.raises(TransitnetError, match="exceeds max_nodes"):
+        RouteDesignEnv(_min_city(5, 6), max_nodes=4)
+
+
+def test_build_with_policy_redoes_short_routes_or_says_why():
+    from transitnet.env import RouteBuilder, build_with_policy
+
+    c = _min_city(5, 6, n_routes=4)
+    # a random walk from centre 1 dead-ends at 4 nodes on some routes (1-4-5-2, 1-4-3-0, ...)
+    lengths = []
+    for seed in range(20):
+        b = RouteBuilder(c, init="transit_center")
+        routes = build_with_policy(b, np.random.default_rng(seed),
+                                   lambda b, cand, rng: int(cand[rng.integers(cand.size)]))
+        assert len(routes) == 4
+        RouteNetwork(c, routes).validate(c.constraints)
+        lengths += [len(r) for r in routes]
+    assert min(lengths) >= 5
+    # always taking the highest index: 1-4-5-2 every time, which can never reach 5 nodes
+    b = RouteBuilder(c, init="transit_center")
+    with pytest.raises(TransitnetError, match="short of L_min = 5"):
+        build_with_policy(b, np.random.default_rng(0), lambda b, cand, rng: int(cand.max()),
+                          max_tries=10)

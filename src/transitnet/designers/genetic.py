@@ -340,7 +340,10 @@ def genetic_search(city: City, config: DesignConfig, seed: int) -> GAResult:
                    ("random_walk", choose_random)]
         for s_i in range(2):
             for name, choose in sources:
-                raw = construct(city, cfg, int(rng.integers(2**31)), choose)
+                try:
+                    raw = construct(city, cfg, int(rng.integers(2**31)), choose)
+                except TransitnetError:  # this rule cannot reach L_min here: no seed from it
+                    continue
                 fixed = space.repair(raw)
                 if fixed is not None:
                     seeds.append((name, fixed))

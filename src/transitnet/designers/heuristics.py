@@ -9,6 +9,11 @@ the next node among the admissible candidates C_t:
   and the nodes already on the current route;
 - `greedy_shortest`: the candidate whose link from the frontier is shortest (metres).
 
+Every route has at least L_min nodes (`DesignConfig.min_nodes`, the city's constraint unless
+given): a route that dead-ends shorter is built again (see `construction.build_with_policy`), and
+a clear `TransitnetError` is raised when a rule cannot reach L_min, so a designer never returns a
+network that breaks the city's constraints. With L_min = 2 (Bloomington) this never triggers.
+
 Ties are broken uniformly at random with the designer's seed, which also draws the random starts.
 With `init="transit_center"` the greedy rules look only at the current route, so every route
 starting at the centre follows the same deterministic choices wherever scores are untied: that is
@@ -60,7 +65,8 @@ def make_choose_shortest(city: City):
 def construct(city: City, config: DesignConfig, seed: int, choose):
     """Routes (node tuples) from one run of the construction with `choose`."""
     cfg = config.resolved(city)
-    builder = RouteBuilder(city, n_routes=cfg.n_routes, max_nodes=cfg.max_nodes, init=cfg.init)
+    builder = RouteBuilder(city, n_routes=cfg.n_routes, max_nodes=cfg.max_nodes, init=cfg.init,
+                           min_nodes=cfg.min_nodes)
     return build_with_policy(builder, np.random.default_rng(seed), choose)
 
 

@@ -14,6 +14,17 @@ from the nodes with at least one link, and a transit centre with no link is reje
 builder is created (a clear `TransitnetError`). Hence every route has 2..max_nodes nodes and
 every episode yields K valid routes.
 
+Routes shorter than L_min. A city may require more than 2 nodes per route (`min_nodes`; the
+Mumford instances ask for 10..12). The paper's construction still ends a route at a dead end,
+however short: the builder does not look ahead. `RouteBuilder.min_nodes` holds L_min and
+`short_of_min(route)` tells whether a finished route falls below it; the environment reports this
+in `info` (`below_min_nodes`) and leaves the episode as the paper defines it. The designers, which
+must deliver valid networks, use `build_with_policy`, which builds a route that dead-ended short
+of L_min again (`redo_route`: a new start drawn for `init="random"`, the same start otherwise; the
+policy's own random draws differ) and raises a clear `TransitnetError` when `max_tries`
+consecutive attempts all dead-end short (e.g. a deterministic greedy rule from the transit
+centre). With L_min = 2 nothing changes: a route always reaches 2 nodes.
+
 `RouteBuilder` is shared by the Gymnasium environment and the heuristic designers, so both run
 under exactly the same constraints.
 """
@@ -40,7 +51,7 @@ class RouteBuilder:
     """
 
     def __init__(self, city: City, *, n_routes: int | None = None, max_nodes: int | None = None,
-                 init: str = "transit_center"):
+                 init: str = "transit_center", min_nodes: int | None = None):
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
         n_routes = city.constraints.n_routes if n_routes is None else int(n_routes)
@@ -49,9 +60,14 @@ class RouteBuilder:
             raise TransitnetError(f"n_routes must be at least 1, got {n_routes}")
         if int(max_nodes) < 2:
             raise TransitnetError(f"max_nodes (L_max) must be at least 2, got {max_nodes}")
+        min_nodes = city.constraints.min_nodes if min_nodes is None else int(min_nodes)
+        if min_nodes > int(max_nodes):
+            raise TransitnetError(f"min_nodes (L_min) {min_nodes} exceeds max_nodes (L_max) "
+                                  f"{max_nodes}")
         self.city = city
         self.n_routes = n_routes
         self.max_nodes = int(max_nodes)
+        self.min_nodes = max(2, int(min_nodes))
         self.init = init
         self._neighbors = city.neighbors
         self._start_pool = np.flatnonzero(np.asarray(city.degree) > 0)
@@ -88,6 +104,21 @@ class RouteBuilder:
         self._visited[s] = True
         self.current = [s]
         return s
+
+    def short_of_min(self, route) -> bool:
+        """Whether a finished route has fewer than L_min (`min_nodes`) nodes."""
+        return len(route) < self.min_nodes
+
+    def redo_route(self) -> int:
+        """Discard the route that ended last and start it again; returns its new start node.
+
+        Any route already started after it is discarded too (the construction is sequential).
+        """
+        if not self.routes:
+            raise TransitnetError("redo_route: no finished route to build again")
+        self.routes.pop()
+        self.done = False
+        return self._start_route()
 
     @property
     def frontier(self) -> int | None:
@@ -136,9 +167,31 @@ class RouteBuilder:
         return True, finished, self._start_route()
 
 
-def build_with_policy(builder: RouteBuilder, rng: np.random.Generator, choose) -> list[tuple[int, ...]]:
-    """Run a whole construction with `choose(builder, candidates, rng) -> node`; returns K routes."""
+def build_with_policy(builder: RouteBuilder, rng: np.random.Generator, choose, *,
+                      max_tries: int = 200) -> list[tuple[int, ...]]:
+    """Run a whole construction with `choose(builder, candidates, rng) -> node`; returns K routes.
+
+    Every route has at least `builder.min_nodes` nodes: a route that dead-ends short of it is
+    built again (`redo_route`); after `max_tries` short attempts in a row a `TransitnetError`
+    says which route could not reach L_min.
+    """
     builder.reset(rng)
+    fails = 0
     while not builder.done:
-        builder.add(choose(builder, builder.candidates(), rng))
+        ended, finished, _ = builder.add(choose(builder, builder.candidates(), rng))
+        if not ended:
+            continue
+        if not builder.short_of_min(finished):
+            fails = 0
+            continue
+        fails += 1
+        if fails >= max_tries:
+            c = builder.city
+            raise TransitnetError(
+                f"{c.name}: route {len(builder.routes)} dead-ended short of L_min = "
+                f"{builder.min_nodes} nodes in {max_tries} attempts in a row (last: "
+                f"{len(finished)} nodes from {c.node_ids[finished[0]]}, init {builder.init}); "
+                f"lower min_nodes" + (" or use init='random'" if builder.init == "transit_center"
+                                      else ""))
+        builder.redo_route()
     return list(builder.routes)

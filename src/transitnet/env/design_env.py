@@ -22,6 +22,13 @@ and a `ValueError`); with `invalid_action="ignore"` it is instead a no-op with r
 `info["invalid_action"] = True`, for tools that sample the raw action space without the mask
 (Gymnasium's env checker does).
 
+Routes below L_min: a route ends at a dead end however short (paper §3.2), so in a city that
+requires more than 2 nodes per route (`min_nodes`, the city's constraint unless given; Mumford:
+10..12) an episode can build a route shorter than that. The environment does not change the
+construction; it reports it: `info["below_min_nodes"]` is True on the step that ends such a route
+(False on every other step), and `env.network()` then fails `validate(city.constraints)`. The
+short-route penalty β2 (1 − |r_k|/L_max) is the learner's incentive to avoid it.
+
 Dead starts cannot happen (see `construction`): random starts are drawn from nodes that have a
 road link, and a transit centre without one is rejected at construction.
 """
@@ -66,8 +73,9 @@ def resolve_city(city) -> City:
 class RouteDesignEnv(gym.Env):
     """Design K bus routes node by node; terminal reward from a simulation after each route.
 
-    Parameters: `city` (City or dataset name), `n_routes` K and `max_nodes` L_max (default: the
-    city's design constraints, K = 16 and L_max = 14 on Bloomington), `init` ("transit_center" | "random"), `alpha` (modal
+    Parameters: `city` (City or dataset name), `n_routes` K, `max_nodes` L_max and `min_nodes`
+    L_min (default: the city's design constraints, K = 16, L_max = 14, L_min = 2 on Bloomington;
+    L_min is only reported, see the module docstring), `init` ("transit_center" | "random"), `alpha` (modal
     split of the simulations), `sim_mode` ("fast" | "uxsim"), `sim_seed` (the simulations' seed,
     fixed so a network always earns the same reward), `sim_config` (a `transitnet.sim.SimConfig`),
     `reward` (RewardConfig), `invalid_action` ("raise" | "ignore").
@@ -76,7 +84,7 @@ class RouteDesignEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, city="bloomington", *, n_routes: int | None = None,
-                 max_nodes: int | None = None,
+                 max_nodes: int | None = None, min_nodes: int | None = None,
                  init: str = "transit_center", alpha: float = 0.3, sim_mode: str = "fast",
                  sim_seed: int = 0, sim_config=None, reward: RewardConfig | None = None,
                  invalid_action: str = "raise", render_mode: str | None = None):
@@ -92,9 +100,11 @@ class RouteDesignEnv(gym.Env):
         if render_mode is not None:
             raise TransitnetError("RouteDesignEnv has no render modes")
         self.city = resolve_city(city)
-        self.builder = RouteBuilder(self.city, n_routes=n_routes, max_nodes=max_nodes, init=init)
+        self.builder = RouteBuilder(self.city, n_routes=n_routes, max_nodes=max_nodes, init=init,
+                                    min_nodes=min_nodes)
         self.n_routes = self.builder.n_routes
         self.max_nodes = self.builder.max_nodes
+        self.min_nodes = self.builder.min_nodes
         self.init = init
         self.alpha = float(alpha)
         self.sim_mode = sim_mode
@@ -165,6 +175,7 @@ class RouteDesignEnv(gym.Env):
             "route_index": len(self.builder.routes),
             "route_length": len(self.builder.current),
             "route_ended": False,
+            "below_min_nodes": False,
             "routes_done": len(self.builder.routes),
             "invalid_action": False,
         }
@@ -224,7 +235,8 @@ class RouteDesignEnv(gym.Env):
             info = self._base_info()
             info.update(psi=psi, omega=omega, sigma=sigma, tau=tau, penalty=penalty,
                         reward_kind="final", route_index=k, route_length=len(finished),
-                        route_ended=True, route=[int(v) for v in finished])
+                        route_ended=True, route=[int(v) for v in finished],
+                        below_min_nodes=self.builder.short_of_min(finished))
             if next_start is not None:
                 info["start_node"] = int(next_start)
         terminated = self.builder.done

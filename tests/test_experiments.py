@@ -83,3 +83,34 @@ def test_experiment_cli_bad_input(tmp_path, data_dir):
                               "--init", "transit_center", "--eval-mode", "fast",
                               "--out", str(tmp_path / "y")])
     assert res.exit_code == 2 and "no transit centre" in res.output
+
+
+def test_experiment_cli_empty_lists_are_errors(tmp_path, data_dir):
+    for extra in (["--designers", ""], ["--designers", ","]):
+        res = runner.invoke(app, ["experiment", "--city", "bloomington", "--eval-mode", "fast",
+                                  "--out", str(tmp_path / "e")] + extra)
+        assert res.exit_code == 2 and "at least one designer" in res.output
+
+
+def test_experiment_refuses_a_design_that_breaks_the_constraints(tmp_path, data_dir):
+    """A designer's network is checked against K, L_min, L_max before it is saved or evaluated."""
+    from transitnet.designers import DESIGNERS, design
+    from transitnet.network.routes import RouteNetwork
+
+    def short_one(city, config, seed):  # one route too few
+        net = design("random_walk", city, config, seed)
+        return RouteNetwork(city, net.routes[:-1])
+
+    DESIGNERS["short_one"] = short_one
+    try:
+        out = tmp_path / "bad"
+        res = runner.invoke(app, ["experiment", "--city", "bloomington", "--alpha", "0.3",
+                                  "--init", "random", "--designs", "1", "--designers",
+                                  "short_one", "--eval-mode", "fast", "--no-maps",
+                                  "--out", str(out)])
+    finally:
+        del DESIGNERS["short_one"]
+    assert res.exit_code == 2, res.output
+    assert "15 routes" in res.output and "requires 16" in res.output
+    assert not list(out.glob("designs/*.json"))
+    assert not (out / "results.csv").exists()

@@ -14,7 +14,8 @@ Every design is evaluated with the same simulation seeds (`sim_seeds`; metrics a
 more than one). `real_world` is designed once per α (init "existing", seed 0). Rerunning with
 the same DIR skips rows already in results.csv; a design whose routes file exists is reloaded
 rather than redesigned. Files are written to a temporary name and renamed, so an interrupted run
-never leaves a half-written file.
+never leaves a half-written file. A designed network that breaks the design constraints (K,
+L_min, L_max) stops the run with a clear error before it is saved or evaluated.
 """
 
 from __future__ import annotations
@@ -158,14 +159,21 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     from transitnet.network.routes import load_routes_json
     from transitnet.sim import evaluate
 
+    from transitnet.data.city import DesignConstraints
+
     path = out / "designs" / f"{job.name}.json"
+    cfg_d = design_config_for(settings, job)
     t0 = time.perf_counter()
     if path.is_file():
         net = load_routes_json(path, city, check=job.designer != "real_world")
         design_s = math.nan
     else:
-        net = design(job.designer, city, design_config_for(settings, job), job.seed)
+        net = design(job.designer, city, cfg_d, job.seed)
         design_s = time.perf_counter() - t0
+    if job.designer != "real_world":  # designed networks obey K, L_min, L_max (never silently)
+        r = cfg_d.resolved(city)
+        net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
+    if not path.is_file():
         net.save_routes_json(path)
     cfg = RewardConfig()
     per_seed, rewards = [], []
@@ -217,6 +225,12 @@ def _check_settings(settings: ExperimentSettings) -> None:
     from transitnet.designers import DESIGNERS
     from transitnet.env.construction import INITS
 
+    if not settings.designers:
+        raise TransitnetError("--designers: name at least one designer")
+    if not settings.alphas:
+        raise TransitnetError("--alpha: give at least one modal split")
+    if not settings.inits and any(d != "real_world" for d in settings.designers):
+        raise TransitnetError("--init: give at least one route start (transit_center, random)")
     for d in settings.designers:
         if d not in DESIGNERS:
             raise TransitnetError(f"unknown designer {d!r}; choose from {', '.join(DESIGNERS)}")

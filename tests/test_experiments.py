@@ -114,3 +114,30 @@ def test_experiment_refuses_a_design_that_breaks_the_constraints(tmp_path, data_
     assert "15 routes" in res.output and "requires 16" in res.output
     assert not list(out.glob("designs/*.json"))
     assert not (out / "results.csv").exists()
+
+
+def test_parallel_failure_keeps_the_rows_of_running_jobs(tmp_path, data_dir):
+    """--jobs 2: a job that fails must not throw away the row another worker finishes."""
+    import time
+
+    from transitnet.designers import DESIGNERS, design
+    from transitnet.errors import TransitnetError
+
+    def flaky(city, config, seed):
+        if seed == 1:
+            raise TransitnetError("flaky designer: seed 1 fails")
+        time.sleep(1.0)  # seed 0 is still running when seed 1 fails
+        return design("random_walk", city, config, seed)
+
+    DESIGNERS["flaky"] = flaky
+    try:
+        out = tmp_path / "par"
+        res = runner.invoke(app, ["experiment", "--city", "bloomington", "--alpha", "0.3",
+                                  "--init", "random", "--designs", "2", "--designers", "flaky",
+                                  "--eval-mode", "fast", "--no-maps", "--jobs", "2",
+                                  "--out", str(out)])
+    finally:
+        del DESIGNERS["flaky"]
+    assert res.exit_code == 2 and "seed 1 fails" in res.output
+    rows = _rows(out / "results.csv")
+    assert [(r["designer"], r["seed"]) for r in rows] == [("flaky", "0")]

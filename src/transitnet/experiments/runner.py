@@ -14,7 +14,8 @@ Every design is evaluated with the same simulation seeds (`sim_seeds`; metrics a
 more than one). `real_world` is designed once per α (init "existing", seed 0). Rerunning with
 the same DIR skips rows already in results.csv; a design whose routes file exists is reloaded
 rather than redesigned. Files are written to a temporary name and renamed, so an interrupted run
-never leaves a half-written file. A designed network that breaks the design constraints (K,
+never leaves a half-written file; with `jobs > 1` a failing job cancels the jobs not yet started
+and the rows of those still running are recorded before the error is raised. A designed network that breaks the design constraints (K,
 L_min, L_max) stops the run with a clear error before it is saved or evaluated.
 """
 
@@ -306,11 +307,23 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
         import multiprocessing as mp
 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        errors = []
         with ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx) as pool:
             futs = [pool.submit(_worker, (settings, j, str(out))) for j in todo]
             for f in as_completed(futs):
-                job, row = f.result()
+                if f.cancelled():
+                    continue
+                try:
+                    job, row = f.result()
+                except Exception as exc:  # stop queued jobs, keep what the running ones finish
+                    if not errors:
+                        for g in futs:
+                            g.cancel()
+                    errors.append(exc)
+                    continue
                 record(job, row)
+        if errors:
+            raise errors[0]
     elapsed = time.perf_counter() - t_start
     write_reports(out, rows, settings, elapsed_s=elapsed)
     return rows

@@ -141,3 +141,43 @@ def test_parallel_failure_keeps_the_rows_of_running_jobs(tmp_path, data_dir):
     assert res.exit_code == 2 and "seed 1 fails" in res.output
     rows = _rows(out / "results.csv")
     assert [(r["designer"], r["seed"]) for r in rows] == [("flaky", "0")]
+
+
+def test_ga_evaluation_budget_alone_has_no_time_limit(tmp_path, monkeypatch, data_dir):
+    """--ga-evaluations N without --ga-seconds: designs that repeat exactly (no clock cut-off)."""
+    import math
+
+    import transitnet.experiments as experiments
+
+    seen = {}
+
+    def fake_run(out, settings, console=None):
+        seen["settings"] = settings
+        (tmp_path / "summary.md").write_text("ok\n")
+
+    monkeypatch.setattr(experiments, "run_experiment", fake_run)
+    base = ["experiment", "--designers", "genetic", "--eval-mode", "fast", "--out", str(tmp_path)]
+    assert runner.invoke(app, base + ["--ga-evaluations", "50"]).exit_code == 0
+    assert seen["settings"].ga_evaluations == 50 and math.isinf(seen["settings"].ga_seconds)
+    assert runner.invoke(app, base).exit_code == 0
+    assert seen["settings"].ga_seconds == 60.0 and seen["settings"].ga_evaluations is None
+    assert runner.invoke(app, base + ["--ga-evaluations", "50", "--ga-seconds", "5"]).exit_code == 0
+    assert seen["settings"].ga_seconds == 5.0
+
+
+def test_experiment_cli_bad_budgets(tmp_path, data_dir):
+    for extra, msg in ((["--ga-seconds", "0"], "--ga-seconds must be positive"),
+                       (["--ga-evaluations", "0"], "--ga-evaluations must be at least 1")):
+        res = runner.invoke(app, ["experiment", "--designers", "genetic", "--eval-mode", "fast",
+                                  "--out", str(tmp_path / "b")] + extra)
+        assert res.exit_code == 2 and msg in res.output, res.output
+
+
+def test_summary_states_the_ga_budget():
+    from transitnet.experiments.report import summary_markdown
+    from transitnet.experiments.runner import ExperimentSettings
+
+    s = summary_markdown([], ExperimentSettings(ga_seconds=float("inf"), ga_evaluations=40))
+    assert "genetic budget: 40 simulations per design" in s
+    s = summary_markdown([], ExperimentSettings(ga_seconds=30, ga_evaluations=None))
+    assert "genetic budget: 30 s per design" in s

@@ -246,7 +246,9 @@ def experiment_cmd(
                                       "--designers", help="comma-separated designer names"),
         eval_mode: str = typer.Option("uxsim", "--eval-mode", help="evaluation simulation: uxsim or fast"),
         sim_seed: list[int] = typer.Option([0], "--sim-seed", help="simulation seed(s), the same for every design"),
-        ga_seconds: float = typer.Option(60.0, "--ga-seconds", help="genetic-algorithm time budget per design (s)"),
+        ga_seconds: Optional[float] = typer.Option(
+            None, "--ga-seconds", help="genetic-algorithm time budget per design (s); default 60, "
+            "or no time limit when --ga-evaluations is given (designs that repeat exactly)"),
         ga_evaluations: Optional[int] = typer.Option(None, "--ga-evaluations",
                                                      help="genetic-algorithm simulation budget per design"),
         jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes"),
@@ -267,6 +269,8 @@ def experiment_cmd(
             alphas.append(float(extra))
         except ValueError:
             raise TransitnetError(f"unexpected argument {extra!r}") from None
+    if ga_seconds is None:  # an evaluation budget alone must not be cut short by the clock
+        ga_seconds = 60.0 if ga_evaluations is None else float("inf")
     settings = ExperimentSettings(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),

@@ -141,8 +141,10 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
         f"{', '.join(str(s) for s in settings.sim_seeds)} (the same for every design)",
         f"- {n_designs} design(s) per designer and configuration (seeds 0..{n_designs - 1}); "
         f"real-world: the existing routes, once per α",
-        f"- genetic budget: {settings.ga_seconds:g} s"
-        + (f" or {settings.ga_evaluations} simulations" if settings.ga_evaluations else "")
+        "- genetic budget: "
+        + " or ".join(([f"{settings.ga_seconds:g} s"] if math.isfinite(settings.ga_seconds) else [])
+                      + ([f"{settings.ga_evaluations} simulations"] if settings.ga_evaluations
+                         else []))
         + " per design (objective: R_final on the fast evaluator, its own simulation seed)",
         f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"
         + (f"; wall time of the last run {elapsed_s:.0f} s" if elapsed_s is not None else ""),

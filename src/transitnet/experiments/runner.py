@@ -249,6 +249,10 @@ def _check_settings(settings: ExperimentSettings) -> None:
         raise TransitnetError("need at least one simulation seed")
     if settings.jobs < 1:
         raise TransitnetError("--jobs must be at least 1")
+    if not float(settings.ga_seconds) > 0:
+        raise TransitnetError(f"--ga-seconds must be positive, got {settings.ga_seconds}")
+    if settings.ga_evaluations is not None and int(settings.ga_evaluations) < 1:
+        raise TransitnetError(f"--ga-evaluations must be at least 1, got {settings.ga_evaluations}")
 
 
 def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, console=None,

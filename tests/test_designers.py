@@ -173,3 +173,12 @@ def test_heuristic_that_cannot_reach_min_nodes_raises():
     for name in HEURISTICS:
         with pytest.raises(TransitnetError, match="short of L_min = 7"):
             design(name, c, DesignConfig(init="transit_center"), seed=0)
+
+
+@pytest.mark.parametrize("name", HEURISTICS + ["genetic"])
+def test_no_transit_centre_is_a_clear_error(name):
+    c = hand_city()
+    c.transit_center = None
+    cfg = DesignConfig(init="transit_center", progress=False, ga=GAConfig(max_evaluations=2))
+    with pytest.raises(TransitnetError, match="no transit centre"):
+        design(name, c, cfg, seed=0)

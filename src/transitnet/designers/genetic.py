@@ -66,9 +66,9 @@ class _Space:
         self.K, self.L, self.Lmin = cfg.n_routes, cfg.max_nodes, max(2, cfg.min_nodes)
         if self.Lmin > self.L:
             raise TransitnetError(f"min_nodes {self.Lmin} exceeds max_nodes {self.L}")
-        self.tc = int(city.transit_center) if cfg.init == "transit_center" else None
         if cfg.init == "transit_center" and city.transit_center is None:
             raise TransitnetError(f"{city.name} has no transit centre; use init='random'")
+        self.tc = int(city.transit_center) if cfg.init == "transit_center" else None
         self.nb = city.neighbors
         d = np.array(city.demand, dtype=float)
         np.fill_diagonal(d, 0.0)

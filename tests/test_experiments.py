@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import json
 
+import pytest
+
 from typer.testing import CliRunner
 
 from transitnet.cli import app
@@ -48,6 +50,22 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
     assert "Service Rate (%)" in summary and "Genetic" in summary
     designs = json.loads((out / "designs" / "genetic__random__a0.3__s0.json").read_text())
     assert len(designs) == 16
+    # every design evaluated with the same simulation seed and mode
+    assert {(r["sim_seed"], r["eval_mode"]) for r in rows} == {("0", "fast")}
+    # reward = R_final of the complete network, from the evaluation simulation (seed 0)
+    from transitnet.env import terminal_reward
+    from transitnet.env.design_env import resolve_city
+    from transitnet.network.routes import load_routes_json
+
+    city = resolve_city("bloomington")
+    for name in ("genetic__random__a0.3__s0", "greedy_demand__transit_center__a1.0__s0"):
+        net = load_routes_json(out / "designs" / f"{name}.json", city)
+        net.validate(city.constraints)
+        d, i, a, s = name.split("__")
+        row = next(r for r in rows if (r["designer"], r["init"], "a" + r["alpha"],
+                                       "s" + r["seed"]) == (d, i, a, s))
+        want, _, _ = terminal_reward(city, net, alpha=float(a[1:]), mode="fast", seed=0)
+        assert float(row["reward"]) == pytest.approx(want, rel=1e-9)
 
     # resume: nothing to do, rows unchanged
     before = (out / "results.csv").read_text()

@@ -91,6 +91,12 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
     res = runner.invoke(app, [a if a != "fast" else "uxsim" for a in ARGS] + ["--out", str(out)])
     assert res.exit_code == 2
     assert "different experiment" in res.output
+    # so is a different genetic budget (its designs would not be comparable)
+    i = ARGS.index("--ga-evaluations")
+    other = ARGS[:i + 1] + [str(int(ARGS[i + 1]) + 1)] + ARGS[i + 2:]
+    res = runner.invoke(app, other + ["--out", str(out)])
+    assert res.exit_code == 2
+    assert "different experiment" in res.output and "ga_budget" in res.output
 
 
 def test_experiment_cli_bad_input(tmp_path, data_dir):

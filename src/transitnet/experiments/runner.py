@@ -56,7 +56,10 @@ class ExperimentSettings:
     def fingerprint(self) -> dict:
         """Settings that fix what a row means (a resumed run must match them)."""
         return {"city": self.city, "eval_mode": self.eval_mode,
-                "sim_seeds": [int(s) for s in self.sim_seeds]}
+                "sim_seeds": [int(s) for s in self.sim_seeds],
+                # the genetic designs depend on its budget: never mix budgets in one table
+                "ga_budget": {"seconds": self.ga_seconds, "evaluations": self.ga_evaluations,
+                              "population": self.ga_population}}
 
 
 @dataclass(frozen=True)

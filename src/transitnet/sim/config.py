@@ -4,6 +4,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from transitnet.errors import TransitnetError
+
+
+class SimConfigError(TransitnetError, ValueError):
+    """A simulation setting outside its valid range (named in the message)."""
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -49,6 +55,44 @@ class SimConfig:
     """UXsim mode: simulate the car trips (False: buses alone; a diagnostic)."""
     progress: bool = False
     """Show a Rich progress bar in UXsim mode."""
+
+    def __post_init__(self):
+        def bad(field: str, why: str):
+            raise SimConfigError(f"SimConfig.{field} {why}, got {getattr(self, field)!r}")
+
+        def positive(*fields):
+            for f in fields:
+                if not float(getattr(self, f)) > 0:
+                    bad(f, "must be > 0")
+
+        def non_negative(*fields):
+            for f in fields:
+                if not float(getattr(self, f)) >= 0:
+                    bad(f, "must be >= 0")
+
+        def whole(field: str, lo: int):
+            v = getattr(self, field)
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                bad(field, f"must be a whole number >= {lo}")
+
+        positive("horizon_s", "jam_density", "reaction_time_s", "load_factor", "table_bin_s")
+        non_negative("demand_start_s", "dwell_s", "transfer_penalty_s", "fast_queue_gap_s")
+        # passengers generated after H would be counted but never released (spec §3: the
+        # window lies inside the horizon)
+        if not self.demand_start_s <= self.demand_end_s:
+            bad("demand_start_s", f"must be <= demand_end_s ({self.demand_end_s})")
+        if not self.demand_end_s <= self.horizon_s:
+            bad("demand_end_s", f"must be <= horizon_s ({self.horizon_s})")
+        whole("capacity", 1)
+        whole("delta_n", 1)
+        whole("f_min", 1)
+        whole("f_max", 1)
+        if self.f_max < self.f_min:
+            bad("f_max", f"must be >= f_min ({self.f_min})")
+        if self.link_times not in ("uxsim", "free"):
+            bad("link_times", "must be 'uxsim' or 'free'")
+        if self.uxsim_engine not in ("python", "cpp"):
+            bad("uxsim_engine", "must be 'python' or 'cpp'")
 
     @property
     def window_s(self) -> float:

@@ -68,6 +68,8 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
         raise ValueError(f"alpha must be in [0, 1], got {alpha}")
     if network.n_routes < 1:
         raise ValueError("the network has no routes")
+    # every route a simple walk of >= 2 valid nodes (a 1-node route crashed the compiled movers)
+    network.validate()
     c = config
     fr = max_load_frequencies(city, network, alpha, capacity=c.capacity, delta=c.load_factor,
                               f_min=c.f_min, f_max=c.f_max, dwell_s=c.dwell_s,

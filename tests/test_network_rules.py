@@ -191,3 +191,38 @@ def test_integer_ids_accepted(tmp_path):
     p = tmp_path / "r.json"
     p.write_text('[{"name": "a", "nodes": [1, 2, "3"]}]')
     assert load_routes_json(p, g).routes[0].nodes == (0, 1, 2)
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(dwell_s=-500.0), "dwell_s"),  # negative edge costs crashed the process (bad_alloc)
+    (dict(transfer_penalty_s=-1000.0), "transfer_penalty_s"),
+    (dict(headways_s=[-600.0, 100.0]), "headways_s"),
+    (dict(headways_s=[float("nan"), 100.0]), "headways_s"),
+])
+def test_plan_paths_rejects_negative_costs(city, net, kw, message):
+    with pytest.raises(ValueError, match=message):
+        plan_paths(city, net, **kw)
+
+
+@pytest.mark.parametrize("alpha, kw, message", [
+    (1.0, dict(capacity=0), "capacity"),  # was f = 30 for every route
+    (1.0, dict(capacity=-40), "capacity"),
+    (1.0, dict(delta=0.0), "delta"),
+    (1.0, dict(f_min=5, f_max=2), "f_max"),  # was silently f = 2
+    (1.0, dict(f_min=-1), "f_min"),
+    (-0.5, {}, "alpha"),
+    (2.0, {}, "alpha"),
+])
+def test_max_load_frequencies_rejects_bad_parameters(city, net, alpha, kw, message):
+    with pytest.raises(ValueError, match=message):
+        max_load_frequencies(city, net, alpha, **kw)
+
+
+def test_fleet_rejects_bad_frequencies(city, net):
+    with pytest.raises(ValueError, match="frequency"):
+        fleet_size(city, net, [2, -3])  # was a fleet of −1 vehicles
+    with pytest.raises(ValueError, match="one frequency per route"):
+        vehicles_per_route(city, net, [2, 2, 2])
+    with pytest.raises(ValueError, match="frequency"):
+        bus_trips(city, net, [2, float("nan")])
+    assert fleet_size(city, net, [0, 2]) == 1  # a route at f = 0 needs no vehicle

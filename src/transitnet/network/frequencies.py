@@ -116,6 +116,15 @@ def max_load_frequencies(city: City, network: RouteNetwork, alpha: float, *, cap
                          ) -> FrequencyResult:
     """f_k = clamp(ceil(Q_k / (δ·C)), f_min, f_max); Q_k = max over route k's segments, both
     directions, of (directed link load / routes serving the link)."""
+    if not 0.0 <= float(alpha) <= 1.0:
+        raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+    for name, v in (("capacity", capacity), ("delta", delta)):
+        if not float(v) > 0:
+            raise ValueError(f"{name} must be > 0, got {v}")
+    if not 0 <= f_min:
+        raise ValueError(f"f_min must be >= 0, got {f_min}")
+    if not f_min <= f_max:
+        raise ValueError(f"f_max must be >= f_min ({f_min}), got {f_max}")
     if plans is None:
         plans = plan_paths(city, network, dwell_s=dwell_s, transfer_penalty_s=transfer_penalty_s)
     loads = segment_loads(city, network, plans, alpha=alpha)
@@ -132,6 +141,15 @@ def max_load_frequencies(city: City, network: RouteNetwork, alpha: float, *, cap
                            capacity=float(capacity), delta=float(delta))
 
 
+def _checked_freq(network: RouteNetwork, freq) -> np.ndarray:
+    f = np.asarray(freq, dtype=float)
+    if f.shape != (network.n_routes,):
+        raise ValueError(f"need one frequency per route ({network.n_routes}), got shape {f.shape}")
+    if not np.all(np.isfinite(f) & (f >= 0)):
+        raise ValueError(f"every frequency must be finite and >= 0 buses/h, got {f.tolist()}")
+    return f
+
+
 def cycle_times_s(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> np.ndarray:
     """Round-trip time of each route: 2 × (Σ link free-flow times + dwell × (|r| − 1))."""
     return 2.0 * network.route_times(dwell_s)
@@ -139,7 +157,7 @@ def cycle_times_s(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> n
 
 def vehicles_per_route(city: City, network: RouteNetwork, freq, dwell_s: float = 60.0) -> np.ndarray:
     """ceil(f_k · cycle_k / 3600): the buses needed to hold headway 3600/f_k round the cycle."""
-    f = np.asarray(freq, dtype=float)
+    f = _checked_freq(network, freq)
     return np.ceil(f * cycle_times_s(city, network, dwell_s) / 3600.0 - _ROUND_EPS).astype(np.int64)
 
 
@@ -150,7 +168,7 @@ def fleet_size(city: City, network: RouteNetwork, freq, dwell_s: float = 60.0) -
 def bus_trips(city: City, network: RouteNetwork, freq, horizon_s: float = HORIZON_S) -> int:
     """Buses dispatched over the horizon (the reference's "fleet"): per route and direction,
     departures at t = 0, h, 2h, … strictly before H, i.e. ceil(f_k · H / 3600)."""
-    f = np.asarray(freq, dtype=float)
+    f = _checked_freq(network, freq)
     per_dir = np.ceil(f * horizon_s / 3600.0 - _ROUND_EPS)
     return int(2 * per_dir.sum())
 

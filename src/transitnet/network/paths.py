@@ -124,6 +124,10 @@ class PathPlans:
 def plan_paths(city: City, network: RouteNetwork, *, dwell_s: float = 60.0,
                transfer_penalty_s: float = 300.0, headways_s=None, pairs=None) -> PathPlans:
     """Shortest route-aware journeys for `pairs` (default: all OD pairs with demand)."""
+    # Dijkstra needs non-negative edge costs (negative ones made the walk below run away)
+    for name, v in (("dwell_s", dwell_s), ("transfer_penalty_s", transfer_penalty_s)):
+        if not float(v) >= 0:
+            raise ValueError(f"{name} must be >= 0, got {v}")
     n = city.n_nodes
     pairs = city.od_pairs if pairs is None else np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     pairs = np.asarray(pairs, dtype=np.int64)
@@ -134,6 +138,8 @@ def plan_paths(city: City, network: RouteNetwork, *, dwell_s: float = 60.0,
         h = np.asarray(headways_s, dtype=float)
         if h.shape != (network.n_routes,):
             raise ValueError(f"headways_s must have one value per route ({network.n_routes})")
+        if not np.all(h >= 0):  # inf (a route without service) is allowed, NaN is not
+            raise ValueError(f"headways_s must be >= 0 seconds, got {h.tolist()}")
         wait = 0.5 * h
     edge_cost = cand.in_vehicle_s + transfer_penalty_s + TIE_EPS_S + wait[cand.route] \
         if len(cand.route) else np.zeros(0)

@@ -57,6 +57,23 @@ def check_invariants(city, net, alpha, mode, cfg, seed):
         j = nodes.index(int(state.leg_alight[leg]))  # the route reaches the alight stop ...
         assert (j > pos) if d == 0 else (j < pos)  # ... downstream in its direction
         assert state.p_first_leg[p] <= leg < state.p_last_leg[p]
+    # ... and the direction a boarding was labelled with is where the bus really goes: every bus
+    # alternates BOARD(pos, d) -> ALIGHT(next stop in d, d) -> BOARD(same stop, d, reversed only
+    # at the terminal), so the log's direction is the mover's, not just a label
+    ev = state.bus_event_log
+    for b in range(sc.fleet.n_buses):
+        e = ev[ev[:, 2] == b]
+        e = e[np.lexsort((e[:, 1], e[:, 0]))]
+        n = len(r.route(int(sc.fleet.bus_route[b])))
+        assert np.all(e[:, 3] == sc.fleet.bus_route[b])
+        for x, y in zip(e[:-1], e[1:]):
+            d, pos = int(x[4]), int(x[5])
+            if x[1] == 1:  # BOARD -> ALIGHT at the next stop in direction d
+                assert (y[1], y[4], y[5]) == (0, d, pos + (1 if d == 0 else -1)), (b, x, y)
+            else:  # ALIGHT -> BOARD at the same stop, turning only at the terminal
+                turn = (d == 0 and pos == n - 1) or (d == 1 and pos == 0)
+                assert (y[1], y[5], y[4]) == (1, pos, 1 - d if turn else d), (b, x, y)
+                assert y[0] >= x[0] + cfg.dwell_s - 1e-6  # the dwell
     # times are non-negative
     assert np.all(state.p_wait >= 0) and np.all(state.p_ivt >= 0)
     assert res.wait_time_s >= 0 and res.travel_time_s >= 0

@@ -104,3 +104,36 @@ def test_capacity_bound_leaves_passengers_behind():
     boarded = st.p_nboard > 0
     assert np.any(st.p_wait[boarded] > 720.0)
     assert res.service_rate_frac < 0.15
+
+
+@pytest.mark.parametrize("alpha", [0.3, 1.0])
+def test_metrics_follow_spec_section_4(alpha):
+    """Each metric recomputed from the passengers' own times by the definitions of spec §4, on a
+    scenario with completed, on-board, waiting and never-connected passengers."""
+    # 0-1-2-3 served; 4 is joined by road only (4->0 trips go by car); a full bus leaves people
+    city = line_city(5, demand={(0, 3): 900.0, (3, 0): 100.0, (3, 1): 50.0, (4, 0): 300.0})
+    res, sc, st = _run(city, [(0, 1, 2, 3)], alpha=alpha, f_min=1, f_max=1,
+                       demand_end_s=10_000.0)  # demand until H: some are on board at the end
+    H = sc.config.horizon_s
+    n = st.n_passengers
+    comp, on, wait = (st.p_state == s for s in (COMPLETED, 2, 1))
+    assert comp.any() and on.any() and wait.any()
+    boarded = st.p_nboard > 0
+    # modal split: only connected pairs ride, α of them
+    assert res.trips_total == sc.trips.n and n == int(sc.bus.sum())
+    assert not np.any(sc.bus & (sc.trips.origin == 4))
+    conn = sc.trips.origin != 4
+    assert n == int((conn & (sc.trips.u_mode < alpha)).sum())
+    assert res.service_rate_frac == pytest.approx(boarded.sum() / n)
+    assert res.demand_served_frac == pytest.approx(boarded.sum() / (alpha * sc.trips.n))
+    # a passenger still waiting for a first bus has waited since generation, until H
+    never = wait & ~boarded
+    assert np.allclose(st.p_wait[never], H - st.p_t[never])
+    assert res.wait_time_s == pytest.approx(st.p_wait.sum() / n)
+    served = comp | on
+    assert res.travel_time_s == pytest.approx((st.p_wait + st.p_ivt)[served].mean())
+    assert res.transfer_rate_frac == 0.0
+    assert res.route_efficiency == pytest.approx(comp.sum() / (3 * 0.6))
+    assert res.bus_utilization_frac == pytest.approx(
+        st.p_ivt.sum() / (sc.config.capacity * sc.fleet.n_buses * H))
+    assert res.fleet_size == sc.fleet.n_buses == 1

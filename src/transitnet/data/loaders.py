@@ -78,15 +78,20 @@ def _numeric(df: pd.DataFrame, col: str, path: Path, what: str) -> np.ndarray:
     return vals
 
 
-def _read_json(path: Path):
-    """Parse a JSON file; errors name the file and line. Returns (data, text)."""
+def _read_text(path: Path) -> str:
+    """A text file's contents (UTF-8, BOM tolerated); unreadable files -> DataError."""
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        return path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DataError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
                         file=str(path)) from None
     except OSError as exc:
         raise DataError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
+
+
+def _read_json(path: Path):
+    """Parse a JSON file; errors name the file and line. Returns (data, text)."""
+    text = _read_text(path)
     try:
         return json.loads(text), text
     except json.JSONDecodeError as exc:
@@ -373,13 +378,7 @@ def _read_lines(path: Path) -> list[tuple[int, list[str]]]:
     """Non-blank lines of a whitespace-separated text file as (1-based line number, tokens)."""
     if not path.is_file():
         raise DataError("file not found", file=str(path))
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
-                        file=str(path)) from None
-    except OSError as exc:
-        raise DataError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
+    text = _read_text(path)
     return [(i, ln.split()) for i, ln in enumerate(text.splitlines(), start=1) if ln.split()]
 
 

@@ -158,7 +158,8 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
         "nodes_covered": net.nodes_covered, "edges_used": net.edges_used,
         "edges_shared": net.edges_shared,
         "routes": [{"name": r.name or f"route {k + 1}", "nodes": c.ids(r.nodes),
-                    "n_nodes": len(r.nodes), "length_m": float(lengths[k]),
+                    "n_nodes": len(r.nodes), "stops": c.ids(r.stop_nodes),
+                    "n_stops": r.n_stops, "length_m": float(lengths[k]),
                     "one_way_time_s": float(times[k]), "frequency": int(fr.freq[k]),
                     "q_max": float(fr.q_max[k]), "vehicles": int(veh[k])}
                    for k, r in enumerate(net.routes)],
@@ -167,10 +168,11 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
         print_json(out)
         return
     t = Table(title=f"{c.name}: {len(net)} routes from {routes} (α = {alpha:g})")
-    for col in ("route", "nodes", "length km", "one-way min", "max load/h", "buses/h", "vehicles"):
+    for col in ("route", "nodes", "stops", "length km", "one-way min", "max load/h", "buses/h",
+                "vehicles"):
         t.add_column(col, justify="left" if col == "route" else "right")
     for r in out["routes"]:
-        t.add_row(r["name"], str(r["n_nodes"]), f"{r['length_m'] / 1000:.2f}",
+        t.add_row(r["name"], str(r["n_nodes"]), str(r["n_stops"]), f"{r['length_m'] / 1000:.2f}",
                   f"{r['one_way_time_s'] / 60:.1f}", f"{r['q_max']:.1f}", str(r["frequency"]),
                   str(r["vehicles"]))
     console.print(t)

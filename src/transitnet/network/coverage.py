@@ -3,6 +3,12 @@
 The design environment grows a route one node at a time and needs Ψ and ω after every step, so
 the trackers keep just enough state to update in O(n) (Ψ) and O(1) (ω) per node instead of
 recomputing components and edge counts from scratch.
+
+Routes with non-stop positions (an existing route's gap nodes, spec §1): Ψ is about where a
+passenger can get on, get off and transfer, so its components join each route's consecutive
+*stops* and cover only stop nodes (a node a bus merely drives through neither covers demand nor
+links two routes). ω is about the roads shared, so it counts every link the buses drive (the
+whole walk). Designed routes stop everywhere, where the two readings agree.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ from scipy.sparse import csgraph
 
 from transitnet.data.city import City
 from transitnet.errors import RouteError
-from transitnet.network.routes import as_node_lists
+from transitnet.network.routes import as_node_lists, as_stop_lists
 
 
 def _offdiag_demand(city: City) -> np.ndarray:
@@ -25,10 +31,11 @@ def _offdiag_demand(city: City) -> np.ndarray:
 def transit_components(city: City, routes) -> np.ndarray:
     """(n,) component label of each node in the transit network; -1 for uncovered nodes.
 
-    Routes sharing a node are one component (a passenger can transfer there).
+    Routes sharing a stop are one component (a passenger can transfer there); a node a route
+    only drives through is neither covered by it nor a transfer point.
     """
     n = city.n_nodes
-    lists = [r for r in as_node_lists(routes) if len(r) > 0]
+    lists = [r for r in as_stop_lists(routes) if len(r) > 0]
     if not lists:
         return np.full(n, -1, dtype=np.int64)
     a = np.concatenate([np.asarray(r[:-1], dtype=np.int64) for r in lists])

@@ -151,7 +151,7 @@ def _checked_freq(network: RouteNetwork, freq) -> np.ndarray:
 
 
 def cycle_times_s(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> np.ndarray:
-    """Round-trip time of each route: 2 × (Σ link free-flow times + dwell × (|r| − 1))."""
+    """Round-trip time of each route: 2 × (Σ link free-flow times + dwell × (stops − 1))."""
     return 2.0 * network.route_times(dwell_s)
 
 

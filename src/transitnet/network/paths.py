@@ -46,7 +46,9 @@ class LegCandidates:
 def leg_candidates(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> LegCandidates:
     """All (route, direction, board position, alight position) legs with their in-vehicle time.
 
-    In-vehicle time from position a to b: Σ link times between them + dwell × (|b − a| − 1).
+    Legs board and alight only at stop positions (an existing route's gap nodes are driven
+    through). In-vehicle time from position a to b: Σ link times between them + dwell × (number
+    of stops strictly between them).
     """
     lt = city.link_time
     cols: dict[str, list[np.ndarray]] = {k: [] for k in
@@ -58,8 +60,12 @@ def leg_candidates(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> 
         nodes = np.asarray(r.nodes, dtype=np.int64)
         links = network._checked_links(k)
         cum = np.concatenate([[0.0], np.cumsum(lt[links])])
+        stop = r.stop_mask
+        n_before = np.concatenate([[0], np.cumsum(stop)])  # stops among positions < i
         a, b = np.triu_indices(L, k=1)  # a < b
-        ivt = cum[b] - cum[a] + dwell_s * (b - a - 1)
+        keep = stop[a] & stop[b]
+        a, b = a[keep], b[keep]
+        ivt = cum[b] - cum[a] + dwell_s * (n_before[b] - n_before[a + 1])
         for d, (bp, ap) in enumerate(((a, b), (b, a))):
             cols["route"].append(np.full(len(a), k, dtype=np.int64))
             cols["dir"].append(np.full(len(a), d, dtype=np.int64))

@@ -1,7 +1,11 @@
 """Routes and route networks (spec §2): validation, JSON I/O and the per-route geometry.
 
-A `Route` is a tuple of node *indices* run in both directions; every node is a stop. Node ids
-appear only in messages and files, so a user can find the offending route in their own data.
+A `Route` is a tuple of node *indices* run in both directions (the road walk the buses drive)
+with an optional per-position stop mask. Designed routes stop at every node (no mask); an
+existing route whose published stops are not adjacent has the gap nodes the loader inserted
+(spec §1) as non-stop positions: the bus drives through them without dwelling and nobody boards
+or alights there. Terminals are always stops. Node ids appear only in messages and files, so a
+user can find the offending route in their own data.
 """
 
 from __future__ import annotations
@@ -26,9 +30,37 @@ class Route:
 
     nodes: tuple[int, ...]
     name: str = ""
+    stops: tuple[bool, ...] | None = None
+    """Per-position stop mask (None: every node is a stop). Terminals must be stops."""
 
     def __post_init__(self):
         object.__setattr__(self, "nodes", tuple(int(v) for v in self.nodes))
+        if self.stops is not None:
+            m = tuple(bool(v) for v in self.stops)
+            if len(m) != len(self.nodes):
+                raise RouteError(f"route {self.name!r}: stop mask has {len(m)} entries for "
+                                 f"{len(self.nodes)} nodes")
+            if m and not (m[0] and m[-1]):
+                raise RouteError(f"route {self.name!r}: terminals must be stops")
+            object.__setattr__(self, "stops", None if all(m) else m)
+
+    @property
+    def stop_mask(self) -> np.ndarray:
+        """(len,) bool: True where the bus stops (dwells, passengers board/alight)."""
+        if self.stops is None:
+            return np.ones(len(self.nodes), dtype=bool)
+        return np.asarray(self.stops, dtype=bool)
+
+    @property
+    def stop_nodes(self) -> tuple[int, ...]:
+        """The node indices the route stops at, in order."""
+        if self.stops is None:
+            return self.nodes
+        return tuple(v for v, s in zip(self.nodes, self.stops) if s)
+
+    @property
+    def n_stops(self) -> int:
+        return len(self.nodes) if self.stops is None else int(sum(self.stops))
 
     def __len__(self) -> int:
         return len(self.nodes)
@@ -42,6 +74,13 @@ def as_node_lists(routes) -> list[tuple[int, ...]]:
     for r in routes:
         out.append(r.nodes if isinstance(r, Route) else tuple(int(v) for v in r))
     return out
+
+
+def as_stop_lists(routes) -> list[tuple[int, ...]]:
+    """Like `as_node_lists`, but each route's stop sequence (plain sequences: every node)."""
+    if isinstance(routes, RouteNetwork):
+        routes = routes.routes
+    return [r.stop_nodes if isinstance(r, Route) else tuple(int(v) for v in r) for r in routes]
 
 
 class RouteNetwork:
@@ -59,8 +98,10 @@ class RouteNetwork:
     # ----- construction ----------------------------------------------------------------------
     @classmethod
     def existing(cls, city: City) -> "RouteNetwork":
-        """The city's published routes, as the road walks the buses drive (gaps expanded)."""
-        return cls(city, [Route(r.path, r.name) for r in city.existing_routes])
+        """The city's published routes, as the road walks the buses drive (gaps expanded); only
+        the published stops are stops, the nodes inserted in gaps are driven through."""
+        return cls(city, [Route(r.path, r.name, stops=_stop_mask(r.path, r.stops))
+                          for r in city.existing_routes])
 
     @classmethod
     def load_routes_json(cls, path, city: City, *, constraints: DesignConstraints | None = None,
@@ -142,9 +183,9 @@ class RouteNetwork:
         return links
 
     def route_times(self, dwell_s: float = 60.0) -> np.ndarray:
-        """One-way time of each route in seconds: free-flow link times + dwell × (|r| − 1)."""
+        """One-way time of each route in seconds: free-flow link times + dwell × (stops − 1)."""
         lt = self.city.link_time
-        return np.array([lt[self._checked_links(k)].sum() + dwell_s * max(len(r.nodes) - 1, 0)
+        return np.array([lt[self._checked_links(k)].sum() + dwell_s * max(r.n_stops - 1, 0)
                          for k, r in enumerate(self.routes)], dtype=float)
 
     def route_lengths_m(self) -> np.ndarray:
@@ -163,14 +204,15 @@ class RouteNetwork:
 
     @cached_property
     def node_route_counts(self) -> np.ndarray:
+        """(n,) number of routes stopping at each node (nodes only driven through do not count)."""
         cnt = np.zeros(self.city.n_nodes, dtype=np.int64)
         for r in self.routes:
-            cnt[np.unique(np.asarray(r.nodes, dtype=np.int64))] += 1
+            cnt[np.unique(np.asarray(r.stop_nodes, dtype=np.int64))] += 1
         return cnt
 
     @property
     def nodes_covered(self) -> int:
-        """Nodes served by at least one route."""
+        """Nodes served by at least one route (stops; links driven count in edges_used)."""
         return int((self.node_route_counts > 0).sum())
 
     @property
@@ -184,9 +226,41 @@ class RouteNetwork:
         return int((self.link_route_counts > 1).sum())
 
     def to_json(self) -> list[dict]:
+        """Each route as its stop sequence (ids), like the source file: for designed routes the
+        whole walk; for existing ones only the published stops (`load_routes_json(...,
+        check=False)` expands the gaps again)."""
         ids = self.city.node_ids
-        return [{"name": r.name or f"route {k + 1}", "nodes": [ids[v] for v in r.nodes]}
+        return [{"name": r.name or f"route {k + 1}", "nodes": [ids[v] for v in r.stop_nodes]}
                 for k, r in enumerate(self.routes)]
+
+
+def _stop_mask(path, stops) -> tuple[bool, ...]:
+    """Mark the positions of `path` that are the listed `stops` (in order; a subsequence)."""
+    mask = []
+    j = 0
+    stops = list(stops)
+    for v in path:
+        hit = j < len(stops) and v == stops[j]
+        mask.append(hit)
+        j += hit
+    if j != len(stops):
+        raise RouteError("existing route: stops are not a subsequence of its path")
+    return tuple(mask)
+
+
+def expand_stop_sequence(city: City, stops: Sequence[int]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """A stop sequence as a road walk: non-adjacent consecutive stops joined by the free-flow
+    shortest road path (spec §1); returns (walk, stop mask)."""
+    walk = [int(stops[0])] if len(stops) else []
+    mask = [True] if len(stops) else []
+    for a, b in zip(stops[:-1], stops[1:]):
+        if city.link_id_matrix[a, b] >= 0:
+            seg = [int(b)]
+        else:
+            seg = [int(v) for v in city.shortest_path(int(a), int(b))[1:]]
+        walk.extend(seg)
+        mask.extend([False] * (len(seg) - 1) + [True])
+    return tuple(walk), tuple(mask)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -196,8 +270,11 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
                      check: bool = True) -> RouteNetwork:
     """Read `[{"name":..., "nodes":[ids...]}]` (ids str or int). Errors name file and line.
 
-    With `check`, routes must be simple walks on the road graph; with `constraints`, also the
-    design limits (K routes, min..max nodes).
+    With `check`, routes must be simple walks on the road graph (every node a stop: the rule
+    for designed networks); with `constraints`, also the design limits (K routes, min..max
+    nodes). Without `check` the file is read as a stop sequence, like an existing-routes file:
+    non-adjacent consecutive stops are joined by the shortest road path, whose inserted nodes
+    are not stops.
     """
     path = Path(path)
     if not path.is_file():
@@ -231,7 +308,14 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
                 raise DataError(f"route {name!r}: unknown node id {sid!r}", file=str(path),
                                 line=line, value=sid)
             idx.append(city.index_of[sid])
-        routes.append(Route(tuple(idx), name))
+        if check:
+            routes.append(Route(tuple(idx), name))
+        else:
+            try:
+                walk, mask = expand_stop_sequence(city, idx)
+            except ValueError as exc:
+                raise DataError(f"route {name!r}: {exc}", file=str(path), line=line) from None
+            routes.append(Route(walk, name, stops=mask if len(walk) >= 2 else None))
     net = RouteNetwork(city, routes)
     if check:
         try:

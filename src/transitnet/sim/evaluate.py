@@ -77,7 +77,8 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     freq = np.asarray(fr.freq)
     plans = plan_paths(city, network, dwell_s=c.dwell_s, transfer_penalty_s=c.transfer_penalty_s,
                        headways_s=3600.0 / freq, pairs=city.od_pairs)
-    routes = Routes.from_lists([r.nodes for r in network.routes])
+    routes = Routes.from_lists([r.nodes for r in network.routes],
+                               [r.stops for r in network.routes])
     fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s)
     trips = trips_for(city, seed, c)
     reachable = plans.reachable & (plans.pair_n_legs > 0)

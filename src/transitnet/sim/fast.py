@@ -24,25 +24,30 @@ from transitnet.sim.transit import ALIGHT, BOARD
 @njit(cache=True)
 def _bus_events(fill, out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                 bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
-                table, bin_s, dwell, horizon):
+                table, bin_s, dwell, horizon, r_stop):
+    """Stop events of every bus (free of each other). A position that is not a stop (r_stop)
+    is driven through: no events, no dwell."""
     nb = table.shape[1]
     c = 0
     for b in range(bus_route.shape[0]):
         k = bus_route[b]
-        n = r_off[k + 1] - r_off[k]
+        ro = r_off[k]
+        n = r_off[k + 1] - ro
         so = seg_off[k]
         d = bus_dir[b]
         pos = bus_pos[b]
         t = bus_t0[b]
+        at_stop = r_stop[ro + pos]
         while t <= horizon:
-            if fill:
-                out_t[c] = t
-                out_kind[c] = BOARD
-                out_bus[c] = b
-                out_route[c] = k
-                out_dir[c] = d
-                out_pos[c] = pos
-            c += 1
+            if at_stop:
+                if fill:
+                    out_t[c] = t
+                    out_kind[c] = BOARD
+                    out_bus[c] = b
+                    out_route[c] = k
+                    out_dir[c] = d
+                    out_pos[c] = pos
+                c += 1
             if d == 0:
                 dl = seg_fwd[so + pos]
                 nxt = pos + 1
@@ -56,6 +61,9 @@ def _bus_events(fill, out_t, out_kind, out_bus, out_route, out_dir, out_pos,
             if t > horizon:
                 break
             pos = nxt
+            at_stop = r_stop[ro + pos]
+            if not at_stop:
+                continue
             if fill:
                 out_t[c] = t
                 out_kind[c] = ALIGHT
@@ -140,8 +148,8 @@ def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, 
 @njit(cache=True)
 def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                        bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
-                       table, bin_s, dwell, horizon, link_cap, gap, hold_extra, r_nodes,
-                       dl_start, n_nodes, step):
+                       table, bin_s, dwell, horizon, r_stop, link_cap, gap, hold_extra,
+                       r_nodes, dl_start, n_nodes, step):
     """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE / ADMIT events).
 
     Each directed link is a FIFO: no overtaking, and a bus reaches the stop at the link's end
@@ -152,7 +160,9 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     it leaves the road) departs through its node's FIFO departure queue, whose head blocks the
     rest, and which goes before buses waiting on the road (UXsim generates before it
     transfers). A link takes one new vehicle per step. A bus physically leaves its stop
-    hold_extra[next link] after its dwell (UXsim step grid, see `bus_link_times`).
+    hold_extra[next link] after its dwell (UXsim step grid, see `bus_link_times`). At a
+    position that is not a stop (r_stop) the bus is handled as at a stop with no dwell and no
+    events (it drives through).
     Returns the number of events, or -1 when the output arrays are too small.
     """
     n_dl = table.shape[0]
@@ -240,7 +250,8 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
         if typ == _RELEASE:
             out_kind[c] = BOARD
             out_pos[c] = pos
-            c += 1
+            if r_stop[r_off[k] + pos]:
+                c += 1
             if d == 0:
                 nl = seg_fwd[so + pos]
             else:
@@ -284,7 +295,9 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
             out_kind[c] = ALIGHT
             nxt = pos + 1 if d == 0 else pos - 1
             out_pos[c] = nxt
-            c += 1
+            nxt_stop = r_stop[r_off[k] + nxt]
+            if nxt_stop:
+                c += 1
             cur_pos[b] = nxt
             if (d == 0 and nxt == n - 1) or (d == 1 and nxt == 0):
                 cur_dir[b] = 1 - d
@@ -292,8 +305,9 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                 seq = _leave(b, cur_link[b], t, gap, horizon, head, tail, nxt_on, occ,
                              last_leave, t_free, cur_link, link_cap, blocked_until, step, heap,
                              seq)
-            if t + dwell <= horizon:
-                heapq.heappush(heap, (t + dwell, seq, _RELEASE, b))
+            t_dep = t + dwell if nxt_stop else t
+            if t_dep <= horizon:
+                heapq.heappush(heap, (t_dep, seq, _RELEASE, b))
                 seq += 1
     return c
 
@@ -331,7 +345,8 @@ def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
         table = table[:, None]
     args = (fleet.bus_route, fleet.bus_dir, fleet.bus_pos, fleet.bus_t0, fleet.routes.off,
             np.ascontiguousarray(fleet.seg_off), fleet.seg_dl_fwd, fleet.seg_dl_bwd, table,
-            float(bin_s), float(fleet.dwell_s), float(horizon))
+            float(bin_s), float(fleet.dwell_s), float(horizon),
+            np.ascontiguousarray(fleet.routes.stop, dtype=np.bool_))
     z_f, z_i = np.zeros(0), np.zeros(0, dtype=np.int64)
     n = _bus_events(False, z_f, z_i, z_i, z_i, z_i, z_i, *args)
     if queueing:

@@ -1,10 +1,11 @@
 """Bus fleet and dispatch (spec §2–§3), shared by both movers.
 
 Route k runs n_k = ceil(f_k · cycle_k / 3600) vehicles, cycle_k = 2 × (Σ link free-flow times +
-dwell × (|r_k| − 1)). The vehicles are spread evenly around the cycle at t = 0: vehicle i has
+dwell × (stops_k − 1)); a node the route only drives through (not a stop) has no dwell. The vehicles are spread evenly around the cycle at t = 0: vehicle i has
 phase φ_i = i · cycle_k / n_k, vehicle 0 leaves terminal A (the first node) at t = 0 and, for
 even n_k, vehicle n_k/2 leaves terminal B at t = 0; the others start at the stop their phase
-puts them next (they wait there until the time the free-flow cycle would have them leave it).
+puts them next (they wait there until the time the free-flow cycle would have them leave it;
+only stops are starting points).
 Every vehicle shuttles end to end until the horizon, with the dwell at every stop (terminals
 included). So the headway in each direction is cycle_k / n_k ≤ 3600 / f_k from the start.
 """
@@ -87,19 +88,25 @@ def build_fleet(city, routes: Routes, freq, dwell_s: float, step_s: float = 0.0)
         tff.append(city.link_time[city.link_id_matrix[a, b]])
     cat = (lambda xs, dt: np.concatenate(xs).astype(dt)) if K else (lambda xs, dt: np.zeros(0, dt))
     seg_fwd, seg_bwd, seg_t = cat(fwd, np.int64), cat(bwd, np.int64), cat(tff, np.float64)
-    cycle = np.array([2.0 * (t.sum() + dwell_s * (len(t))) for t in tff]) if K else np.zeros(0)
+    dws = [dwell_s * routes.route_stop(k).astype(np.float64) for k in range(K)]  # per position
+    cycle = (np.array([2.0 * (tff[k].sum() + dws[k][1:].sum()) for k in range(K)]) if K
+             else np.zeros(0))
     vehicles = np.maximum(1, np.ceil(freq * cycle / 3600.0 - 1e-9)).astype(np.int64)
     br, bd, bp, bt = [], [], [], []
     for k in range(K):
         t = tff[k]
+        dw = dws[k]
+        st = routes.route_stop(k)
         n = len(t) + 1
         half = cycle[k] / 2.0
         # departures of one free-flow cycle: (phase, dir, pos)
-        fwd_ph = np.concatenate([[0.0], np.cumsum(t[:-1] + dwell_s)]) if n > 1 else np.zeros(0)
-        bwd_ph = half + np.concatenate([[0.0], np.cumsum((t + dwell_s)[::-1][:-1])])
+        fwd_ph = np.concatenate([[0.0], np.cumsum(t[:-1] + dw[1:-1])]) if n > 1 else np.zeros(0)
+        bwd_ph = half + np.concatenate([[0.0], np.cumsum((t + dw[:-1])[::-1][:-1])])
         ph = np.concatenate([fwd_ph, bwd_ph, [cycle[k]]])
         dirs = np.concatenate([np.zeros(n - 1, np.int64), np.ones(n - 1, np.int64), [0]])
         poss = np.concatenate([np.arange(n - 1), np.arange(n - 1, 0, -1), [0]])
+        keep = st[poss]  # buses start only at stops
+        ph, dirs, poss = ph[keep], dirs[keep], poss[keep]
         nv = int(vehicles[k])
         phi = np.arange(nv) * (cycle[k] / nv)
         j = np.searchsorted(ph, phi - 1e-9, side="left")

@@ -7,8 +7,12 @@ events* in time order and hands them to `TransitState.process` in one or more ch
   off; those with another leg join the queue of that leg at once (a transfer), the others have
   completed their trip;
 - kind BOARD at the time a bus leaves a stop (arrival + dwell): waiting passengers board in the
-  order they joined their queue, up to the capacity, if this bus reaches their leg's alight stop
-  in its current direction (common lines: any route, any bus).
+  order they joined their queue, up to the capacity, if this bus *stops* at their leg's alight
+  stop further on in its current direction (common lines: any route, any bus).
+
+Only stop positions of a route (`Routes.stop`) have events; a node a bus merely drives through
+(an existing route's gap node, spec §1) is never a boarding or alighting point — events there
+are ignored, and it is never taken as a downstream alight stop.
 
 Waiting passengers are indexed by queue = (stop, alight stop of their current leg), each a FIFO
 linked list, so a departure looks only at the queues towards the stops downstream of the bus
@@ -66,7 +70,7 @@ def _release(t_until, cur, p_t, p_leg, leg_board, leg_alight, qid, p_state, p_tq
 
 @njit(cache=True)
 def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
-             r_nodes, r_off, leg_board, leg_alight, qid, capacity,
+             r_nodes, r_stop, r_off, leg_board, leg_alight, qid, capacity,
              p_t, p_leg, p_last_leg, p_state, p_tq, p_next, p_wait, p_ivt, p_tb, p_nboard,
              p_done, q_head, q_tail, bus_pax, bus_load, cur, stats,
              rec_on, rec_p, rec_bus, rec_route, rec_dir, rec_pos, rec_t, rec_leg, rec_load):
@@ -79,6 +83,8 @@ def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
         b = ev_bus[e]
         k = ev_route[e]
         pos = ev_pos[e]
+        if not r_stop[r_off[k] + pos]:
+            continue  # driven through, not a stop
         stop = r_nodes[r_off[k] + pos]
         if ev_kind[e] == ALIGHT:
             load = bus_load[b]
@@ -118,7 +124,7 @@ def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
                     j = pos - 1
                     step = -1
                 while 0 <= j < n_k:
-                    q = qid[stop, r_nodes[lo + j]]
+                    q = qid[stop, r_nodes[lo + j]] if r_stop[lo + j] else -1
                     if q >= 0:
                         h = q_head[q]
                         if h >= 0 and p_tq[h] < best_t:
@@ -166,19 +172,42 @@ def _finish(horizon, p_state, p_tq, p_tb, p_wait, p_ivt):
 
 @dataclass
 class Routes:
-    """Route stop sequences as flat arrays (node indices)."""
+    """Route walks as flat arrays (node indices) with a per-position stop flag."""
 
     nodes: np.ndarray  # (Σ n_k,) int64
     off: np.ndarray  # (K+1,) int64
+    stop: np.ndarray | None = None  # (Σ n_k,) bool; None: every position is a stop
+
+    def __post_init__(self):
+        if self.stop is None:
+            self.stop = np.ones(self.nodes.shape[0], dtype=np.bool_)
+        else:
+            self.stop = np.ascontiguousarray(self.stop, dtype=np.bool_)
+            if self.stop.shape != self.nodes.shape:
+                raise ValueError("Routes.stop must have one flag per route position")
+            for k in range(self.n_routes):
+                a, b = int(self.off[k]), int(self.off[k + 1])
+                if b > a and not (self.stop[a] and self.stop[b - 1]):
+                    raise ValueError(f"route {k}: terminals must be stops")
 
     @classmethod
-    def from_lists(cls, routes) -> "Routes":
+    def from_lists(cls, routes, stops=None) -> "Routes":
+        """`routes`: node index sequences; `stops`: per route a bool mask or None (all stops)."""
         lens = [len(r) for r in routes]
         off = np.zeros(len(routes) + 1, dtype=np.int64)
         off[1:] = np.cumsum(lens)
         nodes = (np.concatenate([np.asarray(r, dtype=np.int64) for r in routes])
                  if routes else np.zeros(0, dtype=np.int64))
-        return cls(nodes=nodes, off=off)
+        stop = None
+        if stops is not None:
+            stop = np.ones(nodes.shape[0], dtype=np.bool_)
+            for k, m in enumerate(stops):
+                if m is not None:
+                    stop[off[k]:off[k + 1]] = np.asarray(m, dtype=np.bool_)
+        return cls(nodes=nodes, off=off, stop=stop)
+
+    def route_stop(self, k: int) -> np.ndarray:
+        return self.stop[self.off[k]:self.off[k + 1]]
 
     @property
     def n_routes(self) -> int:
@@ -276,7 +305,8 @@ class TransitState:
                  np.ascontiguousarray(ev_route, dtype=np.int64),
                  np.ascontiguousarray(ev_dir, dtype=np.int64),
                  np.ascontiguousarray(ev_pos, dtype=np.int64),
-                 self.routes.nodes, self.routes.off, self.leg_board, self.leg_alight, self.qid,
+                 self.routes.nodes, self.routes.stop, self.routes.off, self.leg_board,
+                 self.leg_alight, self.qid,
                  self.capacity, self.p_t, self.p_leg, self.p_last_leg, self.p_state, self.p_tq,
                  self.p_next, self.p_wait, self.p_ivt, self.p_tb, self.p_nboard, self.p_done,
                  self.q_head, self.q_tail, self.bus_pax, self.bus_load, self.cur, self.stats,

@@ -8,14 +8,15 @@ reported. Every link both ways, one lane, UXsim defaults otherwise (`uxworld.py`
 Buses, Python engine (default): each one-way run of a bus is a UXsim vehicle held to its
 route's links with `Vehicle.enforce_route`; a per-vehicle `user_function` hook notices the bus
 at the end of a link (it has reached a stop: ALIGHT event) and withholds its next link until the
-dwell is over (BOARD event), so the bus stands on the road and the traffic behind it waits. At
+dwell is over (BOARD event; a node the route only drives through has neither events nor dwell), so the bus stands on the road and the traffic behind it waits. At
 the terminal the run ends and the next run (the other direction) is added to depart after the
 dwell. Buses are thus delayed by congestion and delay the cars.
 
 Buses, C++ engine (`config.uxsim_engine="cpp"`): the C++ engine calls no Python hooks, so each
-stop-to-stop segment of a bus is its own UXsim vehicle (one link, enforce_route). The world is
+stop-to-stop segment of a bus is its own UXsim vehicle (its links, enforce_route). The world is
 stepped in chunks of one dwell; after each chunk the segments that arrived are read, and the
-next segment is added to depart after the dwell. The bus then leaves the road while it dwells
+next segment is added to depart after the dwell (a segment runs to the next stop, over the links
+of any node the route only drives through). The bus then leaves the road while it dwells
 (it does not block the traffic behind it), the difference from the Python engine.
 
 Both feed the *same* `TransitState` with the stop events read from UXsim, chunk by chunk, so
@@ -78,6 +79,7 @@ class _PythonBuses:
         self.dt = float(W.DELTAT)
         self.dwell_steps = int(round(fleet.dwell_s / self.dt))
         self.routes = fleet.routes
+        self.is_stop = fleet.routes.stop.tolist()
         self.seg_off = fleet.seg_off
         n_ff, n_ux = link_steps(city, self.dt)
         self.extra = (n_ff - n_ux).tolist()  # steps added to the dwell before entering a link
@@ -135,12 +137,16 @@ class _PythonBuses:
         link = veh.link
         if link is None or veh.x < link.length:
             return
-        if inf[7] is not link:  # just reached the stop at the end of this link
+        if inf[7] is not link:  # just reached the node at the end of this link
             pos = positions[nxt]
-            self.sink.push(t, ALIGHT, b, k, d, pos)
-            self.sink.push(t + self.dwell_steps * self.dt, BOARD, b, k, d, pos)
+            if self.is_stop[int(self.routes.off[k]) + pos]:
+                self.sink.push(t, ALIGHT, b, k, d, pos)
+                self.sink.push(t + self.dwell_steps * self.dt, BOARD, b, k, d, pos)
+                held = self.dwell_steps
+            else:  # driven through: no dwell, no events (same step grid as a stop)
+                held = 0
             inf[5] = nxt + 1
-            inf[6] = T + self.dwell_steps + self.extra[inf[4][nxt]]
+            inf[6] = T + held + self.extra[inf[4][nxt]]
             inf[7] = link
         # the node moves the bus on at the next step: withhold the link until then
         if T + 1 < inf[6]:
@@ -155,6 +161,7 @@ class _CppBuses:
         self.dt = float(W.DELTAT)
         self.dwell = float(fleet.dwell_s)
         self.routes = fleet.routes
+        self.is_stop = fleet.routes.stop.tolist()
         self.seg_off = fleet.seg_off
         self.active = []  # (vehicle, bus, route, dir, arrival pos, route length)
         self.n_seg = 0
@@ -166,16 +173,25 @@ class _CppBuses:
         k = int(f.bus_route[b])
         n = int(self.routes.off[k + 1] - self.routes.off[k])
         so = int(self.seg_off[k])
-        if d == 0:
-            dl, nxt = int(f.seg_dl_fwd[so + pos]), pos + 1
-        else:
-            dl, nxt = int(f.seg_dl_bwd[so + pos - 1]), pos - 1
+        # to the next stop (over the links of any node the route only drives through)
+        ro = int(self.routes.off[k])
+        dls = []
+        nxt = pos
+        while True:
+            if d == 0:
+                dls.append(int(f.seg_dl_fwd[so + nxt]))
+                nxt += 1
+            else:
+                dls.append(int(f.seg_dl_bwd[so + nxt - 1]))
+                nxt -= 1
+            if self.is_stop[ro + nxt]:
+                break
         nodes = self.routes.route(k)
         self.sink.push(t_dep, BOARD, b, k, d, pos)
         t_dep = max(t_dep, getattr(self.W, "T", 0) * self.dt)
         veh = self.W.addVehicle(str(int(nodes[pos])), str(int(nodes[nxt])), float(t_dep),
                                 name=f"bus{b}_{self.n_seg}")
-        veh.enforce_route([self.W.get_link(str(dl))])
+        veh.enforce_route([self.W.get_link(str(dl)) for dl in dls])
         self.n_seg += 1
         self.active.append((veh, b, k, d, nxt, n))
 

@@ -88,3 +88,12 @@ def test_network_check_constraints_from_the_command_line(tmp_path):
     res = runner.invoke(app, ["network", "check", "--city", "mandl", "--routes", str(f),
                               "--min-nodes", "9", "--max-nodes", "8"])
     assert res.exit_code == 2 and "exceeds" in res.output
+
+
+def test_routes_file_error_names_the_right_line(tmp_path):
+    """A route *named* "nodes" must not shift the line reported for a later bad route."""
+    f = tmp_path / "r.json"
+    f.write_text('[\n {"name": "nodes",\n  "nodes": ["1", "2"]},\n {"name": "b",\n  "nodes": ["1", "999"]}\n]\n')
+    res = runner.invoke(app, ["static-eval", "--city", "mandl", "--routes", str(f)])
+    assert res.exit_code == 2
+    assert "line 5" in res.output and "'999'" in res.output

@@ -308,20 +308,21 @@ def _json_list_item_lines(text: str) -> list[int]:
         pos = end
 
 
-def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
-    """Parse a routes JSON file (`[{"name":..., "nodes":[...]}]`) as stop sequences.
+def read_route_file(path: str | Path, city: City) -> list[tuple[str, list[int], int | None]]:
+    """Parse a routes JSON file `[{"name":..., "nodes":[ids...]}]` (ids str or int).
 
-    Stops must be known nodes without repeats; gaps between non-adjacent consecutive stops are
-    filled with the shortest road path and reported in `city.warnings`.
+    Returns (name, node indices, line) per route; errors name the file, the route's line and
+    the value. Shared by existing-route files and designed-route files.
     """
     path = Path(path)
     if not path.is_file():
         raise DataError("file not found", file=str(path))
     data, text = _read_json(path)
     if not isinstance(data, list):
-        raise DataError("expected a JSON list of routes", file=str(path), line=1)
+        raise DataError("expected a JSON list of routes [{\"name\": ..., \"nodes\": [...]}]",
+                        file=str(path), line=1)
     item_lines = _json_list_item_lines(text)
-    routes = []
+    out = []
     for k, item in enumerate(data):
         line = item_lines[k] if k < len(item_lines) else None
         if not isinstance(item, dict) or "nodes" not in item:
@@ -331,13 +332,44 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
         raw = item["nodes"]
         if not isinstance(raw, list):
             raise DataError(f"route {rname!r}: 'nodes' must be a list", file=str(path), line=line)
-        stops = []
+        idx = []
         for v in raw:
+            if isinstance(v, bool) or not isinstance(v, (str, int)):
+                raise DataError(f"route {rname!r}: node id {v!r} must be a string or integer",
+                                file=str(path), line=line, value=v)
             sid = str(v).strip()
             if sid not in city.index_of:
                 raise DataError(f"route {rname!r}: unknown node id {sid!r}", file=str(path),
                                 line=line, value=sid)
-            stops.append(city.index_of[sid])
+            idx.append(city.index_of[sid])
+        out.append((rname, idx, line))
+    return out
+
+
+def expand_stop_sequence(city: City, stops) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """A stop sequence as a road walk: non-adjacent consecutive stops joined by the free-flow
+    shortest road path (spec §1; the inserted nodes are driven through, not stops).
+
+    Returns (walk, stop mask); ValueError when two consecutive stops have no road between them.
+    """
+    walk = [int(stops[0])] if len(stops) else []
+    mask = [True] if len(stops) else []
+    for a, b in zip(stops[:-1], stops[1:]):
+        seg = [int(b)] if city.are_adjacent(a, b) else \
+            [int(v) for v in city.shortest_path(int(a), int(b))[1:]]
+        walk.extend(seg)
+        mask.extend([False] * (len(seg) - 1) + [True])
+    return tuple(walk), tuple(mask)
+
+
+def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
+    """Parse a routes JSON file (`[{"name":..., "nodes":[...]}]`) as stop sequences.
+
+    Stops must be known nodes without repeats; gaps between non-adjacent consecutive stops are
+    filled with the shortest road path and reported in `city.warnings`.
+    """
+    routes = []
+    for rname, stops, line in read_route_file(path, city):
         if len(stops) < 2:
             raise DataError(f"route {rname!r}: needs at least 2 stops, has {len(stops)}",
                             file=str(path), line=line)
@@ -345,10 +377,8 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
             dup = next(city.node_ids[s] for s in stops if stops.count(s) > 1)
             raise DataError(f"route {rname!r}: stop {dup!r} appears more than once",
                             file=str(path), line=line, value=dup)
-        walk = [stops[0]]
         for a, b in zip(stops[:-1], stops[1:]):
             if city.are_adjacent(a, b):
-                walk.append(b)
                 continue
             try:
                 gap = city.shortest_path(a, b)
@@ -361,7 +391,7 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
                    f"{' -> '.join(city.ids(gap))}")
             city.warnings.append(msg)
             _warnings.warn(msg, stacklevel=2)
-            walk.extend(gap[1:])
+        walk, _ = expand_stop_sequence(city, stops)
         if len(set(walk)) != len(walk):
             msg = (f"route {rname!r}: the road path between its stops passes a node more than "
                    f"once")

@@ -11,7 +11,6 @@ user can find the offending route in their own data.
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 
 from transitnet.atomic import atomic_write_text
 from transitnet.data.city import City, DesignConstraints
+from transitnet.data.loaders import expand_stop_sequence, read_route_file
 from transitnet.errors import DataError, RouteError
 
 
@@ -248,21 +248,6 @@ def _stop_mask(path, stops) -> tuple[bool, ...]:
     return tuple(mask)
 
 
-def expand_stop_sequence(city: City, stops: Sequence[int]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
-    """A stop sequence as a road walk: non-adjacent consecutive stops joined by the free-flow
-    shortest road path (spec §1); returns (walk, stop mask)."""
-    walk = [int(stops[0])] if len(stops) else []
-    mask = [True] if len(stops) else []
-    for a, b in zip(stops[:-1], stops[1:]):
-        if city.link_id_matrix[a, b] >= 0:
-            seg = [int(b)]
-        else:
-            seg = [int(v) for v in city.shortest_path(int(a), int(b))[1:]]
-        walk.extend(seg)
-        mask.extend([False] * (len(seg) - 1) + [True])
-    return tuple(walk), tuple(mask)
-
-
 # ----------------------------------------------------------------------------------------------
 # JSON I/O
 # ----------------------------------------------------------------------------------------------
@@ -277,37 +262,8 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
     are not stops.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError("routes file not found", file=str(path))
-    text = path.read_text()
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DataError(f"invalid JSON: {exc.msg}", file=str(path), line=exc.lineno) from None
-    if not isinstance(data, list):
-        raise DataError("expected a JSON list of routes [{\"name\": ..., \"nodes\": [...]}]",
-                        file=str(path), line=1)
-    node_lines = [text.count("\n", 0, m.start()) + 1 for m in re.finditer(r'"nodes"', text)]
     routes = []
-    for k, item in enumerate(data):
-        line = node_lines[k] if k < len(node_lines) else None
-        if not isinstance(item, dict) or "nodes" not in item:
-            raise DataError(f"route #{k + 1} must be an object with 'name' and 'nodes'",
-                            file=str(path), line=line)
-        name = str(item.get("name", f"route {k + 1}"))
-        raw = item["nodes"]
-        if not isinstance(raw, list):
-            raise DataError(f"route {name!r}: 'nodes' must be a list", file=str(path), line=line)
-        idx = []
-        for v in raw:
-            if isinstance(v, bool) or not isinstance(v, (str, int)):
-                raise DataError(f"route {name!r}: node id {v!r} must be a string or integer",
-                                file=str(path), line=line, value=v)
-            sid = str(v).strip()
-            if sid not in city.index_of:
-                raise DataError(f"route {name!r}: unknown node id {sid!r}", file=str(path),
-                                line=line, value=sid)
-            idx.append(city.index_of[sid])
+    for name, idx, line in read_route_file(path, city):
         if check:
             routes.append(Route(tuple(idx), name))
         else:

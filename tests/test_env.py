@@ -278,3 +278,17 @@ def test_build_with_policy_redoes_short_routes_or_says_why():
     with pytest.raises(TransitnetError, match="short of L_min = 5"):
         build_with_policy(b, np.random.default_rng(0), lambda b, cand, rng: int(cand.max()),
                           max_tries=10)
+
+
+def test_reward_can_be_recomputed_from_the_simulate_json(bloomington):
+    """The JSON of `simulate` carries every input of R_final (σ, τ's travel time, Ψ, ω)."""
+    from transitnet.env.reward import RewardConfig, terminal_reward
+    from transitnet.network import RouteNetwork
+    from transitnet.sim import evaluate
+
+    net = RouteNetwork.existing(bloomington)
+    j = evaluate(bloomington, net, alpha=0.3, mode="fast", seed=0).to_json()
+    want, _, _ = terminal_reward(bloomington, net, alpha=0.3, mode="fast", seed=0)
+    tau = min(j["boarded_travel_time_min"] * 60 / 3600.0, 1.0)
+    got = RewardConfig().final(j["psi"], j["service_rate"] / 100, tau, j["omega"])
+    assert got == pytest.approx(want, rel=1e-12)

@@ -88,6 +88,7 @@ class SimulationResult:
             "nodes_covered": self.nodes_covered,
             "edges_used": self.edges_used,
             "edges_shared": self.edges_shared,
+            "boarded_travel_time_min": self.boarded_travel_time_s / 60.0,  # behind τ (spec §6)
             "bus_trips": self.bus_trips,
             "n_routes": self.n_routes,
             "route_length_km": self.route_length_km,

@@ -146,6 +146,16 @@ def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, 
 
 
 @njit(cache=True)
+def _fifo_push(q_head, q_tail, q_next, q, b):
+    """Append bus b to FIFO queue q (linked list: head/tail per queue, next per bus)."""
+    if q_tail[q] < 0:
+        q_head[q] = b
+    else:
+        q_next[q_tail[q]] = b
+    q_tail[q] = b
+
+
+@njit(cache=True)
 def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                        bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
                        table, bin_s, dwell, horizon, r_stop, link_cap, gap, hold_extra,
@@ -267,11 +277,7 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                                  heap, seq)
                 else:
                     want[b] = nl
-                    if g_tail[node] < 0:
-                        g_head[node] = b
-                    else:
-                        wl_next[g_tail[node]] = b
-                    g_tail[node] = b
+                    _fifo_push(g_head, g_tail, wl_next, node, b)
                     if free:
                         heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
                         seq += 1
@@ -283,11 +289,7 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
                              cur_link, blocked_until, step, table, bin_s, gap, heap, seq)
             else:
                 want[b] = nl
-                if wl_tail[nl] < 0:
-                    wl_head[nl] = b
-                else:
-                    wl_next[wl_tail[nl]] = b
-                wl_tail[nl] = b
+                _fifo_push(wl_head, wl_tail, wl_next, nl, b)
                 if free:
                     heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
                     seq += 1

@@ -26,4 +26,19 @@ class DataError(TransitnetError):
 
 
 class RouteError(TransitnetError):
-    """A route or route network that breaks the transit rules (spec §2)."""
+    """A route or route network that breaks the transit rules (spec §2).
+
+    `route` is the 0-based position of the offending route in its network (None: the network as
+    a whole), so that a reader of a routes file can add the file and line to the message.
+    """
+
+    def __init__(self, message: str, route: int | None = None):
+        self.route = route
+        super().__init__(message)
+
+
+class ExperimentInterrupted(TransitnetError):
+    """Ctrl-C during an experiment: the rows already recorded are kept, a rerun resumes."""
+
+    def __init__(self, message: str = "interrupted; rerun the same command to resume"):
+        super().__init__(message)

@@ -1,22 +1,26 @@
-"""The `transitnet` command line (Typer + Rich).
+"""The `transitnet` command line (Typer + Rich): city show, network check, static-eval,
+simulate, demo, experiment.
 
-Every command reports bad input as one clear line on stderr and exits with code 2; no
-traceback reaches the user. Sub-commands live in small `_cmd_*` functions so that later
-pipeline steps (simulate, experiment, train) add themselves here without touching the others.
+Every command runs inside `user_errors` (transitnet.cli_errors), the one place that turns an
+expected failure into one line on stderr (exit code 2; Ctrl-C: exit code 130) — no traceback
+reaches the user. What several commands share (loading a city and routes, the fast-mode
+settings, the JSON output) is in transitnet.cli_support.
 """
 
 from __future__ import annotations
 
-import functools
 import json
+import math
 import sys
-import warnings
 from typing import Optional
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
+from transitnet.cli_errors import user_errors
+from transitnet.cli_support import (design_constraints, load_city_arg, load_network_arg,
+                                    require_demand)
 from transitnet.errors import TransitnetError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -25,45 +29,25 @@ city_app = typer.Typer(no_args_is_help=True, help="Inspect city datasets.")
 app.add_typer(city_app, name="city")
 
 console = Console()
-err_console = Console(stderr=True)
-
-
-def user_errors(fn):
-    """Turn TransitnetError (bad input) into a one-line message and exit code 2."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # reported through city.warnings
-                return fn(*args, **kwargs)
-        except (TransitnetError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-            # one line whatever the terminal width (soft_wrap), the message is not markup
-            from rich.markup import escape
-
-            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False,
-                              soft_wrap=True)
-            raise typer.Exit(code=2) from None
-
-    return wrapper
 
 
 def print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=2) + "\n")
 
 
-def _load(city: str):
-    from transitnet.data import load_city
-
-    return load_city(city)
+def _load(city: str, allow_disconnected: bool = False):
+    return load_city_arg(city, allow_disconnected=allow_disconnected)
 
 
 @city_app.command("show")
 @user_errors
 def city_show(city: str = typer.Argument(..., help="registry name (bloomington, mandl, ...) or a city folder"),
-              as_json: bool = typer.Option(False, "--json", help="print a JSON object instead")):
+              as_json: bool = typer.Option(False, "--json", help="print a JSON object instead"),
+              allow_disconnected: bool = typer.Option(
+                  False, "--allow-disconnected",
+                  help="load a road graph in several pieces (reported as a warning) to inspect it")):
     """Summary of a city: nodes, links, OD pairs, demand, routes, warnings."""
-    c = _load(city)
+    c = _load(city, allow_disconnected)
     s = c.summary()
     if as_json:
         print_json(s)
@@ -91,36 +75,8 @@ network_app = typer.Typer(no_args_is_help=True, help="Check route networks (Ψ, 
 app.add_typer(network_app, name="network")
 
 
-def _design_constraints(c, n_routes=None, min_nodes=None, max_nodes=None):
-    """The city's design constraints (K, L_min, L_max) with any command-line overrides."""
-    from dataclasses import replace
-
-    from transitnet.errors import TransitnetError
-
-    over = {k: v for k, v in (("n_routes", n_routes), ("min_nodes", min_nodes),
-                              ("max_nodes", max_nodes)) if v is not None}
-    for k, v in over.items():
-        if v < 1:
-            raise TransitnetError(f"--{k.replace('_', '-')} must be at least 1, got {v}")
-    cons = replace(c.constraints, **over)
-    if cons.min_nodes > cons.max_nodes:
-        raise TransitnetError(f"min nodes {cons.min_nodes} exceeds max nodes {cons.max_nodes}")
-    return cons
-
-
-def _load_network(c, routes: str, *, design_rules: bool, constraints=None):
-    """`existing` -> the city's published routes (stop sequences, no L_max); else a routes file
-    held to the design constraints (the city's unless given) when `design_rules`."""
-    from transitnet.errors import RouteError
-    from transitnet.network import RouteNetwork, load_routes_json
-
-    if routes == "existing":
-        if not c.existing_routes:
-            raise RouteError(f"city {c.name} has no existing routes")
-        return RouteNetwork.existing(c).validate(None)
-    if design_rules and constraints is None:
-        constraints = c.constraints
-    return load_routes_json(routes, c, constraints=constraints if design_rules else None)
+_design_constraints = design_constraints
+_load_network = load_network_arg
 
 
 @network_app.command("check")
@@ -143,14 +99,14 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     from transitnet.network import (bus_trips, coverage_potential, max_load_frequencies, overlap,
                                     vehicles_per_route)
 
-    if not 0.0 <= alpha <= 1.0:
-        raise TransitnetError(f"--alpha must be in [0, 1], got {alpha}")
+    if not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
+        raise TransitnetError(f"--alpha must be a number in [0, 1], got {alpha}")
     c = _load(city)
     net = _load_network(c, routes, design_rules=True,
                         constraints=_design_constraints(c, n_routes, min_nodes, max_nodes))
     fr = max_load_frequencies(c, net, alpha)
     veh = vehicles_per_route(c, net, fr.freq)
-    lengths, times = net.route_lengths_m(), net.route_times(60.0)
+    lengths, times = net.route_lengths_m(), net.route_times(fr.service.dwell_s)
     out = {
         "city": c.name, "routes_source": routes, "valid": True, "alpha": alpha,
         "psi": coverage_potential(c, net), "omega": overlap(c, net),
@@ -191,6 +147,7 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
     from transitnet.network import static_evaluate
 
     c = _load(city)
+    require_demand(c)
     net = _load_network(c, routes, design_rules=False)
     res = static_evaluate(c, net)
     if as_json:  # no served demand -> ATT is NaN, which JSON spells null
@@ -212,12 +169,23 @@ def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or 
                  mode: str = typer.Option("fast", "--mode", help="uxsim | fast"),
                  seed: int = typer.Option(0, "--seed", help="passenger/car generation seed"),
                  json_out: Optional[str] = typer.Option(None, "--json", help="write the metrics JSON here"),
-                 engine: str = typer.Option("python", "--engine", help="UXsim engine: python | cpp")):
+                 engine: str = typer.Option("python", "--engine", help="UXsim engine: python | cpp"),
+                 link_times: str = typer.Option(
+                     "congested", "--link-times",
+                     help="fast mode link times: congested (time-dependent, from one cached "
+                          "car-only UXsim run) or free (free flow)"),
+                 bus_queueing: bool = typer.Option(
+                     True, "--bus-queueing/--no-bus-queueing",
+                     help="fast mode: buses queue behind a bus dwelling at a single-berth stop"),
+                 uxsim_steps: bool = typer.Option(
+                     True, "--uxsim-steps/--exact-times",
+                     help="fast mode: bus link times on UXsim's step grid, or exact")):
     """Simulate a route network: the seven metrics, demand served, Ψ, ω (spec §3–§4)."""
-    from transitnet.sim.cli_support import simulate_command
+    from transitnet.cli_support import simulate_command
 
-    simulate_command(console, _load, _load_network, city=city, routes=routes, alpha=alpha,
-                     mode=mode, seed=seed, json_out=json_out, engine=engine)
+    simulate_command(console, city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,
+                     json_out=json_out, engine=engine, link_times=link_times,
+                     bus_queueing=bus_queueing, uxsim_steps=uxsim_steps)
 
 
 @app.command("demo")
@@ -255,10 +223,31 @@ def experiment_cmd(
                                                      help="genetic-algorithm simulation budget per design"),
         jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes"),
         maps: bool = typer.Option(True, "--maps/--no-maps", help="draw a map of every design"),
+        link_times: str = typer.Option(
+            "congested", "--link-times", help="fast mode link times: congested (the cached "
+            "car-only UXsim run's time-dependent table) or free (free flow)"),
+        bus_queueing: bool = typer.Option(
+            True, "--bus-queueing/--no-bus-queueing",
+            help="fast mode: buses queue behind a bus dwelling at a single-berth stop"),
+        uxsim_steps: bool = typer.Option(
+            True, "--uxsim-steps/--exact-times",
+            help="fast mode: bus link times on UXsim's step grid, or exact"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
-    """Design with every designer, evaluate every design, write results.csv, summary.md, figures."""
+    """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
+
+    The fast-mode switches apply to the evaluation and to the genetic designer's objective; like
+    every setting a row depends on they are recorded in experiment.json, and a resume with other
+    values is refused."""
     from transitnet.errors import TransitnetError
     from transitnet.experiments import ExperimentSettings, run_experiment
+    from transitnet.experiments.runner import LINK_TIMES_CLI
+    from transitnet.sim.config import SimConfig
+
+    if link_times not in LINK_TIMES_CLI:
+        raise TransitnetError(f"--link-times must be one of {', '.join(LINK_TIMES_CLI)}, "
+                              f"got {link_times!r}")
+    sim = SimConfig(link_times=LINK_TIMES_CLI[link_times], fast_bus_queueing=bus_queueing,
+                    fast_uxsim_steps=uxsim_steps)
 
     # `--alpha 0.3 1.0 --init transit_center random`: click gives each flag its first value and
     # leaves the rest in ctx.args; names go to --init, numbers to --alpha
@@ -277,7 +266,7 @@ def experiment_cmd(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(sim_seed), ga_seconds=ga_seconds,
-        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs)
+        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim)
     run_experiment(out, settings, console=console)
     from pathlib import Path
 

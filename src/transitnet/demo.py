@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from transitnet.data import load_city
+from transitnet.errors import TransitnetError
 
 METRIC_ROWS = [
     ("service rate (%)", "service_rate", "{:.2f}"),
@@ -46,6 +47,11 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     from transitnet.sim import evaluate
 
     city = load_city(city_name)
+    if not city.existing_routes:  # checked before anything is printed or written
+        raise TransitnetError(f"city {city.name} has no existing routes (no "
+                              f"existing_routes.json): the demo starts from them; use a city "
+                              f"that has them (bloomington), or `transitnet experiment` with "
+                              f"--designers that do not include real_world")
     s = city.summary()
     console.rule(f"[bold]1. city {s['name']}")
     console.print(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "

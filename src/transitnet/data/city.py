@@ -19,6 +19,17 @@ from scipy.sparse import csgraph
 DEFAULT_SPEED_MPS = 13.89
 """Free-flow speed used when links.csv has no speed column (spec §1)."""
 
+# Plausibility limits of the loaders: a value outside them is a unit or typing error, and
+# left in it would make a simulation meaningless or exhaust memory (1e9 trips/h of one pair).
+MIN_LINK_LENGTH_M = 1.0
+MAX_LINK_LENGTH_M = 100_000.0
+"""Link lengths outside 1 m .. 100 km are refused (Mumford: link time × the nominal speed)."""
+MIN_SPEED_MPS = 1.0
+MAX_SPEED_MPS = 70.0
+"""Free-flow speeds outside 1 .. 70 m/s (3.6 .. 252 km/h) are refused."""
+MAX_OD_VOLUME = 100_000.0
+"""Trips per hour of one OD pair above this are refused (a freeway lane carries ~2,000 veh/h)."""
+
 
 @dataclass(frozen=True)
 class DesignConstraints:
@@ -27,6 +38,14 @@ class DesignConstraints:
     n_routes: int = 16
     min_nodes: int = 2
     max_nodes: int = 14
+
+    def __post_init__(self):
+        for name in ("n_routes", "min_nodes", "max_nodes"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+        if self.min_nodes > self.max_nodes:
+            raise ValueError(f"min_nodes {self.min_nodes} exceeds max_nodes {self.max_nodes}")
 
 
 @dataclass(frozen=True)
@@ -60,6 +79,23 @@ class City:
     constraints: DesignConstraints = field(default_factory=DesignConstraints)
     warnings: list[str] = field(default_factory=list)
     source: str = ""
+    source_files: list[str] = field(default_factory=list)
+    """The files the city was read from (so that no command writes its output over them)."""
+
+    def __post_init__(self):
+        # the zero diagonal is a promise every module relies on (nobody travels to where they
+        # are): enforced here, once, and reported when a source broke it
+        demand = np.asarray(self.demand, dtype=float)
+        n = len(self.node_ids)
+        if demand.shape != (n, n):
+            raise ValueError(f"demand must be a ({n}, {n}) matrix, got shape {demand.shape}")
+        n_diag = int(np.count_nonzero(np.diagonal(demand)))
+        if n_diag:
+            demand = demand.copy()
+            np.fill_diagonal(demand, 0.0)
+            self.warnings.append(f"demand: {n_diag} non-zero diagonal entries (trips from a "
+                                 f"node to itself) set to 0")
+        self.demand = demand
 
     # ----- sizes -----------------------------------------------------------------------------
     @property
@@ -196,3 +232,33 @@ class City:
             },
             "warnings": list(self.warnings),
         }
+
+    def content_key(self) -> str:
+        """A hash of everything a simulation reads from the city (node count and positions,
+        links, their lengths, speeds and time overrides, the demand matrix), for keying caches
+        by content rather than by object identity: `city.demand *= 3` gives a new key. Cheap
+        (one blake2b pass over the arrays, ~0.2 ms for Bloomington), so the simulator calls it
+        on every evaluation. When the content has changed since the last call, the derived
+        values cached on the instance (OD pairs and volumes, shortest times, link lookups …)
+        are dropped (on the first call too: the content they came from is unknown), so that
+        they are recomputed from the new content."""
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=16)
+        h.update(str(self.n_nodes).encode())
+        for a in (self.xy, self.link_ends, self.link_length, self.link_speed, self.demand,
+                  self.link_time_override):
+            if a is None:
+                h.update(b"-")
+                continue
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.reshape(-1).view(np.uint8) if a.size else b"")
+        key = h.hexdigest()
+        last = self.__dict__.get("_content_key_seen")
+        if last != key:
+            for name, attr in vars(type(self)).items():
+                if isinstance(attr, cached_property):
+                    self.__dict__.pop(name, None)
+        self.__dict__["_content_key_seen"] = key
+        return key

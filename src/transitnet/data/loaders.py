@@ -11,13 +11,16 @@ import json
 import math
 import re
 import warnings as _warnings
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.sparse import csgraph
 
-from transitnet.data.city import DEFAULT_SPEED_MPS, City, DesignConstraints, ExistingRoute
+from transitnet.data.city import (DEFAULT_SPEED_MPS, MAX_LINK_LENGTH_M, MAX_OD_VOLUME,
+                                  MAX_SPEED_MPS, MIN_LINK_LENGTH_M, MIN_SPEED_MPS, City,
+                                  DesignConstraints, ExistingRoute)
 from transitnet.errors import DataError
 
 MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
@@ -27,14 +30,21 @@ MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
 # ----------------------------------------------------------------------------------------------
 # small helpers
 # ----------------------------------------------------------------------------------------------
+def require_file(path: Path) -> None:
+    """DataError unless `path` is a readable file: a folder is not "file not found"."""
+    if path.is_dir():
+        raise DataError("is a folder, expected a file", file=str(path))
+    if not path.is_file():
+        raise DataError("file not found", file=str(path))
+
+
 def _read_csv(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict[str, str]]:
     """Read a CSV as strings. `required` lists alternatives per logical column.
 
     Returns the frame and a mapping logical name -> actual column name. Row i of the frame is
     line i + 2 of the file (header on line 1; blank lines are kept so numbering stays exact).
     """
-    if not path.is_file():
-        raise DataError("file not found", file=str(path))
+    require_file(path)
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False,
                          skipinitialspace=True, encoding="utf-8-sig")
@@ -118,8 +128,21 @@ def _check_connected(n: int, ends: np.ndarray, node_ids: list[str], path: Path,
         msg = (f"road graph is disconnected: {ncomp} components; nodes outside the largest "
                f"component include {stray}")
         if not allow_disconnected:
-            raise DataError(msg + " (pass allow_disconnected=True to accept)", file=str(path))
+            raise DataError(msg + "; connect them with links, or remove them and their demand "
+                            "(`transitnet city show --allow-disconnected` shows such a city; "
+                            "in Python: load_city(..., allow_disconnected=True))",
+                            file=str(path))
         warnings.append(msg)
+
+
+def _check_range(values: np.ndarray, raw: list[str], lo: float, hi: float, what: str,
+                 unit: str, path: Path, line_of) -> None:
+    """DataError naming the first value outside the plausible range [lo, hi] (file, line)."""
+    bad = (values < lo) | (values > hi)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise DataError(f"implausible {what} {raw[k]!r}: outside {lo:g}..{hi:g} {unit}",
+                        file=str(path), line=line_of(k), value=raw[k])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -132,39 +155,73 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     """Load a city folder (nodes.csv, links.csv, demand.csv[, existing_routes.json, city.json]).
 
     `transit_center` / `constraints` override the folder's city.json (the registry passes its
-    metadata this way).
+    metadata this way). Each file is read by its own step; the steps share only the node index.
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise DataError("city folder not found", file=str(folder))
+        raise DataError("is a file, expected a city folder" if folder.exists()
+                        else "city folder not found", file=str(folder))
     warnings: list[str] = []
-    meta: dict = {}
     meta_path = folder / "city.json"
-    if meta_path.is_file():
-        meta, _ = _read_json(meta_path)
-        if not isinstance(meta, dict):
-            raise DataError("expected a JSON object", file=str(meta_path), line=1)
+    meta = _read_metadata(meta_path)
+    node_ids, xy = _read_nodes(folder / "nodes.csv")
+    index = {nid: i for i, nid in enumerate(node_ids)}
+    link_names, ends, length, speed = _read_links(folder / "links.csv", index, warnings)
+    _check_connected(len(node_ids), ends, node_ids, folder / "links.csv", allow_disconnected,
+                     warnings)
+    demand = _read_demand(folder / "demand.csv", index, warnings)
+    tc_index = _transit_center(transit_center, meta, index, folder, meta_path)
+    if constraints is None:
+        constraints = _constraints_from_metadata(meta, meta_path)
 
-    # --- nodes ---
-    npath = folder / "nodes.csv"
+    city = City(name=name or str(meta.get("name") or folder.name), node_ids=node_ids, xy=xy,
+                link_ends=ends, link_length=length, link_speed=speed, demand=demand,
+                link_names=link_names, transit_center=tc_index, constraints=constraints,
+                warnings=warnings, source=str(folder),
+                source_files=[str(folder / f) for f in ("nodes.csv", "links.csv", "demand.csv")]
+                + ([str(meta_path)] if meta_path.exists() else []))
+    rpath = folder / "existing_routes.json"
+    if rpath.is_file():
+        city.existing_routes = load_existing_routes(rpath, city)
+        city.source_files.append(str(rpath))
+    return city
+
+
+def _read_metadata(meta_path: Path) -> dict:
+    """city.json as a dict ({} when the folder has none)."""
+    if not meta_path.exists():
+        return {}
+    require_file(meta_path)
+    meta, _ = _read_json(meta_path)
+    if not isinstance(meta, dict):
+        raise DataError("expected a JSON object", file=str(meta_path), line=1)
+    return meta
+
+
+def _read_nodes(npath: Path) -> tuple[list[str], np.ndarray]:
+    """nodes.csv: unique non-empty names and finite x, y (metres)."""
     nodes, _ = _read_csv(npath, [["name"], ["x"], ["y"]])
     node_ids = nodes["name"].astype(str).str.strip().tolist()
+    seen: dict[str, int] = {}
     for k, nid in enumerate(node_ids):
         if nid == "":
             raise DataError("empty node name", file=str(npath), line=_line_of(nodes, k))
-    seen: dict[str, int] = {}
-    for k, nid in enumerate(node_ids):
         if nid in seen:
             raise DataError(f"duplicate node id {nid!r} (first on line {seen[nid]})",
                             file=str(npath), line=_line_of(nodes, k), value=nid)
         seen[nid] = _line_of(nodes, k)
     xy = np.stack([_numeric(nodes, "x", npath, "x"), _numeric(nodes, "y", npath, "y")], axis=1)
-    index = {nid: i for i, nid in enumerate(node_ids)}
-    n = len(node_ids)
+    return node_ids, xy
 
-    # --- links ---
-    lpath = folder / "links.csv"
-    links, lcols = _read_csv(lpath, [["name"], ["start"], ["end"], ["length"]])
+
+def _read_links(lpath: Path, index: dict[str, int], warnings: list[str]
+                ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """links.csv: undirected links between known nodes with plausible lengths and speeds.
+
+    A directed file lists each road twice (Sioux Falls): the reverse row is merged into the
+    first, and only if it is the same road. Returns names, ends (m, 2), lengths, speeds.
+    """
+    links, _ = _read_csv(lpath, [["name"], ["start"], ["end"], ["length"]])
     link_names = links["name"].astype(str).str.strip().tolist()
     starts = links["start"].astype(str).str.strip().tolist()
     ends_ = links["end"].astype(str).str.strip().tolist()
@@ -209,8 +266,6 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
             raise DataError(f"non-positive free_flow_speed {raw_speed[k]!r}", file=str(lpath),
                             line=line, value=raw_speed[k])
         if (v, u) in seen_pairs:
-            # a directed file lists each road twice (Sioux Falls): keep the first as the
-            # undirected link; the reverse row is merged into it -- only if it is the same road
             r = row_of_pair[(v, u)]
             if (not np.isclose(length[r], length[k])
                     or not np.isclose(speed[r], speed[k])):
@@ -221,20 +276,30 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
                                 file=str(lpath), line=line, value=link_names[k])
             merged_reverse.append(k)
         ends[k] = (u, v)
+
+    def line_of(k):
+        return _line_of(links, k)
+
+    _check_range(length, raw_length, MIN_LINK_LENGTH_M, MAX_LINK_LENGTH_M, "length", "m", lpath,
+                 line_of)
+    _check_range(speed, raw_speed, MIN_SPEED_MPS, MAX_SPEED_MPS, "free_flow_speed", "m/s",
+                 lpath, line_of)
     if merged_reverse:
         keep = np.setdiff1d(np.arange(len(links)), merged_reverse)
         warnings.append(f"{lpath.name}: {len(merged_reverse)} links repeat an opposite-direction "
                         f"link and were merged into it (links are undirected)")
         ends, length, speed = ends[keep], length[keep], speed[keep]
         link_names = [link_names[k] for k in keep]
-    _check_connected(n, ends, node_ids, lpath, allow_disconnected, warnings)
+    return link_names, ends, length, speed
 
-    # --- demand ---
-    dpath = folder / "demand.csv"
+
+def _read_demand(dpath: Path, index: dict[str, int], warnings: list[str]) -> np.ndarray:
+    """demand.csv: (n, n) trips per hour between known nodes; orig == dest rows are dropped."""
     dem, dcols = _read_csv(dpath, [["orig", "orig_node"], ["dest", "dest_node"], ["volume"]])
     origs = dem[dcols["orig"]].astype(str).str.strip().tolist()
     dests = dem[dcols["dest"]].astype(str).str.strip().tolist()
     vol = _numeric(dem, "volume", dpath, "volume")
+    n = len(index)
     demand = np.zeros((n, n))
     seen_od: dict[tuple[int, int], int] = {}
     n_diag = 0
@@ -247,6 +312,9 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
         if vol[k] < 0:
             raise DataError(f"negative demand {vol[k]!r}", file=str(dpath), line=line,
                             value=vol[k])
+        if vol[k] > MAX_OD_VOLUME:
+            raise DataError(f"implausible demand {vol[k]:g} trips/h for one OD pair (limit "
+                            f"{MAX_OD_VOLUME:g})", file=str(dpath), line=line, value=vol[k])
         i, j = index[origs[k]], index[dests[k]]
         if (i, j) in seen_od:
             raise DataError(f"duplicate OD pair {origs[k]!r} -> {dests[k]!r} (first on line "
@@ -259,52 +327,81 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
         demand[i, j] = vol[k]
     if n_diag:
         warnings.append(f"{dpath.name}: ignored {n_diag} intra-node OD rows (orig == dest)")
+    if not (demand > 0).any():
+        warnings.append(f"{dpath.name}: no OD pair has positive demand (a simulation would "
+                        f"generate no passengers)")
+    return demand
 
-    # --- metadata ---
-    city_name = name or str(meta.get("name") or folder.name)
-    tc = transit_center if transit_center is not None else meta.get("transit_center")
-    tc_index = None
-    if tc is not None:
-        tc = str(tc)
-        if tc not in index:
-            raise DataError(f"transit centre {tc!r} is not a node",
-                            file=str(folder) if transit_center is not None else str(meta_path),
-                            value=tc)
-        tc_index = index[tc]
-    if constraints is None:
-        c = meta.get("constraints", {})
-        try:
-            constraints = DesignConstraints(**{k: int(v) for k, v in c.items()})
-        except (TypeError, ValueError) as exc:
-            raise DataError(f"bad constraints {c!r}: {exc}", file=str(meta_path)) from None
 
-    city = City(name=city_name, node_ids=node_ids, xy=xy, link_ends=ends, link_length=length,
-                link_speed=speed, demand=demand, link_names=link_names,
-                transit_center=tc_index, constraints=constraints, warnings=warnings,
-                source=str(folder))
+def _transit_center(override: str | None, meta: dict, index: dict[str, int], folder: Path,
+                    meta_path: Path) -> int | None:
+    """The transit centre's node index: the override, else city.json's, else None."""
+    tc = override if override is not None else meta.get("transit_center")
+    if tc is None:
+        return None
+    if isinstance(tc, (dict, list, bool)):
+        raise DataError(f"transit_center must be a node id, got {tc!r}", file=str(meta_path),
+                        value=tc)
+    tc = str(tc)
+    if tc not in index:
+        raise DataError(f"transit centre {tc!r} is not a node",
+                        file=str(folder) if override is not None else str(meta_path), value=tc)
+    return index[tc]
 
-    rpath = folder / "existing_routes.json"
-    if rpath.is_file():
-        city.existing_routes = load_existing_routes(rpath, city)
-    return city
+
+def _constraints_from_metadata(meta: dict, meta_path: Path) -> DesignConstraints:
+    """city.json's "constraints" object: whole numbers >= 1 for n_routes, min_nodes, max_nodes
+    (any left out keep their defaults), min_nodes <= max_nodes."""
+    c = meta.get("constraints", {})
+    if not isinstance(c, dict):
+        raise DataError(f"\"constraints\" must be an object like {{\"n_routes\": 16, "
+                        f"\"min_nodes\": 2, \"max_nodes\": 14}}, got {c!r}", file=str(meta_path),
+                        value=c)
+    allowed = [f.name for f in fields(DesignConstraints)]
+    values = {}
+    for key, v in c.items():
+        if key not in allowed:
+            raise DataError(f"unknown key constraints.{key} (allowed: {', '.join(allowed)})",
+                            file=str(meta_path), value=key)
+        whole = (isinstance(v, int) and not isinstance(v, bool)) or (
+            isinstance(v, float) and math.isfinite(v) and v == int(v))
+        if not whole or v < 1:
+            raise DataError(f"constraints.{key} must be a whole number >= 1, got {v!r}",
+                            file=str(meta_path), value=v)
+        values[key] = int(v)
+    try:
+        return DesignConstraints(**values)
+    except ValueError as exc:
+        raise DataError(f"constraints: {exc}", file=str(meta_path), value=c) from None
+
+
+_LIST_GAP = re.compile(r"[\s,]*")
+_NODES_KEY = re.compile(r'"nodes"\s*:')
 
 
 def _json_list_item_lines(text: str) -> list[int]:
     """Line (1-based) of each item of a top-level JSON list: the line of its "nodes" key when
-    the item is an object that has one, else the line where the item starts."""
+    the item is an object that has one, else the line where the item starts.
+
+    One pass over the text: newlines are counted only between consecutive items, so the cost is
+    linear in the file size (counting from the start for every item made 100k routes take a
+    minute).
+    """
     dec = json.JSONDecoder()
     text = text.lstrip("\ufeff")
     pos = text.index("[") + 1
     lines: list[int] = []
-    ws = re.compile(r"[\s,]*")
+    line, counted_to = 1, 0  # `line` is the line of text[counted_to]
     while True:
-        pos = ws.match(text, pos).end()
+        pos = _LIST_GAP.match(text, pos).end()
         if pos >= len(text) or text[pos] == "]":
             return lines
         _, end = dec.raw_decode(text, pos)
-        m = re.compile(r'"nodes"\s*:').search(text, pos, end) if text[pos] == "{" else None
+        m = _NODES_KEY.search(text, pos, end) if text[pos] == "{" else None
         at = m.start() if m else pos
-        lines.append(text.count("\n", 0, at) + 1)
+        line += text.count("\n", counted_to, at)
+        counted_to = at
+        lines.append(line)
         pos = end
 
 
@@ -315,12 +412,13 @@ def read_route_file(path: str | Path, city: City) -> list[tuple[str, list[int], 
     the value. Shared by existing-route files and designed-route files.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError("file not found", file=str(path))
+    require_file(path)
     data, text = _read_json(path)
     if not isinstance(data, list):
         raise DataError("expected a JSON list of routes [{\"name\": ..., \"nodes\": [...]}]",
                         file=str(path), line=1)
+    if not data:
+        raise DataError("no routes: the file holds an empty list", file=str(path), line=1)
     item_lines = _json_list_item_lines(text)
     out = []
     for k, item in enumerate(data):
@@ -362,6 +460,19 @@ def expand_stop_sequence(city: City, stops) -> tuple[tuple[int, ...], tuple[bool
     return tuple(walk), tuple(mask)
 
 
+def check_stop_sequence(city: City, rname: str, stops: list[int], path, line) -> None:
+    """The rules of a stop sequence read from a file: at least 2 stops, none repeated
+    (DataError naming the file and the route's line)."""
+    if len(stops) < 2:
+        raise DataError(f"route {rname!r}: needs at least 2 stops, has {len(stops)}",
+                        file=str(path), line=line)
+    if len(set(stops)) != len(stops):
+        seen: set[int] = set()
+        dup = next(city.node_ids[v] for v in stops if v in seen or seen.add(v))
+        raise DataError(f"route {rname!r}: stop {dup!r} appears more than once",
+                        file=str(path), line=line, value=dup)
+
+
 def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     """Parse a routes JSON file (`[{"name":..., "nodes":[...]}]`) as stop sequences.
 
@@ -370,13 +481,7 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     """
     routes = []
     for rname, stops, line in read_route_file(path, city):
-        if len(stops) < 2:
-            raise DataError(f"route {rname!r}: needs at least 2 stops, has {len(stops)}",
-                            file=str(path), line=line)
-        if len(set(stops)) != len(stops):
-            dup = next(city.node_ids[s] for s in stops if stops.count(s) > 1)
-            raise DataError(f"route {rname!r}: stop {dup!r} appears more than once",
-                            file=str(path), line=line, value=dup)
+        check_stop_sequence(city, rname, stops, path, line)
         for a, b in zip(stops[:-1], stops[1:]):
             if city.are_adjacent(a, b):
                 continue
@@ -406,8 +511,7 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
 # ----------------------------------------------------------------------------------------------
 def _read_lines(path: Path) -> list[tuple[int, list[str]]]:
     """Non-blank lines of a whitespace-separated text file as (1-based line number, tokens)."""
-    if not path.is_file():
-        raise DataError("file not found", file=str(path))
+    require_file(path)
     text = _read_text(path)
     return [(i, ln.split()) for i, ln in enumerate(text.splitlines(), start=1) if ln.split()]
 
@@ -496,7 +600,12 @@ def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
         i, j = np.argwhere(demand < 0)[0]
         raise DataError(f"negative demand {demand[i, j]:g} at row {i + 1}, column {j + 1}",
                         file=str(dpath), line=dlines[i], value=demand[i, j])
-    np.fill_diagonal(demand, 0.0)
+    big = demand > MAX_OD_VOLUME
+    if big.any():
+        i, j = np.argwhere(big)[0]
+        raise DataError(f"implausible demand {demand[i, j]:g} at row {i + 1}, column {j + 1} "
+                        f"(limit {MAX_OD_VOLUME:g} trips for one OD pair)", file=str(dpath),
+                        line=dlines[i], value=demand[i, j])
     offdiag = ~np.eye(n, dtype=bool)
     if ((times <= 0) & offdiag).any():
         i, j = np.argwhere((times <= 0) & offdiag)[0]
@@ -509,15 +618,28 @@ def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
         raise DataError(f"travel-time matrix is not symmetric: row {i + 1}, column {j + 1} is "
                         f"{times[i, j]:g} but row {j + 1}, column {i + 1} is {times[j, i]:g}",
                         file=str(tpath), line=tlines[i], value=times[i, j])
+    lo_min = MIN_LINK_LENGTH_M / MUMFORD_NOMINAL_SPEED_MPS / 60.0
+    hi_min = MAX_LINK_LENGTH_M / MUMFORD_NOMINAL_SPEED_MPS / 60.0
+    odd = offdiag & np.isfinite(times) & ((times < lo_min) | (times > hi_min))
+    if odd.any():
+        i, j = np.argwhere(odd)[0]
+        raise DataError(f"implausible travel time {times[i, j]:g} min at row {i + 1}, column "
+                        f"{j + 1}: outside {lo_min:.2g}..{hi_min:g} min (link lengths "
+                        f"{MIN_LINK_LENGTH_M:g} m .. {MAX_LINK_LENGTH_M / 1000:g} km at the "
+                        f"nominal {MUMFORD_NOMINAL_SPEED_MPS} m/s)", file=str(tpath),
+                        line=tlines[i], value=times[i, j])
     iu, ju = np.nonzero(np.triu(np.isfinite(times), k=1))
     ends = np.stack([iu, ju], axis=1).astype(np.int64)
     t_sec = times[iu, ju] * 60.0
     node_ids = [str(i + 1) for i in range(n)]
     warnings: list[str] = []
     _check_connected(n, ends, node_ids, tpath, allow_disconnected, warnings)
+    if not (demand[offdiag] > 0).any():
+        warnings.append(f"{dpath.name}: no OD pair has positive demand (a simulation would "
+                        f"generate no passengers)")
     return City(name=name or instance.lower(), node_ids=node_ids, xy=xy, link_ends=ends,
                 link_length=t_sec * MUMFORD_NOMINAL_SPEED_MPS,
                 link_speed=np.full(len(ends), MUMFORD_NOMINAL_SPEED_MPS), demand=demand,
                 link_names=[f"{a + 1}-{b + 1}" for a, b in ends], link_time_override=t_sec,
                 constraints=constraints or DesignConstraints(), warnings=warnings,
-                source=str(folder))
+                source=str(folder), source_files=[str(cpath), str(tpath), str(dpath)])

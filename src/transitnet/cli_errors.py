@@ -1,0 +1,105 @@
+"""The command line's one error funnel: every expected failure becomes one line on stderr.
+
+`user_errors` wraps every command. Bad input (TransitnetError), file-system trouble (a missing
+file, a folder where a file belongs, a path through a file, no permission, a full disk),
+undecodable text and malformed JSON are reported as `error: <what>` with exit code 2; Ctrl-C as
+`interrupted` with exit code 130 (the shell's code for SIGINT). Anything else is a bug and keeps
+its traceback. Paths in messages are the user's: the temporary file of an atomic write
+(`.<name>.<random>.tmp`, see `transitnet.atomic`) is reported as the file it was to become.
+"""
+
+from __future__ import annotations
+
+import errno
+import functools
+import json
+import os
+import re
+import warnings
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from transitnet.errors import ExperimentInterrupted, TransitnetError
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+_TEMP_NAME = re.compile(r"^\.(?P<target>.+)\.[A-Za-z0-9_]+\.tmp$")
+
+err_console = Console(stderr=True)
+
+
+def user_path(filename) -> str | None:
+    """The path a user gave for `filename`: an atomic write's temp file maps to its target."""
+    if filename is None:
+        return None
+    name = os.fsdecode(filename)
+    folder, base = os.path.split(name)
+    m = _TEMP_NAME.match(base)
+    return os.path.join(folder, m.group("target")) if m else name
+
+
+def _os_error_message(exc: OSError) -> str:
+    paths = [p for p in (user_path(exc.filename), user_path(exc.filename2)) if p]
+    # os.replace(temp, target) names both; after mapping they are the same path
+    where = " -> ".join(dict.fromkeys(paths))
+    prefix = f"{where}: " if where else ""
+    if isinstance(exc, IsADirectoryError):
+        return f"{prefix}is a folder, expected a file"
+    if isinstance(exc, NotADirectoryError):
+        return f"{prefix}a part of this path is a file, not a folder"
+    if isinstance(exc, FileNotFoundError):
+        return f"{prefix}file or folder not found"
+    if isinstance(exc, PermissionError):
+        return f"{prefix}permission denied"
+    if exc.errno == errno.ENOSPC:
+        return f"{prefix}no space left on the device"
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return f"{prefix}{reason[0].lower() + reason[1:] if reason else reason}"
+
+
+def user_message(exc: BaseException) -> str | None:
+    """The one-line message for an expected failure, or None for a bug (keeps its traceback)."""
+    if isinstance(exc, TransitnetError):
+        return str(exc)
+    if isinstance(exc, OSError):
+        return _os_error_message(exc)
+    if isinstance(exc, UnicodeDecodeError):  # readers name the file; this is the fallback
+        return f"not UTF-8 text ({exc.reason} at byte {exc.start})"
+    if isinstance(exc, json.JSONDecodeError):
+        return f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+    if isinstance(exc, MemoryError):
+        return "not enough memory for this run"
+    return None
+
+
+def report_error(message: str) -> None:
+    """Print `error: message` as one line whatever the terminal width; never as markup."""
+    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+
+
+def user_errors(fn):
+    """Run a command; turn every expected failure into one line and its exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # reported through city.warnings
+                return fn(*args, **kwargs)
+        except typer.Exit:
+            raise
+        except (KeyboardInterrupt, ExperimentInterrupted) as exc:
+            text = str(exc) if isinstance(exc, ExperimentInterrupted) else "interrupted"
+            report_error(text)
+            raise typer.Exit(code=EXIT_INTERRUPTED) from None
+        except Exception as exc:
+            message = user_message(exc)
+            if message is None:
+                raise
+            report_error(message)
+            raise typer.Exit(code=EXIT_BAD_INPUT) from None
+
+    return wrapper

@@ -1,0 +1,153 @@
+"""What the commands share: loading a city and a route network from the command line's words,
+the simulation settings of the fast-mode switches, the atomic JSON write, and `simulate`.
+
+Lives beside `transitnet.cli` (not in `sim/`): the simulator knows nothing of the command line.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from transitnet.atomic import atomic_path
+from transitnet.errors import RouteError, TransitnetError
+from transitnet.io_guard import city_input_files, refuse_overwriting_inputs
+
+LINK_TIMES_CHOICES = {"congested": "uxsim", "free": "free"}
+"""`--link-times` → `SimConfig.link_times`: congested = the time-dependent table of one cached
+car-only UXsim run of the scenario, free = free-flow link times."""
+
+
+def load_city_arg(city: str, *, allow_disconnected: bool = False):
+    """The city named on the command line (registry name or folder)."""
+    from transitnet.data import load_city
+
+    if allow_disconnected:
+        return load_city(city, allow_disconnected=True)
+    return load_city(city)
+
+
+def require_demand(c) -> None:
+    """An evaluation of a city without demand would report zeros (or NaN) as if measured."""
+    if not (c.demand > 0).any():
+        raise TransitnetError(f"city {c.name} has no demand (no OD pair with a positive volume "
+                              f"in {c.source or 'its data'}): nothing to evaluate")
+
+
+def design_constraints(c, n_routes=None, min_nodes=None, max_nodes=None):
+    """The city's design constraints (K, L_min, L_max) with any command-line overrides."""
+    over = {k: v for k, v in (("n_routes", n_routes), ("min_nodes", min_nodes),
+                              ("max_nodes", max_nodes)) if v is not None}
+    for k, v in over.items():
+        if v < 1:
+            raise TransitnetError(f"--{k.replace('_', '-')} must be at least 1, got {v}")
+    try:
+        cons = replace(c.constraints, **over)
+    except ValueError:
+        cons = None
+    if cons is None or cons.min_nodes > cons.max_nodes:
+        lo = over.get("min_nodes", c.constraints.min_nodes)
+        hi = over.get("max_nodes", c.constraints.max_nodes)
+        raise TransitnetError(f"min nodes {lo} exceeds max nodes {hi}")
+    return cons
+
+
+def load_network_arg(c, routes: str, *, design_rules: bool, constraints=None):
+    """`existing` -> the city's published routes (stop sequences, no L_max); else a routes file
+    held to the design constraints (the city's unless given) when `design_rules`."""
+    from transitnet.network import RouteNetwork, load_routes_json
+
+    if routes == "existing":
+        if not c.existing_routes:
+            raise RouteError(f"city {c.name} has no existing routes (its folder has no "
+                             f"existing_routes.json); give a routes file with --routes")
+        return RouteNetwork.existing(c).validate(None)
+    if design_rules and constraints is None:
+        constraints = c.constraints
+    return load_routes_json(routes, c, constraints=constraints if design_rules else None)
+
+
+def sim_config_from_options(*, link_times: str = "congested", bus_queueing: bool = True,
+                            uxsim_steps: bool = True, **settings):
+    """A SimConfig from the fast-mode switches of `simulate`/`experiment` (defaults: the
+    SimConfig defaults); other SimConfig fields pass through `settings`."""
+    from transitnet.sim import SimConfig
+
+    if link_times not in LINK_TIMES_CHOICES:
+        raise TransitnetError(f"--link-times must be one of {', '.join(LINK_TIMES_CHOICES)}, "
+                              f"got {link_times!r}")
+    return SimConfig(link_times=LINK_TIMES_CHOICES[link_times], fast_bus_queueing=bus_queueing,
+                     fast_uxsim_steps=uxsim_steps, **settings)
+
+
+def write_json_atomic(path, obj, *, option: str = "--json") -> None:
+    """Write `obj` as indented JSON, atomically; a missing folder or a folder at `path` is a
+    one-line error before anything is computed or written."""
+    path = Path(path)
+    check_output_file(path, option=option)
+    with atomic_path(path, make_parents=False) as tmp:
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=2)
+            f.write("\n")
+
+
+def check_output_file(path, *, option: str, inputs=()) -> None:
+    """An output file path a command can write: its folder exists, it is not a folder, and it
+    is none of the command's `inputs`."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise TransitnetError(f"{option} {path}: is a folder, expected a file")
+    if parent.exists() and not parent.is_dir():
+        raise TransitnetError(f"{option} {path}: {parent} is a file, not a folder")
+    if not parent.is_dir():
+        raise TransitnetError(f"{option}: folder {parent} does not exist")
+    refuse_overwriting_inputs(path, inputs, option=option)
+
+
+def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engine,
+                     link_times="congested", bus_queueing=True, uxsim_steps=True,
+                     allow_disconnected=False) -> dict:
+    """`transitnet simulate`: every check before the run, the run, the table, the JSON."""
+    import math
+
+    from rich.table import Table
+
+    from transitnet.sim import evaluate
+    from transitnet.sim.evaluate import MODES, warmup
+    from transitnet.sim.metrics import summary_table_rows
+
+    if mode not in MODES:
+        raise TransitnetError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if engine not in ("python", "cpp"):
+        raise TransitnetError(f"--engine must be python or cpp, got {engine!r}")
+    if not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
+        raise TransitnetError(f"--alpha must be a number in [0, 1], got {alpha}")
+    if seed < 0:
+        raise TransitnetError(f"--seed must be >= 0, got {seed}")
+    cfg = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
+                                  uxsim_steps=uxsim_steps, uxsim_engine=engine,
+                                  progress=(mode == "uxsim"))
+    c = load_city_arg(city, allow_disconnected=allow_disconnected)
+    if json_out:  # before the run: a wrong output path must not cost a simulation
+        check_output_file(json_out, option="--json",
+                          inputs=city_input_files(c) + ([] if routes == "existing" else [routes]))
+    require_demand(c)
+    net = load_network_arg(c, routes, design_rules=False)
+    warmup()
+    if mode == "fast" and cfg.link_times == "uxsim":  # the cached car-only table is start-up
+        from transitnet.sim.linktable import car_link_table
+
+        car_link_table(c, alpha, seed, cfg)
+    res = evaluate(c, net, alpha=alpha, mode=mode, seed=seed, config=cfg)
+    out = {"city": c.name, "routes_source": routes, **res.to_json()}
+    t = Table(title=f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} mode, "
+                    f"seed {seed}", show_header=False)
+    for label, value in summary_table_rows(res):
+        t.add_row(label, value)
+    console.print(t)
+    if json_out:
+        write_json_atomic(json_out, out)
+        console.print(f"wrote {json_out}", highlight=False)
+    return out

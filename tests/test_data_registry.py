@@ -73,7 +73,7 @@ def isolated(tmp_path, monkeypatch):
     empty.mkdir()
     monkeypatch.setenv("TRANSITNET_DATA", str(empty))
     monkeypatch.setenv("TRANSITNET_CACHE", str(tmp_path / "cache"))
-    return tmp_path / "cache"
+    return tmp_path / "cache" / "datasets"  # the datasets' part of the one cache folder
 
 
 def _load(name):

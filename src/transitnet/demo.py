@@ -14,20 +14,12 @@ from rich.table import Table
 
 from transitnet.data import load_city
 from transitnet.errors import TransitnetError
+from transitnet.sim.metrics import METRIC_LABELS
 
-METRIC_ROWS = [
-    ("service rate (%)", "service_rate", "{:.2f}"),
-    ("demand served (%)", "demand_served", "{:.2f}"),
-    ("wait time (min)", "wait_time_min", "{:.2f}"),
-    ("transfer rate (%)", "transfer_rate", "{:.2f}"),
-    ("travel time (min)", "travel_time_min", "{:.2f}"),
-    ("route efficiency (pax/km)", "route_efficiency", "{:.2f}"),
-    ("fleet size", "fleet_size", "{:d}"),
-    ("bus utilization (%)", "bus_utilization", "{:.2f}"),
-    ("Ψ", "psi", "{:.4f}"),
-    ("ω", "omega", "{:.4f}"),
-    ("elapsed (s)", "elapsed_s", "{:.3f}"),
-]
+METRIC_ROWS = [(METRIC_LABELS[k].label, k, METRIC_LABELS[k].fmt) for k in (
+    "service_rate", "demand_served", "wait_time_min", "transfer_rate", "travel_time_min",
+    "route_efficiency", "fleet_size", "bus_utilization", "psi", "omega", "elapsed_s")]
+"""(label, key, format) of the demo's metric table, from the one table of metric labels."""
 
 
 def metrics_table(title: str, columns: dict[str, dict]) -> Table:
@@ -50,8 +42,7 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     if not city.existing_routes:  # checked before anything is printed or written
         raise TransitnetError(f"city {city.name} has no existing routes (no "
                               f"existing_routes.json): the demo starts from them; use a city "
-                              f"that has them (bloomington), or `transitnet experiment` with "
-                              f"--designers that do not include real_world")
+                              f"that has them, e.g. bloomington")
     s = city.summary()
     console.rule(f"[bold]1. city {s['name']}")
     console.print(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "

@@ -1,19 +1,21 @@
 """Dataset registry: `load_city(name_or_path)`.
 
 Lookup order for a registered name: `$TRANSITNET_DATA/<folder>/`, then the user cache
-(platformdirs), else download the pinned public files with sha256 checks (pooch) into the cache.
+(transitnet.cache: `datasets/` under $TRANSITNET_CACHE or the platform's user cache folder),
+else download the pinned public files with sha256 checks (pooch) into the cache.
 A path to a folder is loaded directly (city-folder format).
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import platformdirs
-
+from transitnet.cache import cache_dir as shared_cache_dir
 from transitnet.data.city import City, DesignConstraints
 from transitnet.data.loaders import load_city_folder, load_mumford
 from transitnet.errors import DataError
@@ -99,9 +101,9 @@ DATASETS: dict[str, Dataset] = {
 
 
 def cache_dir() -> Path:
-    """User cache for downloaded datasets (override with $TRANSITNET_CACHE)."""
-    env = os.environ.get("TRANSITNET_CACHE")
-    return Path(env) if env else Path(platformdirs.user_cache_dir("transitnet")) / "datasets"
+    """The cache folder of downloaded datasets: `datasets/` of transitnet's one cache folder
+    ($TRANSITNET_CACHE, else the user cache folder; see transitnet.cache)."""
+    return shared_cache_dir("datasets")
 
 
 def _has_files(folder: Path, ds: Dataset) -> bool:
@@ -133,6 +135,17 @@ def _cache_valid(folder: Path, ds: Dataset) -> bool:
     return ok
 
 
+@contextmanager
+def _quiet(logger):
+    """Mute a logger's INFO lines for the duration (restored afterwards)."""
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
 def fetch_dataset(ds: Dataset, base_url: str | None = None) -> Path:
     """Download (or reuse from cache) a dataset's files, checking sha256. Returns the folder.
 
@@ -148,15 +161,18 @@ def fetch_dataset(ds: Dataset, base_url: str | None = None) -> Path:
             url = f"{base_url.rstrip('/')}/{ds.folder}/{fname}"
         try:
             # pooch downloads to a temporary file and moves it into place only when its
-            # sha256 matches; an existing file is re-verified before reuse
-            pooch.retrieve(url, known_hash=f"sha256:{sha}", fname=fname, path=target,
-                           progressbar=False)
+            # sha256 matches; an existing file is re-verified before reuse. Its "Downloading
+            # data from ..." log line is muted: an offline run must print only the error
+            with _quiet(pooch.get_logger()):
+                pooch.retrieve(url, known_hash=f"sha256:{sha}", fname=fname, path=target,
+                               progressbar=False)
         except ValueError as exc:  # pooch: hash mismatch
             (target / fname).unlink(missing_ok=True)
             raise DataError(f"downloaded file failed its sha256 check (expected sha256 {sha}; "
                             f"{' '.join(str(exc).split())})", file=url) from None
         except Exception as exc:  # network errors of any kind
-            raise DataError(f"download failed: {exc}", file=url) from None
+            raise DataError(f"download failed (offline? $TRANSITNET_DATA can name a local data "
+                            f"folder): {exc}", file=url) from None
     if not _cache_valid(target, ds):  # belt and braces: never hand back unverified files
         raise DataError("downloaded files failed their sha256 check", file=str(target))
     return target
@@ -190,5 +206,8 @@ def load_city(name_or_path: str | Path, **kwargs) -> City:
     path = Path(name_or_path)
     if path.is_dir():
         return load_city_folder(path, **kwargs)
+    if path.exists():
+        raise DataError(f"is a file, expected a city folder or a registered dataset "
+                        f"({', '.join(DATASETS)})", file=str(path))
     raise DataError(f"unknown city {str(name_or_path)!r}: not a registered dataset "
                     f"({', '.join(DATASETS)}) nor a folder")

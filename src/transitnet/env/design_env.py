@@ -35,6 +35,7 @@ road link, and a transit centre without one is rejected at construction.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from functools import lru_cache
 
@@ -62,11 +63,16 @@ def _load_named_city(name: str) -> City:
 
 
 def resolve_city(city) -> City:
-    """A City, or a registry name / city folder to load (loaded once per process)."""
+    """A City, or a registry name / city folder to load.
+
+    A name is read from disk once per process, but every call gets its own deep copy: a caller
+    that changes its city (`city.demand *= 3`) must not change the city of every other
+    environment and worker that named the same dataset.
+    """
     if isinstance(city, City):
         return city
     if isinstance(city, str):
-        return _load_named_city(city)
+        return copy.deepcopy(_load_named_city(city))
     raise TransitnetError(f"city must be a City or a dataset name/folder, got {type(city).__name__}")
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from network_helpers import grid_city, random_walk
 from scipy import sparse
@@ -13,6 +13,7 @@ from scipy.sparse import csgraph
 from transitnet.network import (CoverageTracker, OverlapTracker, Route, RouteNetwork,
                                 coverage_potential, max_load_frequencies, overlap, plan_paths,
                                 transit_components)
+from transitnet.network.service import ServiceSettings
 
 CITY = grid_city(4, 5, seed=3)
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -91,9 +92,8 @@ def _reference_costs(net: RouteNetwork, dwell: float, pen: float) -> np.ndarray:
 def test_path_legs_are_valid_walks_and_optimal(specs, params):
     dwell, pen = params
     net = RouteNetwork(CITY, [Route(r) for r in build(specs) if len(r) >= 2])
-    if net.n_routes == 0:
-        return
-    plans = plan_paths(CITY, net, dwell_s=dwell, transfer_penalty_s=pen)
+    assume(net.n_routes > 0)
+    plans = plan_paths(CITY, net, service=ServiceSettings(dwell_s=dwell, transfer_penalty_s=pen))
     lab = transit_components(CITY, net)
     o, d = plans.pairs[:, 0], plans.pairs[:, 1]
     # reachable exactly when origin and destination share a transit component (Ψ's definition)
@@ -129,9 +129,8 @@ def test_path_legs_are_valid_walks_and_optimal(specs, params):
 @given(route_specs, st.floats(0.05, 1.0), st.sampled_from([1.0, 5.0, 40.0]))
 def test_frequencies_within_bounds(specs, alpha, capacity):
     net = RouteNetwork(CITY, [Route(r) for r in build(specs) if len(r) >= 2])
-    if net.n_routes == 0:
-        return
-    fr = max_load_frequencies(CITY, net, alpha, capacity=capacity)
+    assume(net.n_routes > 0)
+    fr = max_load_frequencies(CITY, net, alpha, service=ServiceSettings(capacity=capacity))
     assert fr.freq.dtype.kind == "i"
     assert np.all((fr.freq >= 1) & (fr.freq <= 30))
     expect = np.clip(np.ceil(fr.q_max / capacity - 1e-9), 1, 30)

@@ -16,6 +16,7 @@ from transitnet.network import (CoverageTracker, OverlapTracker, Route, RouteNet
                                 coverage_potential, cycle_times_s, fleet_size,
                                 load_routes_json, max_load_frequencies, overlap, plan_paths,
                                 segment_loads, static_evaluate, vehicles_per_route)
+from transitnet.network.service import ServiceSettings
 
 A, B, C, D, E, F = range(6)
 
@@ -119,10 +120,11 @@ def test_segment_loads_frequencies_fleet_by_hand(city, net):
     fr = max_load_frequencies(city, net, 1.0)
     assert fr.q_max == pytest.approx([60, 47.5])
     assert fr.freq.tolist() == [2, 2]  # ceil(60/40), ceil(47.5/40)
-    fr10 = max_load_frequencies(city, net, 1.0, capacity=10)
+    fr10 = max_load_frequencies(city, net, 1.0, service=ServiceSettings(capacity=10))
     assert fr10.freq.tolist() == [6, 5]  # ceil(6.0), ceil(4.75)
     assert max_load_frequencies(city, net, 0.3).freq.tolist() == [1, 1]  # 18 and 14.25 → 1
-    assert max_load_frequencies(city, net, 1.0, capacity=1).freq.tolist() == [30, 30]  # clamp
+    assert max_load_frequencies(city, net, 1.0, service=ServiceSettings(capacity=1)
+                                ).freq.tolist() == [30, 30]  # clamp
     # cycles: R1 2 × (300 + 3 × 60) = 960 s, R2 2 × (200 + 3 × 60) = 760 s
     assert cycle_times_s(city, net).tolist() == pytest.approx([960, 760])
     # f = (2, 2): ceil(2·960/3600) = 1, ceil(2·760/3600) = 1; f = (6, 5): ceil(1.6)=2, ceil(1.06)=2
@@ -172,7 +174,7 @@ def test_routes_json_roundtrip_and_errors(city, net, tmp_path):
     with pytest.raises(DataError, match=r"bad.json.*unknown node id 'Z'"):
         load_routes_json(bad, city)
     bad.write_text('[{"name": "x", "nodes": ["A", "D"]}]')
-    with pytest.raises(RouteError, match=r"bad.json: route 'x'.*A and D"):
+    with pytest.raises(RouteError, match=r"bad.json(, line 1)?: route 'x'.*A and D"):
         load_routes_json(bad, city)
     bad.write_text('{"nodes": 1}')
     with pytest.raises(DataError, match="expected a JSON list"):
@@ -194,8 +196,6 @@ def test_integer_ids_accepted(tmp_path):
 
 
 @pytest.mark.parametrize("kw, message", [
-    (dict(dwell_s=-500.0), "dwell_s"),  # negative edge costs crashed the process (bad_alloc)
-    (dict(transfer_penalty_s=-1000.0), "transfer_penalty_s"),
     (dict(headways_s=[-600.0, 100.0]), "headways_s"),
     (dict(headways_s=[float("nan"), 100.0]), "headways_s"),
 ])
@@ -204,18 +204,37 @@ def test_plan_paths_rejects_negative_costs(city, net, kw, message):
         plan_paths(city, net, **kw)
 
 
-@pytest.mark.parametrize("alpha, kw, message", [
-    (1.0, dict(capacity=0), "capacity"),  # was f = 30 for every route
-    (1.0, dict(capacity=-40), "capacity"),
-    (1.0, dict(delta=0.0), "delta"),
-    (1.0, dict(f_min=5, f_max=2), "f_max"),  # was silently f = 2
-    (1.0, dict(f_min=-1), "f_min"),
-    (-0.5, {}, "alpha"),
-    (2.0, {}, "alpha"),
+@pytest.mark.parametrize("kw, message", [
+    (dict(dwell_s=-500.0), "dwell_s"),  # negative edge costs crashed plan_paths (bad_alloc)
+    (dict(transfer_penalty_s=-1000.0), "transfer_penalty_s"),
+    (dict(dwell_s=float("nan")), "dwell_s"),
+    (dict(capacity=0), "capacity"),  # was f = 30 for every route
+    (dict(capacity=-40), "capacity"),
+    (dict(capacity=2.5), "capacity"),
+    (dict(load_factor=0.0), "load_factor"),
+    (dict(f_min=5, f_max=2), "f_max"),  # was silently f = 2
+    (dict(f_min=-1), "f_min"),
+    (dict(f_min=0), "f_min"),  # f = 0: a route without service, headway 3600/0
+    (dict(horizon_s=0.0), "horizon_s"),
+    (dict(horizon_s=float("inf")), "horizon_s"),
 ])
-def test_max_load_frequencies_rejects_bad_parameters(city, net, alpha, kw, message):
-    with pytest.raises(ValueError, match=message):
-        max_load_frequencies(city, net, alpha, **kw)
+def test_service_settings_reject_bad_values(kw, message):
+    with pytest.raises(ValueError, match=rf"ServiceSettings\.{message} must"):
+        ServiceSettings(**kw)
+
+
+@pytest.mark.parametrize("alpha", [-0.5, 0.0, 2.0, float("nan"), "x"])
+def test_max_load_frequencies_rejects_alpha_outside_0_1(city, net, alpha):
+    with pytest.raises(ValueError, match=r"alpha must .*\(0, 1\]"):
+        max_load_frequencies(city, net, alpha)
+
+
+def test_frequencies_reject_plans_made_with_other_settings(city, net):
+    plans = plan_paths(city, net, service=ServiceSettings(dwell_s=30.0))
+    with pytest.raises(ValueError, match="plans were chosen with another dwell"):
+        max_load_frequencies(city, net, 1.0, plans=plans)
+    fr = max_load_frequencies(city, net, 1.0, plans=plans, service=ServiceSettings(dwell_s=30.0))
+    assert fr.plans is plans
 
 
 def test_fleet_rejects_bad_frequencies(city, net):
@@ -226,3 +245,98 @@ def test_fleet_rejects_bad_frequencies(city, net):
     with pytest.raises(ValueError, match="frequency"):
         bus_trips(city, net, [2, float("nan")])
     assert fleet_size(city, net, [0, 2]) == 1  # a route at f = 0 needs no vehicle
+
+
+# ----- one settings object for every rule ---------------------------------------------------
+SERVICE = ServiceSettings(dwell_s=30.0, transfer_penalty_s=100.0, capacity=10, load_factor=0.5,
+                          f_max=11, horizon_s=3600.0)
+
+
+def test_one_settings_object_reaches_every_rule_by_hand(city, net):
+    s = SERVICE
+    plans = plan_paths(city, net, service=s)
+    cost = {tuple(p): c for p, c in zip(plans.pairs.tolist(), plans.cost_s)}
+    # A→D: 300 + 2 × 30; E→F: 200 + 2 × 30; A→F: R1 A→C 200 + 30, R2 C→F 50, + 100
+    assert cost[(A, D)] == pytest.approx(360) and cost[(E, F)] == pytest.approx(260)
+    assert cost[(A, F)] == pytest.approx(380) and cost[(E, D)] == pytest.approx(380)
+    assert plans.service is s
+    fr = max_load_frequencies(city, net, 1.0, service=s)
+    # Q = (60, 47.5) as with the defaults; ceil(60 / (0.5 · 10)) = 12 → f_max 11, ceil(9.5) = 10
+    assert fr.q_max == pytest.approx([60, 47.5]) and fr.freq.tolist() == [11, 10]
+    assert fr.service is s and fr.plans.service is s
+    # cycles 2 × (300 + 3 × 30) = 780, 2 × (200 + 3 × 30) = 580; ceil(11·780/3600) = 3, ceil(1.61) = 2
+    assert cycle_times_s(city, net, service=s).tolist() == pytest.approx([780, 580])
+    assert vehicles_per_route(city, net, fr.freq, service=s).tolist() == [3, 2]
+    assert fleet_size(city, net, fr.freq, service=s) == 5
+    assert bus_trips(city, net, fr.freq, service=s) == 2 * (11 + 10)  # H = 1 h
+    # the defaults give the numbers of test_segment_loads_frequencies_fleet_by_hand
+    assert cycle_times_s(city, net).tolist() == pytest.approx([960, 760])
+
+
+def test_simconfig_drives_plans_frequencies_fleet_and_cycles(city, net):
+    """The simulation and the network rules read the one SimConfig: a changed dwell (and the
+    rest of SERVICE) changes every step the same way as the network functions compute it."""
+    import dataclasses
+
+    from transitnet.sim import SimConfig, evaluate
+
+    cfg = SimConfig(**{f.name: getattr(SERVICE, f.name) for f in dataclasses.fields(SERVICE)},
+                    link_times="free", demand_start_s=0.0, demand_end_s=3000.0)
+    assert isinstance(cfg, ServiceSettings)
+    res, sc, _ = evaluate(city, net, alpha=1.0, mode="fast", seed=0, config=cfg,
+                          return_state=True)
+    assert sc.freq.tolist() == [11, 10]
+    assert sc.plans.service is cfg
+    assert sc.fleet.cycle_s.tolist() == pytest.approx([780, 580])
+    assert sc.fleet.vehicles.tolist() == [3, 2] and res.fleet_size == 5
+    assert res.bus_trips == 42
+    q = int(np.flatnonzero((sc.plans.pairs == [A, D]).all(1))[0])
+    assert sc.plans.in_vehicle_s[q] == pytest.approx(360)
+    assert sc.plans.cost_s[q] == pytest.approx(360 + 0.5 * 3600 / 11)  # + half the headway
+    # only the dwell changed: cycle and in-vehicle times follow it, in the simulation too
+    res60, sc60, _ = evaluate(city, net, alpha=1.0, mode="fast", seed=0, return_state=True,
+                              config=dataclasses.replace(cfg, dwell_s=60.0))
+    assert sc60.fleet.cycle_s.tolist() == pytest.approx([960, 760])
+    assert sc60.plans.in_vehicle_s[q] == pytest.approx(420)
+    assert sc60.fleet.vehicles.tolist() == vehicles_per_route(
+        city, net, sc60.freq, service=ServiceSettings(**{
+            f.name: getattr(sc60.config, f.name) for f in dataclasses.fields(ServiceSettings)}
+        )).tolist() == [3, 3]  # ceil(11·960/3600) = 3, ceil(10·760/3600) = 3
+
+
+def test_no_network_function_declares_its_own_service_default():
+    """Every network function takes the settings as `service` (default DEFAULT_SERVICE) or, for
+    the two one-number primitives, a dwell whose default (if any) is DEFAULT_SERVICE's own: no
+    second copy of 60/300/40/30 anywhere in a signature."""
+    import dataclasses
+    import inspect
+
+    import transitnet.network as network
+    from transitnet.network.service import DEFAULT_SERVICE
+    from transitnet.network.static_eval import MUMFORD_TRANSFER_PENALTY_S
+    from transitnet.sim import SimConfig
+
+    names = {f.name for f in dataclasses.fields(ServiceSettings)} | {"delta", "horizon"}
+    callables = [getattr(network, n) for n in network.__all__ if callable(getattr(network, n))]
+    callables += [network.RouteNetwork.route_times, network.leg_candidates]
+    checked = 0
+    for fn in callables:
+        if inspect.isclass(fn):
+            continue
+        for p in inspect.signature(fn).parameters.values():
+            if fn is network.static_evaluate and p.name == "transfer_penalty_s":
+                # the literature's 5 min, deliberately not the service setting
+                assert p.default is MUMFORD_TRANSFER_PENALTY_S
+                continue
+            if p.name in names:  # none, or the very object DEFAULT_SERVICE holds (no copy)
+                assert p.default is inspect.Parameter.empty or \
+                    p.default is getattr(DEFAULT_SERVICE, p.name), (fn.__name__, p.name)
+            if p.name == "service":
+                assert p.default is DEFAULT_SERVICE, fn.__name__
+                checked += 1
+    assert checked >= 6
+    # SimConfig inherits the fields: the defaults are the same objects, declared once
+    assert issubclass(SimConfig, ServiceSettings)
+    for f in dataclasses.fields(ServiceSettings):
+        assert getattr(SimConfig(), f.name) == getattr(DEFAULT_SERVICE, f.name)
+        assert f.name not in SimConfig.__dict__.get("__annotations__", {})

@@ -4,6 +4,10 @@ Loads are assigned along the same route-aware journeys the simulator uses (`plan
 α·D trips/h and no wait term (headways are what we are computing). Per-leg loads are spread over
 the leg's segments with a difference array per (route, direction) block and one cumulative sum,
 so there is no Python loop over OD pairs or legs.
+
+Every function takes the service settings (capacity, δ, frequency bounds, dwell, transfer
+penalty, horizon) as one `ServiceSettings` (keyword `service`, default `DEFAULT_SERVICE`), so the
+frequencies, the fleet and the simulation of one scenario cannot use different values.
 """
 
 from __future__ import annotations
@@ -16,9 +20,7 @@ import numpy as np
 from transitnet.data.city import City
 from transitnet.network.paths import PathPlans, plan_paths
 from transitnet.network.routes import RouteNetwork
-
-HORIZON_S = 10_000.0
-"""Simulation horizon H (spec §3), used by `bus_trips`."""
+from transitnet.network.service import DEFAULT_SERVICE, ServiceSettings, validate_alpha
 
 _ROUND_EPS = 1e-9  # ceil(2.0000000001) must be 2: loads are float sums
 
@@ -102,31 +104,31 @@ class FrequencyResult:
     loads: SegmentLoads
     plans: PathPlans
     alpha: float
-    capacity: float
-    delta: float
+    service: ServiceSettings  # capacity C, load factor δ, f_min, f_max, dwell, penalty used
 
     @property
     def headways_s(self) -> np.ndarray:
         return 3600.0 / self.freq
 
 
-def max_load_frequencies(city: City, network: RouteNetwork, alpha: float, *, capacity: float = 40,
-                         delta: float = 1.0, f_min: int = 1, f_max: int = 30, dwell_s: float = 60.0,
-                         transfer_penalty_s: float = 300.0, plans: PathPlans | None = None
+def max_load_frequencies(city: City, network: RouteNetwork, alpha: float, *,
+                         service: ServiceSettings = DEFAULT_SERVICE, plans: PathPlans | None = None
                          ) -> FrequencyResult:
     """f_k = clamp(ceil(Q_k / (δ·C)), f_min, f_max); Q_k = max over route k's segments, both
-    directions, of (directed link load / routes serving the link)."""
-    if not 0.0 <= float(alpha) <= 1.0:
-        raise ValueError(f"alpha must be in [0, 1], got {alpha}")
-    for name, v in (("capacity", capacity), ("delta", delta)):
-        if not float(v) > 0:
-            raise ValueError(f"{name} must be > 0, got {v}")
-    if not 0 <= f_min:
-        raise ValueError(f"f_min must be >= 0, got {f_min}")
-    if not f_min <= f_max:
-        raise ValueError(f"f_max must be >= f_min ({f_min}), got {f_max}")
+    directions, of (directed link load / routes serving the link).
+
+    C, δ, f_min, f_max come from `service`; so do the dwell and transfer penalty of the path
+    plans (made here unless `plans`, which must have been chosen with the same two values, is
+    given). α must lie in (0, 1] (`validate_alpha`).
+    """
+    alpha = validate_alpha(alpha)
+    if not isinstance(service, ServiceSettings):
+        raise TypeError(f"service must be a ServiceSettings, got {type(service).__name__}")
     if plans is None:
-        plans = plan_paths(city, network, dwell_s=dwell_s, transfer_penalty_s=transfer_penalty_s)
+        plans = plan_paths(city, network, service=service)
+    elif (plans.service.dwell_s, plans.service.transfer_penalty_s) != \
+            (service.dwell_s, service.transfer_penalty_s):
+        raise ValueError("plans were chosen with another dwell/transfer penalty than `service`")
     loads = segment_loads(city, network, plans, alpha=alpha)
     share = loads.per_route_share()
     K = network.n_routes
@@ -136,9 +138,11 @@ def max_load_frequencies(city: City, network: RouteNetwork, alpha: float, *, cap
         seg_route = np.repeat(np.arange(K), 2 * np.array([max(len(r.nodes) - 1, 0)
                                                           for r in network.routes]))
         np.maximum.at(q, seg_route, seg_share)
-    freq = np.clip(np.ceil(q / (delta * capacity) - _ROUND_EPS), f_min, f_max).astype(np.int64)
-    return FrequencyResult(freq=freq, q_max=q, loads=loads, plans=plans, alpha=float(alpha),
-                           capacity=float(capacity), delta=float(delta))
+    delta, capacity = float(service.load_factor), float(service.capacity)
+    freq = np.clip(np.ceil(q / (delta * capacity) - _ROUND_EPS), service.f_min,
+                   service.f_max).astype(np.int64)
+    return FrequencyResult(freq=freq, q_max=q, loads=loads, plans=plans, alpha=alpha,
+                           service=service)
 
 
 def _checked_freq(network: RouteNetwork, freq) -> np.ndarray:
@@ -150,26 +154,31 @@ def _checked_freq(network: RouteNetwork, freq) -> np.ndarray:
     return f
 
 
-def cycle_times_s(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> np.ndarray:
+def cycle_times_s(city: City, network: RouteNetwork, *,
+                  service: ServiceSettings = DEFAULT_SERVICE) -> np.ndarray:
     """Round-trip time of each route: 2 × (Σ link free-flow times + dwell × (stops − 1))."""
-    return 2.0 * network.route_times(dwell_s)
+    return 2.0 * network.route_times(service.dwell_s)
 
 
-def vehicles_per_route(city: City, network: RouteNetwork, freq, dwell_s: float = 60.0) -> np.ndarray:
+def vehicles_per_route(city: City, network: RouteNetwork, freq, *,
+                       service: ServiceSettings = DEFAULT_SERVICE) -> np.ndarray:
     """ceil(f_k · cycle_k / 3600): the buses needed to hold headway 3600/f_k round the cycle."""
     f = _checked_freq(network, freq)
-    return np.ceil(f * cycle_times_s(city, network, dwell_s) / 3600.0 - _ROUND_EPS).astype(np.int64)
+    cycle = cycle_times_s(city, network, service=service)
+    return np.ceil(f * cycle / 3600.0 - _ROUND_EPS).astype(np.int64)
 
 
-def fleet_size(city: City, network: RouteNetwork, freq, dwell_s: float = 60.0) -> int:
-    return int(vehicles_per_route(city, network, freq, dwell_s).sum())
+def fleet_size(city: City, network: RouteNetwork, freq, *,
+               service: ServiceSettings = DEFAULT_SERVICE) -> int:
+    return int(vehicles_per_route(city, network, freq, service=service).sum())
 
 
-def bus_trips(city: City, network: RouteNetwork, freq, horizon_s: float = HORIZON_S) -> int:
-    """Buses dispatched over the horizon (the reference's "fleet"): per route and direction,
-    departures at t = 0, h, 2h, … strictly before H, i.e. ceil(f_k · H / 3600)."""
+def bus_trips(city: City, network: RouteNetwork, freq, *,
+              service: ServiceSettings = DEFAULT_SERVICE) -> int:
+    """Buses dispatched over the horizon H = `service.horizon_s` (the reference's "fleet"): per
+    route and direction, departures at t = 0, h, 2h, … strictly before H, i.e. ceil(f_k·H/3600)."""
     f = _checked_freq(network, freq)
-    per_dir = np.ceil(f * horizon_s / 3600.0 - _ROUND_EPS)
+    per_dir = np.ceil(f * service.horizon_s / 3600.0 - _ROUND_EPS)
     return int(2 * per_dir.sum())
 
 

@@ -21,6 +21,7 @@ from scipy.sparse import csgraph
 
 from transitnet.data.city import City
 from transitnet.network.routes import RouteNetwork
+from transitnet.network.service import DEFAULT_SERVICE, ServiceSettings
 
 TIE_EPS_S = 1e-3
 """Added to every boarding so that, between equal-cost journeys, fewer transfers wins.
@@ -43,12 +44,14 @@ class LegCandidates:
     in_vehicle_s: np.ndarray
 
 
-def leg_candidates(city: City, network: RouteNetwork, dwell_s: float = 60.0) -> LegCandidates:
+def leg_candidates(city: City, network: RouteNetwork,
+                   dwell_s: float = DEFAULT_SERVICE.dwell_s) -> LegCandidates:
     """All (route, direction, board position, alight position) legs with their in-vehicle time.
 
     Legs board and alight only at stop positions (an existing route's gap nodes are driven
     through). In-vehicle time from position a to b: Σ link times between them + dwell × (number
-    of stops strictly between them).
+    of stops strictly between them). `dwell_s` is the one number of the `ServiceSettings` this
+    needs (`plan_paths` passes `service.dwell_s`); its default is `DEFAULT_SERVICE`'s.
     """
     lt = city.link_time
     cols: dict[str, list[np.ndarray]] = {k: [] for k in
@@ -106,8 +109,7 @@ class PathPlans:
     leg_in_vehicle_s: np.ndarray
     pair_first_leg: np.ndarray  # (p,)
     pair_n_legs: np.ndarray  # (p,)
-    transfer_penalty_s: float = 300.0
-    dwell_s: float = 60.0
+    service: ServiceSettings  # the settings the journeys were chosen with (dwell, penalty)
 
     @property
     def n_pairs(self) -> int:
@@ -127,13 +129,16 @@ class PathPlans:
                      in_vehicle_s=float(self.leg_in_vehicle_s[i])) for i in range(s, s + n)]
 
 
-def plan_paths(city: City, network: RouteNetwork, *, dwell_s: float = 60.0,
-               transfer_penalty_s: float = 300.0, headways_s=None, pairs=None) -> PathPlans:
-    """Shortest route-aware journeys for `pairs` (default: all OD pairs with demand)."""
-    # Dijkstra needs non-negative edge costs (negative ones made the walk below run away)
-    for name, v in (("dwell_s", dwell_s), ("transfer_penalty_s", transfer_penalty_s)):
-        if not float(v) >= 0:
-            raise ValueError(f"{name} must be >= 0, got {v}")
+def plan_paths(city: City, network: RouteNetwork, *, service: ServiceSettings = DEFAULT_SERVICE,
+               headways_s=None, pairs=None) -> PathPlans:
+    """Shortest route-aware journeys for `pairs` (default: all OD pairs with demand).
+
+    Costs use `service.dwell_s` and `service.transfer_penalty_s` (both validated >= 0 by
+    `ServiceSettings`: Dijkstra needs non-negative edge costs).
+    """
+    if not isinstance(service, ServiceSettings):
+        raise TypeError(f"service must be a ServiceSettings, got {type(service).__name__}")
+    dwell_s, transfer_penalty_s = service.dwell_s, service.transfer_penalty_s
     n = city.n_nodes
     pairs = city.od_pairs if pairs is None else np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     pairs = np.asarray(pairs, dtype=np.int64)
@@ -222,5 +227,4 @@ def plan_paths(city: City, network: RouteNetwork, *, dwell_s: float = 60.0,
                      leg_board_stop=take(cand.board_stop), leg_alight_stop=take(cand.alight_stop),
                      leg_board_pos=take(cand.board_pos), leg_alight_pos=take(cand.alight_pos),
                      leg_in_vehicle_s=leg_ivt.astype(float), pair_first_leg=first_leg,
-                     pair_n_legs=n_legs, transfer_penalty_s=float(transfer_penalty_s),
-                     dwell_s=float(dwell_s))
+                     pair_n_legs=n_legs, service=service)

@@ -182,8 +182,11 @@ class RouteNetwork:
             raise RouteError(f"route {self.label(k)} is not a walk on the road graph")
         return links
 
-    def route_times(self, dwell_s: float = 60.0) -> np.ndarray:
-        """One-way time of each route in seconds: free-flow link times + dwell × (stops − 1)."""
+    def route_times(self, dwell_s: float) -> np.ndarray:
+        """One-way time of each route in seconds: free-flow link times + dwell × (stops − 1).
+
+        `dwell_s` has no default: pass `service.dwell_s` of the scenario's `ServiceSettings`
+        (or 0 for link times alone, as the static benchmark convention does)."""
         lt = self.city.link_time
         return np.array([lt[self._checked_links(k)].sum() + dwell_s * max(r.n_stops - 1, 0)
                          for k, r in enumerate(self.routes)], dtype=float)

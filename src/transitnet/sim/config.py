@@ -1,44 +1,44 @@
-"""Simulation settings (spec §3). Every constant is a default a user can change."""
+"""Simulation settings (spec §3). Every constant is a default a user can change.
+
+The service settings the network rules use as well (horizon, dwell, transfer penalty, capacity,
+load factor, frequency bounds) are inherited from `transitnet.network.ServiceSettings` and
+declared only there; a `SimConfig` is passed to the network functions as their `service`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from transitnet.errors import TransitnetError
+from transitnet.network.service import ServiceSettings, SettingsError
 
 
-class SimConfigError(TransitnetError, ValueError):
+class SimConfigError(SettingsError):
     """A simulation setting outside its valid range (named in the message)."""
 
 
 @dataclass(frozen=True)
-class SimConfig:
-    """Parameters of one simulation run (both movers)."""
+class SimConfig(ServiceSettings):
+    """Parameters of one simulation run (both movers): the `ServiceSettings` fields (horizon_s,
+    dwell_s, transfer_penalty_s, capacity, load_factor, f_min, f_max) and the ones below."""
 
-    horizon_s: float = 10_000.0
-    """H: the simulation ends (and the metrics are taken) at this time."""
     demand_start_s: float = 1_500.0
     demand_end_s: float = 8_500.0
     """Passengers and cars are generated in [demand_start_s, demand_end_s)."""
-    capacity: int = 40
-    dwell_s: float = 60.0
-    """Fixed dwell at every stop, terminals included."""
-    transfer_penalty_s: float = 300.0
     delta_n: int = 5
     """UXsim platoon size; each car trip becomes a platoon with probability 1/delta_n."""
     jam_density: float = 0.2
     """UXsim jam density (veh/m per lane, its default); a platoon takes delta_n / jam_density m."""
     reaction_time_s: float = 1.0
     """UXsim reaction time; the UXsim step is delta_n × reaction_time_s."""
-    load_factor: float = 1.0
-    """δ of the max-load frequency rule."""
-    f_min: int = 1
-    f_max: int = 30
     link_times: str = "uxsim"
     """Fast mode link travel times: "uxsim" (time-dependent table from one cached car-only UXsim
     run of the scenario) or "free" (free-flow)."""
     table_bin_s: float = 300.0
     """Time bin of the time-dependent link table."""
+    link_table_cars: str = "connected"
+    """Car trips of the car-only UXsim run behind the link table: "connected" (the 1 − α car
+    share of every pair, as if every pair were connected; no cars at α = 1) or "existing"
+    (also every trip of the pairs the city's own routes leave unconnected; see linktable.py)."""
     fast_bus_queueing: bool = True
     """Fast mode: buses queue on one-lane links (no overtaking; a bus waits behind a bus
     dwelling at the stop ahead), as UXsim's buses do."""
@@ -55,44 +55,31 @@ class SimConfig:
     """UXsim mode: simulate the car trips (False: buses alone; a diagnostic)."""
     progress: bool = False
     """Show a Rich progress bar in UXsim mode."""
+    max_trips: int = 5_000_000
+    """Most trips (bus passengers + car trips) one run may generate, Σ volume × window / 3600
+    in expectation; a larger demand is refused before anything is allocated (Bloomington
+    generates ~18,000 per run)."""
+
+    error_type = SimConfigError
 
     def __post_init__(self):
-        def bad(field: str, why: str):
-            raise SimConfigError(f"SimConfig.{field} {why}, got {getattr(self, field)!r}")
-
-        def positive(*fields):
-            for f in fields:
-                if not float(getattr(self, f)) > 0:
-                    bad(f, "must be > 0")
-
-        def non_negative(*fields):
-            for f in fields:
-                if not float(getattr(self, f)) >= 0:
-                    bad(f, "must be >= 0")
-
-        def whole(field: str, lo: int):
-            v = getattr(self, field)
-            if isinstance(v, bool) or int(v) != v or v < lo:
-                bad(field, f"must be a whole number >= {lo}")
-
-        positive("horizon_s", "jam_density", "reaction_time_s", "load_factor", "table_bin_s")
-        non_negative("demand_start_s", "dwell_s", "transfer_penalty_s", "fast_queue_gap_s")
+        super().__post_init__()  # the service fields
+        self._check_positive("jam_density", "reaction_time_s", "table_bin_s")
+        self._check_non_negative("demand_start_s", "fast_queue_gap_s")
         # passengers generated after H would be counted but never released (spec §3: the
         # window lies inside the horizon)
         if not self.demand_start_s <= self.demand_end_s:
-            bad("demand_start_s", f"must be <= demand_end_s ({self.demand_end_s})")
+            self._bad("demand_start_s", f"must be <= demand_end_s ({self.demand_end_s})")
         if not self.demand_end_s <= self.horizon_s:
-            bad("demand_end_s", f"must be <= horizon_s ({self.horizon_s})")
-        whole("capacity", 1)
-        whole("delta_n", 1)
-        whole("f_min", 1)
-        whole("f_max", 1)
-        if self.f_max < self.f_min:
-            bad("f_max", f"must be >= f_min ({self.f_min})")
+            self._bad("demand_end_s", f"must be <= horizon_s ({self.horizon_s})")
+        self._check_whole("delta_n", 1)
+        self._check_whole("max_trips", 1)
         if self.link_times not in ("uxsim", "free"):
-            bad("link_times", "must be 'uxsim' or 'free'")
+            self._bad("link_times", "must be 'uxsim' or 'free'")
+        if self.link_table_cars not in ("connected", "existing"):
+            self._bad("link_table_cars", "must be 'connected' or 'existing'")
         if self.uxsim_engine not in ("python", "cpp"):
-            bad("uxsim_engine", "must be 'python' or 'cpp'")
+            self._bad("uxsim_engine", "must be 'python' or 'cpp'")
 
     @property
     def window_s(self) -> float:

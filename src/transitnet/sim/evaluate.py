@@ -71,11 +71,9 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     # every route a simple walk of >= 2 valid nodes (a 1-node route crashed the compiled movers)
     network.validate()
     c = config
-    fr = max_load_frequencies(city, network, alpha, capacity=c.capacity, delta=c.load_factor,
-                              f_min=c.f_min, f_max=c.f_max, dwell_s=c.dwell_s,
-                              transfer_penalty_s=c.transfer_penalty_s)
+    fr = max_load_frequencies(city, network, alpha, service=c)
     freq = np.asarray(fr.freq)
-    plans = plan_paths(city, network, dwell_s=c.dwell_s, transfer_penalty_s=c.transfer_penalty_s,
+    plans = plan_paths(city, network, service=c,
                        headways_s=3600.0 / freq, pairs=city.od_pairs)
     routes = Routes.from_lists([r.nodes for r in network.routes],
                                [r.stops for r in network.routes])
@@ -88,7 +86,8 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
                     pax_trip=np.flatnonzero(bus))
 
 
-def network_metrics(city, network, freq, horizon_s: float) -> dict:
+def network_metrics(city, network, freq, service) -> dict:
+    """Ψ, ω and the static counts; `service` (a SimConfig) gives the horizon of `bus_trips`."""
     from transitnet.network.coverage import coverage_potential, overlap
     from transitnet.network.frequencies import bus_trips
 
@@ -98,7 +97,7 @@ def network_metrics(city, network, freq, horizon_s: float) -> dict:
         "nodes_covered": int(network.nodes_covered),
         "edges_used": int(network.edges_used),
         "edges_shared": int(network.edges_shared),
-        "bus_trips": int(bus_trips(city, network, freq, horizon_s=horizon_s)),
+        "bus_trips": int(bus_trips(city, network, freq, service=service)),
         "route_length_km": float(np.sum(network.route_lengths_m()) / 1000.0),
     }
 
@@ -108,7 +107,7 @@ def finish_result(sc: Scenario, state: TransitState, *, mode: str, t_start: floa
     c = sc.config
     pm = passenger_metrics(state, alpha=sc.alpha, trips_total=sc.trips.n, horizon=c.horizon_s,
                            n_buses=sc.fleet.n_buses)
-    nm = network_metrics(sc.city, sc.network, sc.freq, c.horizon_s)
+    nm = network_metrics(sc.city, sc.network, sc.freq, c)
     km = nm["route_length_km"]
     res = SimulationResult(
         mode=mode, alpha=sc.alpha, seed=sc.seed,

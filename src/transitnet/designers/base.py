@@ -15,6 +15,7 @@ from transitnet.data.city import City
 from transitnet.env.construction import INITS
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
+from transitnet.sim.scenario import validate_scenario
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,9 @@ class DesignConfig:
     def __post_init__(self):
         if self.init not in INITS:
             raise TransitnetError(f"unknown init {self.init!r}; choose one of {', '.join(INITS)}")
+        # the scenario the objective-driven designers simulate: the one rule (sim.scenario)
+        validate_scenario(self.alpha, 0, self.sim_mode,
+                          getattr(self.sim_config, "uxsim_engine", "python"))
 
     def resolved(self, city: City) -> "DesignConfig":
         """The config with K, L_max and L_min filled in from the city's constraints."""
@@ -89,4 +93,6 @@ def get_designer(name: str) -> Designer:
 
 def design(name: str, city: City, config: DesignConfig | None = None, seed: int = 0):
     """Run designer `name` on `city` and return its RouteNetwork."""
-    return get_designer(name)(city, config or DesignConfig(), int(seed))
+    config = config or DesignConfig()
+    _, seed, _, _ = validate_scenario(config.alpha, seed, config.sim_mode)
+    return get_designer(name)(city, config, seed)

@@ -48,8 +48,8 @@ from transitnet.env.construction import INITS, InvalidActionError, RouteBuilder
 from transitnet.env.features import N_FEATURES, FeatureState, edge_features
 from transitnet.env.reward import RewardConfig, sigma_tau
 from transitnet.errors import TransitnetError
+from transitnet.sim.scenario import validate_scenario
 
-SIM_MODES = ("fast", "uxsim")
 INVALID_ACTION_MODES = ("raise", "ignore")
 
 
@@ -97,12 +97,11 @@ class RouteDesignEnv(gym.Env):
         super().__init__()
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
-        if sim_mode not in SIM_MODES:
-            raise TransitnetError(f"unknown sim_mode {sim_mode!r}; choose fast or uxsim")
         if invalid_action not in INVALID_ACTION_MODES:
             raise TransitnetError(f"invalid_action must be 'raise' or 'ignore', got {invalid_action!r}")
-        if not 0.0 <= float(alpha) <= 1.0:
-            raise TransitnetError(f"alpha must lie in [0, 1], got {alpha}")
+        # the simulations' scenario, checked by the one rule every entry point uses
+        alpha, sim_seed, sim_mode, _ = validate_scenario(
+            alpha, sim_seed, sim_mode, getattr(sim_config, "uxsim_engine", "python"))
         if render_mode is not None:
             raise TransitnetError("RouteDesignEnv has no render modes")
         self.city = resolve_city(city)

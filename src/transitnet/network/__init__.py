@@ -8,12 +8,13 @@ from transitnet.network.frequencies import (FrequencyResult, SegmentLoads, bus_t
                                             vehicles_per_route)
 from transitnet.network.paths import PathPlans, leg_candidates, plan_paths
 from transitnet.network.routes import Route, RouteNetwork, load_routes_json, save_routes_json
-from transitnet.network.service import (DEFAULT_SERVICE, AlphaError, ServiceSettings,
-                                        SettingsError, validate_alpha)
+from transitnet.network.service import (DEFAULT_SERVICE, AlphaError, ScenarioError,
+                                        ServiceSettings, SettingsError, validate_alpha)
 from transitnet.network.static_eval import static_evaluate
 
 __all__ = [
-    "ServiceSettings", "DEFAULT_SERVICE", "SettingsError", "AlphaError", "validate_alpha",
+    "ServiceSettings", "DEFAULT_SERVICE", "SettingsError", "ScenarioError", "AlphaError",
+    "validate_alpha",
     "Route", "RouteNetwork", "load_routes_json", "save_routes_json",
     "coverage_potential", "overlap", "transit_components", "CoverageTracker", "OverlapTracker",
     "PathPlans", "plan_paths", "leg_candidates",

@@ -92,7 +92,11 @@ DEFAULT_SERVICE = ServiceSettings()
 """The defaults of every network function (spec §3)."""
 
 
-class AlphaError(TransitnetError, ValueError):
+class ScenarioError(TransitnetError, ValueError):
+    """A scenario value (α, seed, simulation mode or engine) outside its valid set."""
+
+
+class AlphaError(ScenarioError):
     """A modal split α outside (0, 1]."""
 
 

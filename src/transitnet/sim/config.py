@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from transitnet.network.service import ServiceSettings, SettingsError
+from transitnet.sim.scenario import ENGINES
 
 
 class SimConfigError(SettingsError):
@@ -78,8 +79,8 @@ class SimConfig(ServiceSettings):
             self._bad("link_times", "must be 'uxsim' or 'free'")
         if self.link_table_cars not in ("connected", "existing"):
             self._bad("link_table_cars", "must be 'connected' or 'existing'")
-        if self.uxsim_engine not in ("python", "cpp"):
-            self._bad("uxsim_engine", "must be 'python' or 'cpp'")
+        if self.uxsim_engine not in ENGINES:
+            self._bad("uxsim_engine", f"must be one of {', '.join(ENGINES)}")
 
     @property
     def window_s(self) -> float:

@@ -13,7 +13,7 @@ from transitnet.sim.metrics import SimulationResult, passenger_metrics
 from transitnet.sim.passengers import Trips, bus_mask, generate_trips
 from transitnet.sim.transit import Routes, TransitState
 
-MODES = ("fast", "uxsim")
+from transitnet.sim.scenario import MODES, validate_scenario  # MODES: re-exported
 
 _TRIPS_CACHE: dict = {}
 _TRIPS_CACHE_MAX = 16
@@ -64,8 +64,7 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     from transitnet.network.frequencies import max_load_frequencies
     from transitnet.network.paths import plan_paths
 
-    if not 0.0 <= alpha <= 1.0:
-        raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+    alpha, seed, _, _ = validate_scenario(alpha, seed, engine=config.uxsim_engine)
     if network.n_routes < 1:
         raise ValueError("the network has no routes")
     # every route a simple walk of >= 2 valid nodes (a 1-node route crashed the compiled movers)
@@ -129,8 +128,7 @@ def evaluate(city, network, *, alpha: float, mode: str = "fast", seed: int = 0,
     (the design environment calls it after each route). With `return_state`, returns
     (result, scenario, transit state) for inspection and tests.
     """
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    validate_scenario(alpha, seed, mode, config.uxsim_engine)  # one rule (sim.scenario)
     t0 = time.perf_counter()
     sc = prepare(city, network, alpha=alpha, seed=seed, config=config)
     state = sc.new_state(record=record)

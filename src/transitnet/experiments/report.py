@@ -12,19 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from transitnet.atomic import atomic_path
+from transitnet.sim.metrics import METRIC_LABELS, PAPER_METRICS
 
-# (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3)
-METRICS = [
-    ("service_rate", "Service Rate (%)", "↑"),
-    ("wait_time_min", "Wait Time (min)", "↓"),
-    ("transfer_rate", "Transfer Rate (%)", "↓"),
-    ("travel_time_min", "Travel Time (min)", "↓"),
-    ("route_efficiency", "Route Efficiency (pax/km)", "↑"),
-    ("fleet_size", "Fleet Size", "↓"),
-    ("bus_utilization", "Bus Utilization (%)", "↑"),
-]
-EXTRA = [("reward", "Terminal reward R_final", "↑"), ("psi", "Coverage potential Ψ", "↑"),
-         ("omega", "Overlap ω", "↓"), ("demand_served", "Demand served (%)", "↑")]
+# (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3) and the
+# extra rows, from the one table of metric labels
+METRICS = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better) for k in PAPER_METRICS]
+EXTRA = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better)
+         for k in ("reward", "psi", "omega", "demand_served")]
 DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
                    "greedy_demand": "Greedy demand", "greedy_shortest": "Greedy shortest",
                    "genetic": "Genetic"}
@@ -127,6 +121,21 @@ def _cell(stat, col) -> str:
     return f"{m:.2f} ± {s:.2f}"
 
 
+def _sim_line(settings) -> str:
+    """The simulation and reward settings the rows were computed with."""
+    sim = getattr(settings, "sim", None)
+    parts = []
+    if sim is not None:
+        parts.append(f"fast-mode link times {'congested' if sim.link_times == 'uxsim' else 'free'}, "
+                     f"bus queueing {'on' if sim.fast_bus_queueing else 'off'}, "
+                     f"{'UXsim steps' if sim.fast_uxsim_steps else 'exact times'}")
+    reward = getattr(settings, "reward", None)
+    if reward is not None:
+        parts.append("reward β3..β6 = " + ", ".join(
+            f"{getattr(reward, f'beta{i}'):g}" for i in (3, 4, 5, 6)))
+    return "- settings: " + "; ".join(parts) + " (all recorded in experiment.json)"
+
+
 def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = None) -> str:
     agg = aggregate(rows)
     inits = [i for i in ("transit_center", "random") if any(k[0] == i for k in agg)]
@@ -146,6 +155,7 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
                       + ([f"{settings.ga_evaluations} simulations"] if settings.ga_evaluations
                          else []))
         + " per design (objective: R_final on the fast evaluator, its own simulation seed)",
+        _sim_line(settings),
         f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"
         + (f"; wall time of the last run {elapsed_s:.0f} s" if elapsed_s is not None else ""),
         "- cells: mean ± sample std over designs (single designs: the value)", "",

@@ -3,38 +3,87 @@
 Layout of the output folder DIR:
 
 - `results.csv`: one row per design × configuration: designer, alpha, init, seed, reward (the
-  terminal reward R_final of the complete network, from the evaluation simulation), then every
-  metric key of `transitnet simulate --json` (nested objects flattened as `passengers.completed`
-  etc.; lists left out; the simulation's own seed as `sim_seed`), then design_s / eval_s.
+  terminal reward R_final of the complete network, from the evaluation simulation, with the
+  experiment's `RewardConfig`), then every metric key of `transitnet simulate --json` (nested
+  objects flattened as `passengers.completed` etc.; lists left out; the simulation's own seed as
+  `sim_seed`), then design_s / eval_s and `design_sha256` (the SHA-256 of the design file the
+  row was computed from).
 - `designs/<designer>__<init>__a<alpha>__s<seed>.json`: each design's routes (node ids).
 - `maps/<same name>.png`, `summary.md`, `bars.png` (+ `bars_<init>.png`): see `report`.
-- `experiment.json`: the settings that must not change between resumed runs.
+- `experiment.json`: the fingerprint of everything a row depends on (see `fingerprint`).
+- `.lock`: the lock file that makes the folder belong to one running experiment.
+
+Guarantees (each one mechanism, checked before anything is written):
+
+- **One folder, one running experiment.** The run holds an exclusive OS lock (`flock`) on
+  `DIR/.lock` from its first write to its end; a second run on the same DIR stops at once with
+  an error naming the folder. Under the lock the run removes the temporary files
+  (`.<name>.<random>.tmp`) that a killed run (SIGKILL) left in DIR, designs/ and maps/.
+- **A row and its design file are one design.** A design is saved (atomically) first and the row
+  is computed from the routes read back from that file; a design file that exists is never
+  redesigned, its routes are evaluated. Every row records the design file's SHA-256; on resume a
+  row whose design file is missing or has changed is recomputed from the file.
+- **Resume only against the same inputs.** `experiment.json` records the city's data (SHA-256 of
+  each file it was loaded from, and of its content: nodes, links, demand, existing routes,
+  metadata), the evaluation mode and seeds, the genetic budget, the simulation settings
+  (`SimConfig`, fast-mode switches included), the reward coefficients (`RewardConfig`) and the
+  transitnet version. A rerun with different inputs is refused with a message saying what
+  changed; a damaged or foreign experiment.json is one clear error.
+- **A damaged results.csv is not trusted.** On resume every row is checked (complete, numeric
+  metrics, a well-formed key, no duplicated key, its design file unchanged); a bad row is
+  reported as a warning with file and line and recomputed (the rewritten table drops it). A
+  table whose header lacks a needed column, or that is not UTF-8 text, stops the run with one
+  error and is left untouched (its rows may be someone's only copy).
+- **Validate before writing.** Settings, the city and the output path are checked before DIR or
+  any file in it is created; every budget is finite.
+- **Interrupts.** Ctrl-C stops the run (workers ignore SIGINT; the parent cancels the queued
+  jobs and terminates the workers), keeps every row recorded so far and raises
+  `ExperimentInterrupted` ("interrupted; rerun the same command to resume"). With `jobs > 1` a
+  failing job cancels the jobs not yet started and the rows of those still running are recorded
+  before the error is raised. Files are written to a temporary name and renamed, so an
+  interrupted run never leaves a half-written file.
 
 Every design is evaluated with the same simulation seeds (`sim_seeds`; metrics averaged when
 more than one). `real_world` is designed once per α (init "existing", seed 0). Rerunning with
-the same DIR skips rows already in results.csv; a design whose routes file exists is reloaded
-rather than redesigned. Files are written to a temporary name and renamed, so an interrupted run
-never leaves a half-written file; with `jobs > 1` a failing job cancels the jobs not yet started
-and the rows of those still running are recorded before the error is raised. A designed network that breaks the design constraints (K,
-L_min, L_max) stops the run with a clear error before it is saved or evaluated.
+the same DIR skips the rows already in results.csv. summary.md and the figures describe the rows
+of this run's plan (alphas × designers × inits × designs); other rows in results.csv (from a run
+with more designs, say) are kept but not summarised. A designed network that breaks the design
+constraints (K, L_min, L_max) stops the run with a clear error before it is saved or evaluated.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import json
 import math
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from transitnet.atomic import atomic_write_text
-from transitnet.errors import TransitnetError
+import numpy as np
+
+from transitnet.atomic import atomic_write_text, remove_stale_temp_files
+from transitnet.env.reward import RewardConfig
+from transitnet.errors import ExperimentInterrupted, TransitnetError
+from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
 KEY_COLUMNS = ("designer", "alpha", "init", "seed")
 REAL_WORLD_INIT = "existing"
+METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
+                  "route_efficiency", "fleet_size", "bus_utilization", "demand_served", "psi",
+                  "omega")
+"""Metric columns every row must carry as numbers (the summary's table)."""
+DESIGN_HASH_COLUMN = "design_sha256"
+REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COLUMN,)
+LOCK_NAME = ".lock"
+LINK_TIMES_CLI = {"congested": "uxsim", "free": "free"}
+"""`--link-times` spelling → `SimConfig.link_times`."""
 
 
 @dataclass(frozen=True)
@@ -52,14 +101,32 @@ class ExperimentSettings:
     maps: bool = True
     jobs: int = 1
     progress: bool = True
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Simulation settings of the evaluation (and of the genetic designer's objective)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward coefficients of the `reward` column (and of the genetic designer's objective)."""
 
-    def fingerprint(self) -> dict:
-        """Settings that fix what a row means (a resumed run must match them)."""
-        return {"city": self.city, "eval_mode": self.eval_mode,
+    def fingerprint(self, city=None) -> dict:
+        """Everything that fixes what a row means (a resumed run must match it exactly).
+
+        With `city` (the loaded City), the city's data are part of it (`city_fingerprint`)."""
+        from transitnet import __version__
+
+        sim = self.sim.to_json()
+        sim.pop("progress", None)  # display only
+        return {"transitnet_version": __version__,
+                "city": (city_fingerprint(city, self.city) if city is not None
+                         else {"name": self.city}),
+                "eval_mode": self.eval_mode,
                 "sim_seeds": [int(s) for s in self.sim_seeds],
                 # the genetic designs depend on its budget: never mix budgets in one table
-                "ga_budget": {"seconds": self.ga_seconds, "evaluations": self.ga_evaluations,
-                              "population": self.ga_population}}
+                # null: no time limit (strict JSON has no Infinity)
+                "ga_budget": {"seconds": (None if math.isinf(float(self.ga_seconds))
+                                          else float(self.ga_seconds)),
+                              "evaluations": self.ga_evaluations,
+                              "population": self.ga_population},
+                "sim_config": sim,
+                "reward": self.reward.to_dict()}
 
 
 @dataclass(frozen=True)
@@ -84,11 +151,276 @@ def _fmt_alpha(a) -> str:
     return s if any(ch in s for ch in ".e") else s + ".0"
 
 
+def _design_name(key: tuple) -> str:
+    designer, alpha, init, seed = key
+    return f"{designer}__{init}__a{alpha}__s{seed}"
+
+
+# ----------------------------------------------------------------------------------------------
+# fingerprints
+# ----------------------------------------------------------------------------------------------
+def _sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _sha256_parts(*parts) -> str:
+    """SHA-256 of arrays / JSON-able values, shapes and dtypes included."""
+    h = hashlib.sha256()
+    for p in parts:
+        if isinstance(p, np.ndarray) or (p is not None and hasattr(p, "__array__")):
+            a = np.ascontiguousarray(p)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        else:
+            h.update(json.dumps(p, sort_keys=True, default=str).encode())
+        h.update(b"\x00")
+    return h.hexdigest()
+
+
+def city_source_files(city, name: str) -> list[Path]:
+    """The data files `city` was loaded from (city folder files or the Mumford instance's
+    text files); empty when unknown (a City built in memory)."""
+    folder = Path(city.source) if getattr(city, "source", "") else None
+    if folder is None or not folder.is_dir():
+        return []
+    if (folder / "nodes.csv").is_file():
+        names = ["city.json", "nodes.csv", "links.csv", "demand.csv", "existing_routes.json"]
+    else:
+        from transitnet.data.registry import DATASETS
+
+        ds = DATASETS.get(str(name).lower())
+        instance = getattr(ds, "instance", None)
+        if not instance:
+            return []
+        names = [f"{instance}{part}.txt" for part in ("Coords", "TravelTimes", "Demand")]
+    return [folder / n for n in names if (folder / n).is_file()]
+
+
+def city_fingerprint(city, name: str) -> dict:
+    """SHA-256 of every data file the city came from, and of its content (what the runs use:
+    a registry's metadata or an in-memory City are covered by the content hashes)."""
+    routes = [[r.name, list(map(int, r.stops)), list(map(int, r.path))]
+              for r in city.existing_routes]
+    cons = city.constraints
+    return {
+        "name": str(name),
+        "source": str(getattr(city, "source", "")),
+        "files": {p.name: _sha256_file(p) for p in city_source_files(city, name)},
+        "content": {
+            "nodes": _sha256_parts(list(city.node_ids), np.asarray(city.xy, dtype=float)),
+            "links": _sha256_parts(np.asarray(city.link_ends, dtype=np.int64),
+                                   np.asarray(city.link_length, dtype=float),
+                                   np.asarray(city.link_speed, dtype=float),
+                                   None if city.link_time_override is None
+                                   else np.asarray(city.link_time_override, dtype=float),
+                                   list(city.link_names)),
+            "demand": _sha256_parts(np.asarray(city.demand, dtype=float)),
+            "existing_routes": _sha256_parts(routes),
+            "metadata": _sha256_parts(city.name, city.transit_center,
+                                      [cons.n_routes, cons.min_nodes, cons.max_nodes]),
+        },
+    }
+
+
+def _short(v) -> str:
+    return f"{v[:8]}…" if isinstance(v, str) and len(v) == 64 else json.dumps(v)
+
+
+def _flat(d, prefix="") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+_ABSENT = object()
+
+
+def fingerprint_changes(old: dict, new: dict) -> list[str]:
+    """What differs between two fingerprints, in words ("city data changed: demand.csv sha256
+    ab12… → cd34…", "ga_budget.evaluations: 12 → 13")."""
+    changes = []
+    oc, nc = old.get("city", {}), new.get("city", {})
+    if isinstance(oc, dict) and isinstance(nc, dict):
+        of, nf = oc.get("files", {}) or {}, nc.get("files", {}) or {}
+        ocon, ncon = oc.get("content", {}) or {}, nc.get("content", {}) or {}
+        if isinstance(of, dict) and isinstance(ocon, dict):
+            for f in sorted(set(of) | set(nf)):
+                a, b = of.get(f), nf.get(f)
+                if a != b:
+                    changes.append(f"city data changed: {f} sha256 "
+                                   f"{_short(a) if a else '(no file)'} → "
+                                   f"{_short(b) if b else '(no file)'}")
+            if not changes:  # the files say nothing (or agree): report the content itself
+                for part in sorted(set(ocon) | set(ncon)):
+                    a, b = ocon.get(part), ncon.get(part)
+                    if a != b:
+                        changes.append(f"city data changed: {part} sha256 "
+                                       f"{_short(a) if a else '(none)'} → "
+                                       f"{_short(b) if b else '(none)'}")
+            old = {k: v for k, v in old.items() if k != "city"}
+            new = {k: v for k, v in new.items() if k != "city"}
+            old["city"] = {"name": oc.get("name")}
+            new["city"] = {"name": nc.get("name")}
+    fo, fn = _flat(old), _flat(new)
+    for k in list(dict.fromkeys(list(fn) + list(fo))):
+        a, b = fo.get(k, _ABSENT), fn.get(k, _ABSENT)
+        if a != b:
+            changes.append(f"{k}: {'(absent)' if a is _ABSENT else _short(a)} (there) → "
+                           f"{'(absent)' if b is _ABSENT else _short(b)} (now)")
+    return changes
+
+
+def read_experiment_json(path: Path) -> dict:
+    """The recorded fingerprint; any damage is one clear error naming the file."""
+    advice = "use another --out folder"
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise TransitnetError(f"{path}: not UTF-8 text (byte {exc.start}); not an experiment "
+                              f"record of transitnet, {advice}") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise TransitnetError(f"{path}, line {exc.lineno}: not valid JSON ({exc.msg}); the file "
+                              f"is damaged, {advice}") from None
+    if not isinstance(obj, dict):
+        raise TransitnetError(f"{path}: expected a JSON object of experiment settings, got a "
+                              f"JSON {type(obj).__name__}; {advice}")
+    return obj
+
+
+def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
+    """Refuse a resume whose inputs differ from the recorded ones, saying what changed."""
+    old = read_experiment_json(meta_path)
+    missing = [k for k in fp if k not in old]
+    if missing:
+        raise TransitnetError(f"{meta_path}: no {', '.join(repr(k) for k in missing)} entry "
+                              f"(written by another transitnet version?); cannot tell whether "
+                              f"its rows match this run, use another --out folder")
+    changes = fingerprint_changes(old, json.loads(json.dumps(fp)))
+    if changes:
+        raise TransitnetError(f"{out} holds results of a different experiment "
+                              f"({'; '.join(changes)}); use another --out folder")
+
+
+# ----------------------------------------------------------------------------------------------
+# results.csv
+# ----------------------------------------------------------------------------------------------
 def read_rows(path: Path) -> list[dict]:
+    """All rows of a CSV (no checks; see `read_results` for the checked table)."""
     if not Path(path).is_file():
         return []
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def read_results(path: Path, out: Path | None = None) -> tuple[list[dict], list[str]]:
+    """The rows of results.csv that can be trusted, and a message per row that cannot.
+
+    A row is bad when it is cut short or too long, has a non-numeric reward or metric, a
+    malformed key, a key that appears twice (every copy is bad), or (with `out`) a design file
+    that is missing or differs from the one the row was computed from. A header without a
+    needed column, or a file that is not UTF-8, raises TransitnetError (the file is left as is).
+    """
+    path = Path(path)
+    if not path.is_file():
+        return [], []
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise TransitnetError(f"{path}: not UTF-8 text (byte {exc.start}); move it away to "
+                              f"recompute every row") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next(reader)
+    except StopIteration:
+        return [], []  # an empty file holds no rows
+    except csv.Error as exc:
+        raise TransitnetError(f"{path}, line 1: unreadable header ({exc})") from None
+    dup = sorted({c for c in header if header.count(c) > 1})
+    if dup:
+        raise TransitnetError(f"{path}, line 1: column {dup[0]!r} appears twice in the header; "
+                              f"move the file away to recompute every row")
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise TransitnetError(f"{path}, line 1: no column {', '.join(map(repr, missing))} in "
+                              f"the header; move the file away to recompute every row")
+    candidates, problems = [], []
+    while True:
+        try:
+            fields = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            problems.append(f"{path}, line {reader.line_num}: unreadable row ({exc})")
+            continue
+        line = reader.line_num
+        if not fields:
+            continue  # a blank line
+        if len(fields) != len(header):
+            problems.append(f"{path}, line {line}: {len(fields)} fields, the header has "
+                            f"{len(header)} (a row cut short or run together)")
+            continue
+        row = dict(zip(header, fields))
+        why = _row_problem(row)
+        if why:
+            problems.append(f"{path}, line {line}: {why}")
+            continue
+        candidates.append((line, row))
+    lines_of: dict = {}
+    for line, row in candidates:
+        lines_of.setdefault(tuple(row[k] for k in KEY_COLUMNS), []).append(line)
+    rows = []
+    for line, row in candidates:
+        key = tuple(row[k] for k in KEY_COLUMNS)
+        if len(lines_of[key]) > 1:
+            problems.append(f"{path}, line {line}: the row {'/'.join(key)} appears on lines "
+                            f"{', '.join(map(str, lines_of[key]))}")
+            continue
+        if out is not None:
+            dpath = Path(out) / "designs" / f"{_design_name(key)}.json"
+            if not dpath.is_file():
+                problems.append(f"{path}, line {line}: its design file {dpath} is missing")
+                continue
+            if _sha256_file(dpath) != row[DESIGN_HASH_COLUMN]:
+                problems.append(f"{path}, line {line}: its design file {dpath} is not the one "
+                                f"the row was computed from (sha256 differs)")
+                continue
+        rows.append(row)
+    return rows, problems
+
+
+def _row_problem(row: dict) -> str | None:
+    designer, alpha, init, seed = (row[k] for k in KEY_COLUMNS)
+    if not designer or not init:
+        return "empty designer or init"
+    try:
+        if _fmt_alpha(float(alpha)) != alpha or not 0 < float(alpha) <= 1:
+            return f"alpha {alpha!r} is not a modal split in (0, 1] spelled as the runner does"
+    except ValueError:
+        return f"alpha {alpha!r} is not a number"
+    if not (seed.isdigit() and str(int(seed)) == seed):
+        return f"seed {seed!r} is not a whole number"
+    for col in ("reward",) + METRIC_COLUMNS:
+        try:
+            v = float(row[col])
+        except ValueError:
+            return f"{col} {row[col]!r} is not a number"
+        if col == "reward" and not math.isfinite(v):
+            return f"reward {row[col]!r} is not a finite number"
+    h = row[DESIGN_HASH_COLUMN]
+    if len(h) != 64 or any(ch not in "0123456789abcdef" for ch in h):
+        return f"{DESIGN_HASH_COLUMN} {h!r} is not a SHA-256"
+    return None
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:
@@ -98,8 +430,6 @@ def write_rows(path: Path, rows: list[dict]) -> None:
         for k in r:
             if k not in cols:
                 cols.append(k)
-    import io
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
@@ -150,6 +480,7 @@ def design_config_for(settings: ExperimentSettings, job: Job):
 
     init = "transit_center" if job.init == REAL_WORLD_INIT else job.init
     return DesignConfig(init=init, alpha=float(job.alpha), sim_mode="fast",
+                        sim_config=settings.sim, reward=settings.reward,
                         ga=GAConfig(time_budget_s=float(settings.ga_seconds),
                                     max_evaluations=settings.ga_evaluations,
                                     population=int(settings.ga_population)),
@@ -157,35 +488,40 @@ def design_config_for(settings: ExperimentSettings, job: Job):
 
 
 def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
-    """Design (or reload) and evaluate one design; returns its results row."""
+    """Design (or reload) and evaluate one design; returns its results row.
+
+    The row is always computed from the routes in the design file (saved first when the
+    design is new), so the two cannot disagree; the row records the file's SHA-256."""
+    from transitnet.data.city import DesignConstraints
     from transitnet.designers import design
-    from transitnet.env.reward import RewardConfig, sigma_tau
+    from transitnet.env.reward import sigma_tau
     from transitnet.network.routes import load_routes_json
     from transitnet.sim import evaluate
 
-    from transitnet.data.city import DesignConstraints
-
     path = out / "designs" / f"{job.name}.json"
     cfg_d = design_config_for(settings, job)
+    check = job.designer != "real_world"
     t0 = time.perf_counter()
-    if path.is_file():
-        net = load_routes_json(path, city, check=job.designer != "real_world")
-        design_s = math.nan
-    else:
+    design_s = math.nan
+    if not path.is_file():
         net = design(job.designer, city, cfg_d, job.seed)
         design_s = time.perf_counter() - t0
-    if job.designer != "real_world":  # designed networks obey K, L_min, L_max (never silently)
+        if check:  # designed networks obey K, L_min, L_max (never silently)
+            r = cfg_d.resolved(city)
+            net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
+        net.save_routes_json(path)
+    design_sha = _sha256_file(path)
+    net = load_routes_json(path, city, check=check)  # evaluate what was saved
+    if check:
         r = cfg_d.resolved(city)
         net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
-    if not path.is_file():
-        net.save_routes_json(path)
-    cfg = RewardConfig()
     per_seed, rewards = [], []
     t1 = time.perf_counter()
     for s in settings.sim_seeds:
-        res = evaluate(city, net, alpha=float(job.alpha), mode=settings.eval_mode, seed=int(s))
+        res = evaluate(city, net, alpha=float(job.alpha), mode=settings.eval_mode, seed=int(s),
+                       config=settings.sim)
         sigma, tau = sigma_tau(res)
-        rewards.append(cfg.final(res.psi, sigma, tau, res.omega))
+        rewards.append(settings.reward.final(res.psi, sigma, tau, res.omega))
         per_seed.append(flatten_metrics(res.to_json()))
     eval_s = time.perf_counter() - t1
     row = {"designer": job.designer, "alpha": _fmt_alpha(job.alpha), "init": job.init,
@@ -193,6 +529,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     row.update(_mean_rows(per_seed))
     row["design_s"] = design_s
     row["eval_s"] = eval_s
+    row[DESIGN_HASH_COLUMN] = design_sha
     if settings.maps:
         from transitnet.experiments.report import plot_map
 
@@ -200,6 +537,17 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
                  f" · R_final {row['reward']:.2f}")
         plot_map(city, net, out / "maps" / f"{job.name}.png", title=title)
     return row
+
+
+def _init_worker(lock_fd: int) -> None:
+    """Workers leave Ctrl-C to the parent (which stops them) and drop their copy of the lock."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.close(lock_fd)  # the parent's descriptor keeps the lock
+    except OSError:
+        pass
 
 
 def _worker(args):
@@ -250,56 +598,130 @@ def _check_settings(settings: ExperimentSettings) -> None:
         raise TransitnetError("--designs must be at least 1")
     if not settings.sim_seeds:
         raise TransitnetError("need at least one simulation seed")
+    for s in settings.sim_seeds:
+        if isinstance(s, bool) or int(s) != s or s < 0:
+            raise TransitnetError(f"--sim-seed must be a whole number >= 0, got {s}")
     if settings.jobs < 1:
         raise TransitnetError("--jobs must be at least 1")
-    if not float(settings.ga_seconds) > 0:
+    gs = float(settings.ga_seconds)
+    if not gs > 0:  # NaN fails too
         raise TransitnetError(f"--ga-seconds must be positive, got {settings.ga_seconds}")
     if settings.ga_evaluations is not None and int(settings.ga_evaluations) < 1:
         raise TransitnetError(f"--ga-evaluations must be at least 1, got {settings.ga_evaluations}")
+    if math.isinf(gs) and settings.ga_evaluations is None:
+        raise TransitnetError("--ga-seconds inf needs --ga-evaluations N: every genetic budget "
+                              "must be finite")
+    if int(settings.ga_population) < 2:
+        raise TransitnetError(f"the genetic population must be at least 2, got "
+                              f"{settings.ga_population}")
+    if not isinstance(settings.sim, SimConfig):
+        raise TransitnetError(f"sim settings must be a SimConfig, got {type(settings.sim).__name__}")
+    if not isinstance(settings.reward, RewardConfig):
+        raise TransitnetError(f"reward settings must be a RewardConfig, got "
+                              f"{type(settings.reward).__name__}")
+    for k, v in asdict(settings.reward).items():
+        if not math.isfinite(float(v)):
+            raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
+
+
+def _check_out(out: Path) -> None:
+    """`--out` must be (or be creatable as) a folder: one clear error otherwise."""
+    if out.exists() and not out.is_dir():
+        raise TransitnetError(f"--out {out}: is a file, not a folder")
+    p = out
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise TransitnetError(f"--out {out}: {p} is a file, so no folder can be made under it")
+
+
+@contextmanager
+def folder_lock(out: Path):
+    """Hold an exclusive, non-blocking OS lock on `out/.lock` (yields its descriptor)."""
+    import fcntl
+
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise TransitnetError(f"{out} is in use by another running experiment (it holds "
+                                  f"{path}); wait for it to end or use another --out "
+                                  f"folder") from None
+        yield fd
+    finally:
+        os.close(fd)
 
 
 def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, console=None,
                    **overrides) -> list[dict]:
-    """Run (or resume) the experiment into `out_dir`; returns all result rows.
+    """Run (or resume) the experiment into `out_dir`; returns the rows of this run's plan.
 
     `overrides` replace fields of `settings` (e.g. `run_experiment("out", city="mandl",
     eval_mode="fast", n_designs=2)`).
     """
     from transitnet.env.design_env import resolve_city
-    from transitnet.experiments.report import write_reports
 
     settings = replace(settings or ExperimentSettings(), **overrides)
     settings = replace(settings, alphas=tuple(float(a) for a in settings.alphas),
                        inits=tuple(settings.inits), designers=tuple(settings.designers),
-                       sim_seeds=tuple(int(s) for s in settings.sim_seeds))
+                       sim_seeds=tuple(settings.sim_seeds))
+    # everything is checked before DIR or any file in it is made
     _check_settings(settings)
+    settings = replace(settings, sim_seeds=tuple(int(s) for s in settings.sim_seeds))
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    meta_path = out / "experiment.json"
-    fp = settings.fingerprint()
-    if meta_path.is_file():
-        old = json.loads(meta_path.read_text())
-        diff = {k: (old.get(k), v) for k, v in fp.items() if old.get(k) != v}
-        if diff:
-            what = "; ".join(f"{k}: {a} (there) vs {b} (now)" for k, (a, b) in diff.items())
-            raise TransitnetError(f"{out} holds results of a different experiment ({what}); "
-                                  f"use another --out folder")
-    else:
-        atomic_write_text(meta_path, json.dumps(fp, indent=1) + "\n")
-
+    _check_out(out)
     city = resolve_city(settings.city)
     if "real_world" in settings.designers and not city.existing_routes:
         raise TransitnetError(f"{city.name} has no existing routes; drop real_world from --designers")
     if "transit_center" in settings.inits and city.transit_center is None:
         raise TransitnetError(f"{city.name} has no transit centre; use --init random")
+    fp = settings.fingerprint(city)
+
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out) as lock_fd:
+        return _run_locked(out, settings, city, fp, lock_fd, console)
+
+
+def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd: int,
+                console) -> list[dict]:
+    from transitnet.experiments.report import write_reports
+
+    say = console.print if console is not None else (lambda *a, **k: None)
+
+    def warn(msg: str) -> None:
+        if console is not None:
+            from rich.markup import escape
+
+            console.print(f"[yellow]warning:[/] {escape(msg)}", highlight=False, soft_wrap=True)
+        else:
+            import warnings
+
+            warnings.warn(msg, stacklevel=3)
+
+    for folder in (out, out / "designs", out / "maps"):
+        if folder.is_dir():
+            for p in remove_stale_temp_files(folder):
+                say(f"removed {p} (left by an interrupted run)", highlight=False)
+    meta_path = out / "experiment.json"
+    if meta_path.exists():
+        check_resume(meta_path, fp, out)
+    else:
+        atomic_write_text(meta_path, json.dumps(fp, indent=1, allow_nan=False) + "\n")
 
     csv_path = out / "results.csv"
-    rows = read_rows(csv_path)
+    rows, problems = read_results(csv_path, out)
+    for msg in problems:
+        warn(f"{msg}; the row is not counted as done and will be recomputed")
+    if problems:  # the table on disk holds only trusted rows from here on
+        write_rows(csv_path, rows)
     done = {tuple(r[k] for k in KEY_COLUMNS) for r in rows}
-    todo = [j for j in plan_jobs(settings) if j.key not in done]
+    plan = plan_jobs(settings)
+    todo = [j for j in plan if j.key not in done]
     t_start = time.perf_counter()
-    say = console.print if console is not None else (lambda *a, **k: None)
-    say(f"{len(todo)} design(s) to run, {len(done)} already in {csv_path}")
+    say(f"{len(todo)} design(s) to run, {len(plan) - len(todo)} already in {csv_path}",
+        highlight=False)
 
     def record(job: Job, row: dict):
         rows.append({k: str(v) if k in KEY_COLUMNS else v for k, v in row.items()})
@@ -308,29 +730,60 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
             f"  ({row['design_s']:.1f} s design, {row['eval_s']:.1f} s eval)")
 
     if settings.jobs == 1 or len(todo) <= 1:
-        for job in todo:
-            record(job, run_job(city, settings, job, out))
+        try:
+            for job in todo:
+                record(job, run_job(city, settings, job, out))
+        except KeyboardInterrupt:
+            raise ExperimentInterrupted() from None
     else:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        errors = []
-        with ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx) as pool:
-            futs = [pool.submit(_worker, (settings, j, str(out))) for j in todo]
-            for f in as_completed(futs):
-                if f.cancelled():
-                    continue
-                try:
-                    job, row = f.result()
-                except Exception as exc:  # stop queued jobs, keep what the running ones finish
-                    if not errors:
-                        for g in futs:
-                            g.cancel()
-                    errors.append(exc)
-                    continue
-                record(job, row)
-        if errors:
-            raise errors[0]
+        _run_pool(out, settings, todo, lock_fd, record)
     elapsed = time.perf_counter() - t_start
-    write_reports(out, rows, settings, elapsed_s=elapsed)
-    return rows
+    planned = {j.key for j in plan}
+    plan_rows = [r for r in rows if tuple(str(r[k]) for k in KEY_COLUMNS) in planned]
+    if len(plan_rows) < len(rows):
+        say(f"{len(rows) - len(plan_rows)} row(s) of results.csv lie outside this run's plan: "
+            f"kept, not summarised", highlight=False)
+    write_reports(out, plan_rows, settings, elapsed_s=elapsed)
+    return plan_rows
+
+
+def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], lock_fd: int,
+              record) -> None:
+    """Run `todo` in worker processes; Ctrl-C cancels the queue and terminates the workers."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    errors = []
+    pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx,
+                               initializer=_init_worker, initargs=(lock_fd,))
+    futs = []
+    try:
+        futs = [pool.submit(_worker, (settings, j, str(out))) for j in todo]
+        for f in as_completed(futs):
+            if f.cancelled():
+                continue
+            try:
+                job, row = f.result()
+            except Exception as exc:  # stop queued jobs, keep what the running ones finish
+                if not errors:
+                    for g in futs:
+                        g.cancel()
+                errors.append(exc)
+                continue
+            record(job, row)
+    except KeyboardInterrupt:
+        for g in futs:
+            g.cancel()
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for p in procs:
+            p.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.join(5.0)
+        raise ExperimentInterrupted() from None
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    if errors:
+        raise errors[0]

@@ -75,10 +75,6 @@ network_app = typer.Typer(no_args_is_help=True, help="Check route networks (Ψ, 
 app.add_typer(network_app, name="network")
 
 
-_design_constraints = design_constraints
-_load_network = load_network_arg
-
-
 @network_app.command("check")
 @user_errors
 def network_check(city: str = typer.Option(..., "--city", help="registry name or city folder"),
@@ -102,8 +98,8 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     if not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
         raise TransitnetError(f"--alpha must be a number in [0, 1], got {alpha}")
     c = _load(city)
-    net = _load_network(c, routes, design_rules=True,
-                        constraints=_design_constraints(c, n_routes, min_nodes, max_nodes))
+    net = load_network_arg(c, routes, design_rules=True,
+                           constraints=design_constraints(c, n_routes, min_nodes, max_nodes))
     fr = max_load_frequencies(c, net, alpha)
     veh = vehicles_per_route(c, net, fr.freq)
     lengths, times = net.route_lengths_m(), net.route_times(fr.service.dwell_s)
@@ -148,7 +144,7 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
 
     c = _load(city)
     require_demand(c)
-    net = _load_network(c, routes, design_rules=False)
+    net = load_network_arg(c, routes, design_rules=False)
     res = static_evaluate(c, net)
     if as_json:  # no served demand -> ATT is NaN, which JSON spells null
         print_json({k: (None if v != v else v) for k, v in res.items()})

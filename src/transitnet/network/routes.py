@@ -20,7 +20,7 @@ import numpy as np
 
 from transitnet.atomic import atomic_write_text
 from transitnet.data.city import City, DesignConstraints
-from transitnet.data.loaders import expand_stop_sequence, read_route_file
+from transitnet.data.loaders import check_stop_sequence, expand_stop_sequence, read_route_file
 from transitnet.errors import DataError, RouteError
 
 
@@ -141,25 +141,25 @@ class RouteNetwork:
             lab = f"route {self.label(k)}"
             bad = [v for v in r.nodes if not 0 <= v < n]
             if bad:
-                raise RouteError(f"{lab}: node index {bad[0]} is not a node of {c.name}")
+                raise RouteError(f"{lab}: node index {bad[0]} is not a node of {c.name}", route=k)
             if len(r.nodes) < 2:
-                raise RouteError(f"{lab}: needs at least 2 nodes, has {len(r.nodes)}")
+                raise RouteError(f"{lab}: needs at least 2 nodes, has {len(r.nodes)}", route=k)
             seen: set[int] = set()
             for v in r.nodes:
                 if v in seen:
                     raise RouteError(f"{lab}: node {c.node_ids[v]} appears more than once "
-                                     f"(routes must be simple paths)")
+                                     f"(routes must be simple paths)", route=k)
                 seen.add(v)
             arr = np.asarray(r.nodes)
             gaps = np.flatnonzero(c.link_id_matrix[arr[:-1], arr[1:]] < 0)
             if gaps.size:
                 a, b = arr[gaps[0]], arr[gaps[0] + 1]
                 raise RouteError(f"{lab}: consecutive nodes {c.node_ids[a]} and {c.node_ids[b]} "
-                                 f"are not joined by a road link")
+                                 f"are not joined by a road link", route=k)
             if constraints is not None and not (constraints.min_nodes <= len(r.nodes)
                                                  <= constraints.max_nodes):
                 raise RouteError(f"{lab}: has {len(r.nodes)} nodes; allowed "
-                                 f"{constraints.min_nodes}..{constraints.max_nodes}")
+                                 f"{constraints.min_nodes}..{constraints.max_nodes}", route=k)
         if constraints is not None and len(self.routes) != constraints.n_routes:
             raise RouteError(f"network has {len(self.routes)} routes; {c.name} requires "
                              f"{constraints.n_routes}")
@@ -266,10 +266,13 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
     """
     path = Path(path)
     routes = []
+    lines = []
     for name, idx, line in read_route_file(path, city):
+        lines.append(line)
         if check:
             routes.append(Route(tuple(idx), name))
         else:
+            check_stop_sequence(city, name, idx, path, line)
             try:
                 walk, mask = expand_stop_sequence(city, idx)
             except ValueError as exc:
@@ -279,8 +282,10 @@ def load_routes_json(path, city: City, *, constraints: DesignConstraints | None 
     if check:
         try:
             net.validate(constraints)
-        except RouteError as exc:
-            raise RouteError(f"{path}: {exc}") from None
+        except RouteError as exc:  # name the file, and the route's line where there is one
+            line = lines[exc.route] if exc.route is not None else None
+            where = f"{path}, line {line}" if line is not None else f"{path}"
+            raise RouteError(f"{where}: {exc}", route=exc.route) from None
     return net
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 import time
 import warnings
 
@@ -21,7 +22,8 @@ TOL = {"service_rate": 3.0, "transfer_rate": 3.0, "wait_rel": 0.10, "travel_rel"
 
 def networks(city, n_random: int = 10):
     from transitnet.network import RouteNetwork
-    from transitnet.sim.testnets import random_walk_network
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from testnets import random_walk_network  # the tests' seeded random-walk networks
 
     nets = [("existing", RouteNetwork.existing(city))]
     nets += [(f"rw{s}", random_walk_network(city, s)) for s in range(n_random)]

@@ -18,6 +18,7 @@ import os
 import platform
 import statistics
 import sys
+from pathlib import Path
 import time
 import warnings
 
@@ -58,7 +59,8 @@ def main(argv=None):
     from transitnet.sim import SimConfig, evaluate
     from transitnet.sim.evaluate import warmup
     from transitnet.sim.linktable import car_link_table, compute_car_link_table
-    from transitnet.sim.testnets import random_walk_network
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from testnets import random_walk_network  # the tests' seeded random-walk networks
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

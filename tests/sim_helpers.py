@@ -44,3 +44,9 @@ def random_city(seed: int, n: int, extra_edges: int, demand_density: float = 0.4
     xy = rng.uniform(0, 5000, (n, 2))
     return City(name=f"rand{seed}", node_ids=[f"n{i}" for i in range(n)], xy=xy, link_ends=ends,
                 link_length=length, link_speed=speed, demand=demand)
+
+
+def events_in_time_order(ev: np.ndarray) -> np.ndarray:
+    """A bus event log (`TransitState.bus_event_log`) sorted by time, then vehicle, then kind,
+    so that the logs of two movers can be compared row by row."""
+    return np.sort(ev, order=["t", "bus", "kind"])

@@ -12,6 +12,7 @@ from transitnet.network import RouteNetwork, max_load_frequencies, vehicles_per_
 from transitnet.network.frequencies import cycle_times_s
 from transitnet.network.paths import leg_candidates, plan_paths
 from transitnet.network.routes import Route, load_routes_json
+from sim_helpers import events_in_time_order
 from transitnet.sim import SimConfig, evaluate
 from transitnet.sim.transit import ALIGHT, BOARD, COMPLETED
 
@@ -46,9 +47,9 @@ def test_3_west_times_cycle_and_fleet_use_stops_only(bloomington):
     veh = vehicles_per_route(bloomington, net, fr.freq)
     assert veh[k] == int(np.ceil(fr.freq[k] * 2 * one_way / 3600.0 - 1e-9))
     from transitnet.sim.fleet import build_fleet
-    from transitnet.sim.transit import Routes
+    from transitnet.sim.transit import RouteArrays
 
-    routes = Routes.from_lists([q.nodes for q in net.routes], [q.stops for q in net.routes])
+    routes = RouteArrays.from_lists([q.nodes for q in net.routes], [q.stops for q in net.routes])
     fleet = build_fleet(bloomington, routes, fr.freq, 60.0)
     assert fleet.cycle_s[k] == pytest.approx(2 * one_way)
     assert fleet.vehicles[k] == max(1, veh[k])
@@ -96,7 +97,7 @@ def test_bloomington_sim_never_uses_a_non_stop(bloomington):
     stop = sc.routes.stop
     ev = st.bus_event_log
     assert len(ev)
-    assert stop[sc.routes.off[ev[:, 3].astype(int)] + ev[:, 5].astype(int)].all()
+    assert stop[sc.routes.off[ev["route"]] + ev["pos"]].all()
     log = st.boardings()
     assert len(log["pos"])
     assert stop[sc.routes.off[log["route"]] + log["pos"]].all()
@@ -126,7 +127,7 @@ CFG = dict(link_times="free", f_min=6, f_max=6, horizon_s=4000.0, demand_start_s
 
 def _check_tiny(city, net, st, sc):
     ev = st.bus_event_log
-    route, pos = ev[:, 3].astype(int), ev[:, 5].astype(int)
+    route, pos = ev["route"], ev["pos"]
     assert len(ev) and not np.any((route == 0) & (pos == 2))
     log = st.boardings()
     assert not np.any((log["route"] == 0) & (log["pos"] == 2))
@@ -136,11 +137,11 @@ def _check_tiny(city, net, st, sc):
     assert not np.any(sc.plans.leg_board_stop[a_legs] == 2)
     # buses of A do not dwell at 2: stop 1 -> stop 3 is two 60 s links, no dwell between
     a = ev[route == 0]
-    for bus in np.unique(a[:, 2]):
-        e = a[a[:, 2] == bus]
-        for i in range(len(e) - 1):
-            if e[i, 1] == BOARD and e[i + 1, 1] == ALIGHT and {int(e[i, 5]), int(e[i + 1, 5])} == {1, 3}:
-                assert e[i + 1, 0] - e[i, 0] == pytest.approx(120.0)
+    for bus in np.unique(a["bus"]):
+        e = a[a["bus"] == bus]
+        for x, y in zip(e[:-1], e[1:]):
+            if x["kind"] == BOARD and y["kind"] == ALIGHT and {int(x["pos"]), int(y["pos"])} == {1, 3}:
+                assert y["t"] - x["t"] == pytest.approx(120.0)
     done = st.p_state == COMPLETED
     dest = st.leg_alight[st.p_last_leg - 1]
     orig = st.leg_board[st.p_first_leg]
@@ -187,5 +188,4 @@ def test_tiny_uxsim_no_boarding_or_dwell_at_non_stop(engine):
                   config=SimConfig(**CFG, uxsim_engine=engine), record=True, return_state=True)
     _check_tiny(city, net, ux[2], ux[1])
     a, b = fast[2].bus_event_log, ux[2].bus_event_log
-    key = lambda e: e[np.lexsort((e[:, 1], e[:, 2], e[:, 0]))]  # noqa: E731
-    assert a.shape == b.shape and np.array_equal(key(a), key(b))
+    assert a.shape == b.shape and np.array_equal(events_in_time_order(a), events_in_time_order(b))

@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sim_helpers import random_city
+from sim_helpers import events_in_time_order, random_city
 from transitnet.network import RouteNetwork, leg_candidates
 from transitnet.sim import SimConfig, evaluate
-from transitnet.sim.testnets import random_walk_routes
-from transitnet.sim.transit import COMPLETED, NOT_YET, ON_BOARD, WAITING
+from testnets import random_walk_routes
+from transitnet.sim.transit import ALIGHT, BOARD, COMPLETED, NOT_YET, ON_BOARD, WAITING
 
 SHORT = dict(horizon_s=3000.0, demand_start_s=300.0, demand_end_s=2500.0)
 
@@ -33,6 +33,27 @@ def _min_leg_ivt(city, net, dwell):
     best = np.full((city.n_nodes, city.n_nodes), np.inf)
     np.minimum.at(best, (c.board_stop, c.alight_stop), c.in_vehicle_s)
     return best
+
+
+def assert_no_reboarding_of_the_same_bus(sc, state):
+    """Nobody alights and boards the same bus again at the same stop visit (spec §3: a
+    passenger whose next leg the bus serves stays on). Two consecutive boardings of one
+    passenger on bus b, at t1 and then at stop X at t2, are a phantom transfer unless b left
+    X at least once in between (t1 < BOARD of b at X < t2): the passenger got off at the first
+    visit of b to X after t1, so without such a departure they re-boarded at that very visit."""
+    log = state.boardings()
+    ev = state.bus_event_log
+    r = sc.routes
+    ev_node = r.nodes[r.off[ev["route"]] + ev["pos"]]
+    order = np.lexsort((log["t"], log["passenger"]))
+    p, bus, t = log["passenger"][order], log["bus"][order], log["t"][order]
+    node = r.nodes[r.off[log["route"][order]] + log["pos"][order]]
+    again = np.flatnonzero((p[1:] == p[:-1]) & (bus[1:] == bus[:-1]))
+    for i in again:
+        t1, t2, b, x = t[i], t[i + 1], bus[i], node[i + 1]
+        left_x = (ev["bus"] == b) & (ev["kind"] == BOARD) & (ev_node == x) \
+            & (ev["t"] > t1) & (ev["t"] < t2)
+        assert left_x.any(), f"passenger {p[i]} re-boarded bus {b} at stop {x} at t={t2}"
 
 
 def check_invariants(city, net, alpha, mode, cfg, seed):
@@ -62,18 +83,18 @@ def check_invariants(city, net, alpha, mode, cfg, seed):
     # at the terminal), so the log's direction is the mover's, not just a label
     ev = state.bus_event_log
     for b in range(sc.fleet.n_buses):
-        e = ev[ev[:, 2] == b]
-        e = e[np.lexsort((e[:, 1], e[:, 0]))]
+        e = events_in_time_order(ev[ev["bus"] == b])
         n = len(r.route(int(sc.fleet.bus_route[b])))
-        assert np.all(e[:, 3] == sc.fleet.bus_route[b])
+        assert np.all(e["route"] == sc.fleet.bus_route[b])
         for x, y in zip(e[:-1], e[1:]):
-            d, pos = int(x[4]), int(x[5])
-            if x[1] == 1:  # BOARD -> ALIGHT at the next stop in direction d
-                assert (y[1], y[4], y[5]) == (0, d, pos + (1 if d == 0 else -1)), (b, x, y)
+            d, pos = int(x["dir"]), int(x["pos"])
+            if x["kind"] == BOARD:  # BOARD -> ALIGHT at the next stop in direction d
+                assert (y["kind"], y["dir"], y["pos"]) == (ALIGHT, d, pos + (1 if d == 0 else -1)), (b, x, y)
             else:  # ALIGHT -> BOARD at the same stop, turning only at the terminal
                 turn = (d == 0 and pos == n - 1) or (d == 1 and pos == 0)
-                assert (y[1], y[5], y[4]) == (1, pos, 1 - d if turn else d), (b, x, y)
-                assert y[0] >= x[0] + cfg.dwell_s - 1e-6  # the dwell
+                assert (y["kind"], y["pos"], y["dir"]) == (BOARD, pos, 1 - d if turn else d), (b, x, y)
+                assert y["t"] >= x["t"] + cfg.dwell_s - 1e-6  # the dwell
+    assert_no_reboarding_of_the_same_bus(sc, state)
     # times are non-negative
     assert np.all(state.p_wait >= 0) and np.all(state.p_ivt >= 0)
     assert res.wait_time_s >= 0 and res.travel_time_s >= 0
@@ -113,14 +134,39 @@ def test_invariants_uxsim(sc, engine):
     a, b = res.to_json(), again.to_json()
     a.pop("elapsed_s"), b.pop("elapsed_s")
     assert a == b
-    # the cars simulated match the intended car trips within 5 % in expectation (here: count)
-    cars = res.cars
-    assert cars["simulated"] == cars["platoons"] * cfg.delta_n
+    # (the promise that the cars simulated match the intended car trips within 5 % in
+    # expectation is tested on its own: test_sim_settings.py::
+    # test_car_platoons_match_the_intended_car_trips_in_expectation)
+
+
+@st.composite
+def multi_route_scenarios(draw):
+    """Several overlapping routes on a small city: where plans switch between routes that
+    share a corridor, so that one bus can serve two consecutive legs."""
+    seed = draw(st.integers(0, 10_000))
+    n = draw(st.integers(5, 10))
+    city = random_city(seed, n, draw(st.integers(0, 5)))
+    routes = random_walk_routes(city, seed, n_routes=draw(st.integers(2, 6)),
+                                max_nodes=draw(st.integers(3, 8)))
+    return city, RouteNetwork(city, routes), seed
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(multi_route_scenarios())
+def test_nobody_reboards_the_bus_they_left(sc):
+    """Many small scenarios, fast mode only (cheap); without the stay-on rule a passenger
+    re-boards the bus they left in a few % of them, so a return of the phantom transfers is
+    found with high probability."""
+    city, net, seed = sc
+    cfg = SimConfig(capacity=10, link_times="free", **SHORT)
+    _, scen, state = evaluate(city, net, alpha=1.0, mode="fast", seed=seed, config=cfg,
+                              record=True, return_state=True)
+    assert_no_reboarding_of_the_same_bus(scen, state)
 
 
 def test_partial_networks_any_route_count(bloomington):
     """The design environment evaluates after each route: 1..K routes all work."""
-    from transitnet.sim.testnets import random_walk_routes
+    from testnets import random_walk_routes
 
     routes = random_walk_routes(bloomington, 3)
     prev = None

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim_helpers import line_city
+from sim_helpers import events_in_time_order, line_city
 from transitnet.network import RouteNetwork
 from transitnet.sim import SimConfig, evaluate
-from transitnet.sim.transit import COMPLETED
+from transitnet.sim.transit import BOARD, COMPLETED
 
 FREE = dict(link_times="free")
 
@@ -27,7 +27,7 @@ def test_one_route_known_headway_fast():
     assert res.fleet_size == 2
     # departures from stop 0 every 360 s
     ev = st.bus_event_log
-    dep0 = np.sort(ev[(ev[:, 1] == 1) & (ev[:, 5] == 0), 0])
+    dep0 = np.sort(ev["t"][(ev["kind"] == BOARD) & (ev["pos"] == 0)])
     assert np.allclose(np.diff(dep0), 360.0)
     done = st.p_state == COMPLETED
     assert done.sum() > 300
@@ -49,9 +49,8 @@ def test_one_route_uxsim_matches_fast_exactly(engine):
     ux, _, st_u = _run(city, [(0, 1, 2, 3)], mode="uxsim", f_min=10, f_max=10, horizon_s=4000.0,
                        demand_start_s=300.0, demand_end_s=3000.0, uxsim_engine=engine)
     a, b = st_f.bus_event_log, st_u.bus_event_log
-    key = lambda e: e[np.lexsort((e[:, 1], e[:, 2], e[:, 0]))]  # noqa: E731
     assert a.shape == b.shape
-    assert np.array_equal(key(a), key(b))
+    assert np.array_equal(events_in_time_order(a), events_in_time_order(b))
     assert np.array_equal(st_f.p_wait, st_u.p_wait) and np.array_equal(st_f.p_ivt, st_u.p_ivt)
     done = st_u.p_state == COMPLETED
     assert np.allclose(st_u.p_ivt[done & (st_u.p_nboard == 1)], np.where(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,25 +11,30 @@ import numpy as np
 from transitnet.sim.config import SimConfig
 from transitnet.sim.fleet import Fleet, build_fleet
 from transitnet.sim.metrics import SimulationResult, passenger_metrics
-from transitnet.sim.passengers import Trips, bus_mask, generate_trips
-from transitnet.sim.transit import Routes, TransitState
+from transitnet.sim.passengers import Trips, bus_mask, check_trip_volume, generate_trips
+from transitnet.sim.transit import RouteArrays, TransitState
 
 from transitnet.sim.scenario import MODES, validate_scenario  # MODES: re-exported
 
-_TRIPS_CACHE: dict = {}
+_TRIPS_CACHE: OrderedDict = OrderedDict()
 _TRIPS_CACHE_MAX = 16
 
 
 def trips_for(city, seed: int, config: SimConfig) -> Trips:
-    """Trips of (city, seed, window), memoised (the design loop evaluates many networks)."""
-    key = (id(city), int(seed), config.demand_start_s, config.demand_end_s)
+    """Trips of (city, seed, window), memoised (the design loop evaluates many networks with
+    the same trips). Keyed by the city's *content* (`City.content_key`), not its identity, so a
+    changed demand (`city.demand *= 3`) or another city at a reused address gets its own trips;
+    the least recently used entry goes when the cache is full."""
+    key = (city.content_key(), int(seed), float(config.demand_start_s),
+           float(config.demand_end_s))
     hit = _TRIPS_CACHE.get(key)
-    if hit is not None and hit[0] is city:
-        return hit[1]
+    if hit is not None:
+        _TRIPS_CACHE.move_to_end(key)
+        return hit
     trips = generate_trips(city, seed, config)
-    if len(_TRIPS_CACHE) >= _TRIPS_CACHE_MAX:
-        _TRIPS_CACHE.pop(next(iter(_TRIPS_CACHE)))
-    _TRIPS_CACHE[key] = (city, trips)
+    _TRIPS_CACHE[key] = trips
+    while len(_TRIPS_CACHE) > _TRIPS_CACHE_MAX:
+        _TRIPS_CACHE.popitem(last=False)
     return trips
 
 
@@ -43,7 +49,7 @@ class Scenario:
     config: SimConfig
     freq: np.ndarray
     plans: object
-    routes: Routes
+    routes: RouteArrays
     fleet: Fleet
     trips: Trips
     bus: np.ndarray  # (N_trips,) bool: travels by bus
@@ -70,11 +76,13 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     # every route a simple walk of >= 2 valid nodes (a 1-node route crashed the compiled movers)
     network.validate()
     c = config
+    city.content_key()  # derived city data cached for an older content (demand changed) is dropped
+    check_trip_volume(city, c)  # before the frequencies and the trips allocate anything
     fr = max_load_frequencies(city, network, alpha, service=c)
     freq = np.asarray(fr.freq)
     plans = plan_paths(city, network, service=c,
                        headways_s=3600.0 / freq, pairs=city.od_pairs)
-    routes = Routes.from_lists([r.nodes for r in network.routes],
+    routes = RouteArrays.from_lists([r.nodes for r in network.routes],
                                [r.stops for r in network.routes])
     fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s)
     trips = trips_for(city, seed, c)
@@ -114,7 +122,7 @@ def finish_result(sc: Scenario, state: TransitState, *, mode: str, t_start: floa
         fleet_size=int(sc.fleet.n_buses), n_routes=int(sc.network.n_routes),
         trips_total=int(sc.trips.n), frequencies=[int(f) for f in sc.freq],
         vehicles=[int(v) for v in sc.fleet.vehicles], cars=dict(cars or {}),
-        extras=dict(extras or {}), **pm, **nm)
+        extras=dict(extras or {}), config=c.to_json(), **pm, **nm)
     res.elapsed_s = time.perf_counter() - t_start
     return res
 

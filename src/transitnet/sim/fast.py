@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from transitnet.sim.fleet import Fleet
+from transitnet.sim.passengers import cars_not_simulated
 from transitnet.sim.transit import ALIGHT, BOARD
 
 
@@ -412,7 +413,6 @@ def run_fast(sc, state):
                     n_nodes=sc.city.n_nodes,
                     step_s=(c.delta_n * c.reaction_time_s) if c.fast_uxsim_steps else 0.0)
     state.process(*ev)
-    state.bus_event_log = np.column_stack(ev)
     state.finish(sc.config.horizon_s)
-    n_car = int((~sc.bus).sum())
-    return {"intended": n_car, "simulated": 0}, {"link_times": source, "bus_events": int(len(ev[0]))}
+    cars = cars_not_simulated(int((~sc.bus).sum()), c.delta_n)  # they are in the link table
+    return cars, {"link_times": source, "bus_events": int(len(ev[0]))}

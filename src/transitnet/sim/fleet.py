@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from transitnet.sim.transit import Routes
+from transitnet.sim.transit import RouteArrays
 
 
 @dataclass(frozen=True)
 class Fleet:
-    routes: Routes
+    routes: RouteArrays
     seg_dl_fwd: np.ndarray  # (Σ (n_k − 1),) directed link index of segment j, forward
     seg_dl_bwd: np.ndarray  # same, driven backwards (node j+1 -> node j)
     seg_time_ff: np.ndarray  # (Σ (n_k − 1),) free-flow seconds of each segment
@@ -70,7 +70,7 @@ def link_steps(city, step_s: float) -> tuple[np.ndarray, np.ndarray]:
     return n, np.maximum(n_ux - 2, 0)
 
 
-def build_fleet(city, routes: Routes, freq, dwell_s: float, step_s: float = 0.0) -> Fleet:
+def build_fleet(city, routes: RouteArrays, freq, dwell_s: float, step_s: float = 0.0) -> Fleet:
     """Vehicles per route and their starting states from the frequencies (buses/h/direction).
 
     With step_s > 0 the first departures are put on the step grid (rounded up), as a UXsim

@@ -43,6 +43,10 @@ class SimulationResult:
     cars: dict = field(default_factory=dict)
     elapsed_s: float = 0.0
     extras: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    """The SimConfig the run used (`SimConfig.to_json()`): every setting a result depends on,
+    the fast mode's switches (link_times, fast_bus_queueing, fast_uxsim_steps …), the UXsim
+    engine and whether cars were simulated, so that a result never hides how it was made."""
 
     # convenient aliases in the units of the paper's tables
     @property
@@ -101,6 +105,7 @@ class SimulationResult:
             "alpha": self.alpha,
             "seed": self.seed,
             **({"extras": self.extras} if self.extras else {}),
+            "config": dict(self.config),
         }
 
     def asdict(self) -> dict:
@@ -120,6 +125,8 @@ def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, ho
     served = completed | ongoing
     wait_sum = float(state.p_wait.sum())
     ivt_sum = float(state.p_ivt.sum())
+    # a transfer is a change of vehicle: p_nboard counts the vehicles a passenger boarded (a
+    # passenger who rides two legs of their plan on one bus stays on it and boards once)
     transfers = int((completed & (state.p_nboard >= 2)).sum())
     travel = float((state.p_wait[served] + state.p_ivt[served]).sum())
     bus_seconds = float(n_buses) * horizon
@@ -137,18 +144,47 @@ def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, ho
     }
 
 
+@dataclass(frozen=True)
+class MetricLabel:
+    """How one metric is named and shown: the one table of labels (CLI tables, the demo,
+    experiment reports and figures all read it)."""
+
+    key: str
+    """Field of `SimulationResult.to_json()` / column of results.csv."""
+    label: str
+    """Short label of the command-line tables."""
+    title: str
+    """Label of summary.md and the figures."""
+    better: str
+    """"↑" when larger is better, "↓" when smaller is."""
+    fmt: str = "{:.2f}"
+
+
+METRIC_LABELS: dict[str, MetricLabel] = {m.key: m for m in (
+    MetricLabel("service_rate", "service rate (%)", "Service Rate (%)", "↑"),
+    MetricLabel("wait_time_min", "wait time (min)", "Wait Time (min)", "↓"),
+    MetricLabel("transfer_rate", "transfer rate (%)", "Transfer Rate (%)", "↓"),
+    MetricLabel("travel_time_min", "travel time (min)", "Travel Time (min)", "↓"),
+    MetricLabel("route_efficiency", "route efficiency (pax/km)", "Route Efficiency (pax/km)", "↑"),
+    MetricLabel("fleet_size", "fleet size", "Fleet Size", "↓", "{:d}"),
+    MetricLabel("bus_utilization", "bus utilization (%)", "Bus Utilization (%)", "↑"),
+    MetricLabel("demand_served", "demand served (%)", "Demand served (%)", "↑"),
+    MetricLabel("psi", "Ψ", "Coverage potential Ψ", "↑", "{:.4f}"),
+    MetricLabel("omega", "ω", "Overlap ω", "↓", "{:.4f}"),
+    MetricLabel("reward", "terminal reward", "Terminal reward R_final", "↑", "{:.4f}"),
+    MetricLabel("elapsed_s", "elapsed (s)", "Elapsed (s)", "↓", "{:.3f}"),
+)}
+PAPER_METRICS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
+                 "route_efficiency", "fleet_size", "bus_utilization")
+"""The seven metrics of the paper (Table 1 / Figure 3), in its order."""
+
+
 def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
     """(label, value) rows for a Rich table."""
     r = result
     return [
-        ("service rate (%)", f"{r.service_rate:.2f}"),
-        ("wait time (min)", f"{r.wait_time_min:.2f}"),
-        ("transfer rate (%)", f"{r.transfer_rate:.2f}"),
-        ("travel time (min)", f"{r.travel_time_min:.2f}"),
-        ("route efficiency (pax/km)", f"{r.route_efficiency:.2f}"),
-        ("fleet size", f"{r.fleet_size}"),
-        ("bus utilization (%)", f"{r.bus_utilization:.2f}"),
-        ("demand served (%)", f"{r.demand_served:.2f}"),
+        *((METRIC_LABELS[k].label, METRIC_LABELS[k].fmt.format(getattr(r, k)))
+          for k in (*PAPER_METRICS, "demand_served")),
         ("Ψ / ω", f"{r.psi:.3f} / {r.omega:.3f}"),
         ("nodes covered / edges used / shared", f"{r.nodes_covered} / {r.edges_used} / {r.edges_shared}"),
         ("bus trips", f"{r.bus_trips}"),

@@ -15,7 +15,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from transitnet.errors import TransitnetError
 from transitnet.sim.config import SimConfig
+
+
+class DemandTooLargeError(TransitnetError, ValueError):
+    """The city's demand would generate more trips than `SimConfig.max_trips` allows."""
+
+
+def expected_trips(city, config: SimConfig) -> float:
+    """Trips (bus passengers and car trips together) a run generates in expectation:
+    Σ OD volume × window / 3600. Computed from `city.demand`, nothing per trip."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.sum(np.asarray(city.demand, dtype=float)) * (config.window_s / 3600.0))
+
+
+def check_trip_volume(city, config: SimConfig) -> float:
+    """Refuse, before anything is allocated, a demand whose run would exceed
+    `config.max_trips` trips (a unit error such as 1e9 trips/h of one pair would otherwise
+    grow the simulation until memory runs out). Returns the expected number of trips."""
+    n = expected_trips(city, config)
+    if not n <= config.max_trips:  # also NaN and inf
+        raise DemandTooLargeError(
+            f"city {city.name!r}: the demand ({float(np.sum(city.demand)):.4g} trips/h in all) "
+            f"would generate {n:.4g} trips (bus passengers + car trips) in the "
+            f"{config.window_s:g} s demand window, more than the limit of "
+            f"{config.max_trips:,} trips per run (SimConfig.max_trips)")
+    return n
 
 
 @dataclass(frozen=True)
@@ -36,6 +62,7 @@ class Trips:
 
 def generate_trips(city, seed: int, config: SimConfig = SimConfig()) -> Trips:
     """Poisson trips of every OD pair of `city` in the demand window (seeded)."""
+    check_trip_volume(city, config)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A11]))
     pairs = city.od_pairs
     lam = city.od_volume * (config.window_s / 3600.0)
@@ -75,8 +102,17 @@ class CarPlatoons:
         return self.n_platoons * self.delta_n
 
     def to_json(self) -> dict:
+        """The cars of a run that simulated them (UXsim mode with cars)."""
         return {"intended": int(self.intended_cars), "simulated": int(self.simulated_cars),
-                "platoons": self.n_platoons, "delta_n": int(self.delta_n)}
+                "platoons": self.n_platoons, "delta_n": int(self.delta_n),
+                "cars_simulated": True}
+
+
+def cars_not_simulated(intended: int, delta_n: int) -> dict:
+    """The cars entry of a run that did not simulate its car trips (fast mode; UXsim mode with
+    `uxsim_cars=False`): the intended car trips, and 0 simulated."""
+    return {"intended": int(intended), "simulated": 0, "platoons": 0, "delta_n": int(delta_n),
+            "cars_simulated": False}
 
 
 def car_platoons(trips: Trips, car: np.ndarray, delta_n: int) -> CarPlatoons:

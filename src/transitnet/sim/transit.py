@@ -5,13 +5,16 @@ events* in time order and hands them to `TransitState.process` in one or more ch
 
 - kind ALIGHT at the time a bus arrives at a stop: passengers whose current leg ends there get
   off; those with another leg join the queue of that leg at once (a transfer), the others have
-  completed their trip;
+  completed their trip — except a passenger whose next leg this very bus serves (it boards
+  here and the bus stops at its alight stop further on: in its current direction, or on the
+  way back when this stop is the terminal where it turns): they stay on board, keep their seat
+  and simply move on to the next leg (spec §3, no alight-and-reboard);
 - kind BOARD at the time a bus leaves a stop (arrival + dwell): waiting passengers board in the
   order they joined their queue, up to the capacity, if this bus *stops* at their leg's alight
   stop further on in its current direction (common lines: any route, any bus).
 
-Only stop positions of a route (`Routes.stop`) have events; a node a bus merely drives through
-(an existing route's gap node, spec §1) is never a boarding or alighting point — events there
+Only stop positions of a route (`RouteArrays.stop`) have events; a node a bus merely drives
+through (an existing route's gap node, spec §1) is never a boarding or alighting point — events there
 are ignored, and it is never taken as a downstream alight stop.
 
 Waiting passengers are indexed by queue = (stop, alight stop of their current leg), each a FIFO
@@ -19,6 +22,12 @@ linked list, so a departure looks only at the queues towards the stops downstrea
 (at most L_max − 1 of them) — never at all waiting passengers. The event loop is compiled with
 numba; the state lives in NumPy arrays so a mover can feed events chunk by chunk (UXsim mode)
 or all at once (fast mode).
+
+A *transfer* is a change of vehicle: a passenger's boardings (`p_nboard`) count the vehicles
+they rode, so the metrics' "completed with a transfer" is `p_nboard >= 2`; a plan with two legs
+ridden on one bus is a trip without a transfer (it is the plan's legs, not the vehicles, that
+the path choice counted — the plan's transfer penalty is then paid for nothing, which is rare:
+only where two routes share a corridor and the plan switched between them).
 
 Times: a passenger's wait runs from joining a queue to boarding; the in-vehicle time from the
 departure of the boarding stop to the arrival at the alight stop, so with free-flow links it is
@@ -34,6 +43,10 @@ from numba import njit
 
 ALIGHT = 0
 BOARD = 1
+
+BUS_EVENT_DTYPE = np.dtype([("t", np.float64), ("kind", np.int64), ("bus", np.int64),
+                            ("route", np.int64), ("dir", np.int64), ("pos", np.int64)])
+"""One bus stop event: time, ALIGHT/BOARD, vehicle, route, direction, route position."""
 
 # passenger states
 NOT_YET = 0
@@ -69,6 +82,26 @@ def _release(t_until, cur, p_t, p_leg, leg_board, leg_alight, qid, p_state, p_tq
 
 
 @njit(cache=True)
+def _serves_ahead(r_nodes, r_stop, lo, n_k, pos, d, node):
+    """Will the bus at position `pos` of the route (positions lo..lo+n_k-1), arriving in
+    direction d, stop at `node` further on? At a terminal the bus turns: what lies ahead is
+    then the way back."""
+    if (d == 0 and pos == n_k - 1) or (d == 1 and pos == 0):
+        d = 1 - d
+    if d == 0:
+        j = pos + 1
+        step = 1
+    else:
+        j = pos - 1
+        step = -1
+    while 0 <= j < n_k:
+        if r_nodes[lo + j] == node and r_stop[lo + j]:
+            return True
+        j += step
+    return False
+
+
+@njit(cache=True)
 def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
              r_nodes, r_stop, r_off, leg_board, leg_alight, qid, capacity,
              p_t, p_leg, p_last_leg, p_state, p_tq, p_next, p_wait, p_ivt, p_tb, p_nboard,
@@ -93,6 +126,15 @@ def _process(ev_t, ev_kind, ev_bus, ev_route, ev_dir, ev_pos,
                 p = bus_pax[b, j]
                 lg = p_leg[p]
                 if leg_alight[lg] == stop:
+                    if lg + 1 < p_last_leg[p] and leg_board[lg + 1] == stop and _serves_ahead(
+                            r_nodes, r_stop, r_off[k], r_off[k + 1] - r_off[k], pos,
+                            ev_dir[e], leg_alight[lg + 1]):
+                        # the bus serves the next leg too: stay on board, keep the seat
+                        # (no transfer, no wait; the in-vehicle time runs on)
+                        p_leg[p] = lg + 1
+                        stats[2] += 1
+                        j += 1
+                        continue
                     p_ivt[p] += t - p_tb[p]
                     # remove: move the last passenger into this slot
                     load -= 1
@@ -171,8 +213,10 @@ def _finish(horizon, p_state, p_tq, p_tb, p_wait, p_ivt):
 
 
 @dataclass
-class Routes:
-    """Route walks as flat arrays (node indices) with a per-position stop flag."""
+class RouteArrays:
+    """The route network as the compiled movers see it: every route's walk concatenated into
+    flat arrays (node indices, offsets) with a per-position stop flag. (Not to be confused with
+    `network.routes.Route`, one route, and `RouteNetwork`, the validated network.)"""
 
     nodes: np.ndarray  # (Σ n_k,) int64
     off: np.ndarray  # (K+1,) int64
@@ -184,14 +228,14 @@ class Routes:
         else:
             self.stop = np.ascontiguousarray(self.stop, dtype=np.bool_)
             if self.stop.shape != self.nodes.shape:
-                raise ValueError("Routes.stop must have one flag per route position")
+                raise ValueError("RouteArrays.stop must have one flag per route position")
             for k in range(self.n_routes):
                 a, b = int(self.off[k]), int(self.off[k + 1])
                 if b > a and not (self.stop[a] and self.stop[b - 1]):
                     raise ValueError(f"route {k}: terminals must be stops")
 
     @classmethod
-    def from_lists(cls, routes, stops=None) -> "Routes":
+    def from_lists(cls, routes, stops=None) -> "RouteArrays":
         """`routes`: node index sequences; `stops`: per route a bool mask or None (all stops)."""
         lens = [len(r) for r in routes]
         off = np.zeros(len(routes) + 1, dtype=np.int64)
@@ -223,7 +267,7 @@ class TransitState:
     Parameters
     ----------
     n_nodes : number of city nodes.
-    routes : `Routes`.
+    routes : `RouteArrays`.
     n_buses : number of vehicles (ids 0..n_buses-1 in the events).
     t_gen, first_leg, n_legs : per bus passenger (sorted by t_gen): generation time and the
         index range of their plan's legs in the legs table.
@@ -232,7 +276,7 @@ class TransitState:
     record : keep a log of every boarding (for tests).
     """
 
-    def __init__(self, n_nodes: int, routes: Routes, n_buses: int, t_gen, first_leg, n_legs,
+    def __init__(self, n_nodes: int, routes: RouteArrays, n_buses: int, t_gen, first_leg, n_legs,
                  leg_board, leg_alight, capacity: int, record: bool = False):
         t_gen = np.ascontiguousarray(t_gen, dtype=np.float64)
         if t_gen.size > 1 and np.any(np.diff(t_gen) < 0):
@@ -276,7 +320,7 @@ class TransitState:
         self.bus_pax = np.zeros((max(self.n_buses, 1), self.capacity), dtype=np.int64)
         self.bus_load = np.zeros(max(self.n_buses, 1), dtype=np.int64)
         self.cur = np.zeros(1, dtype=np.int64)  # next passenger to release
-        self.stats = np.zeros(2, dtype=np.int64)  # max load seen, boardings
+        self.stats = np.zeros(3, dtype=np.int64)  # max load seen, boardings, stays on board
         self.record = bool(record)
         m = int((self.p_last_leg - self.p_first_leg).sum()) if (record and n) else 1
         self.rec_p = np.zeros(m, dtype=np.int64)
@@ -288,6 +332,7 @@ class TransitState:
         self.rec_leg = np.zeros(m, dtype=np.int64)
         self.rec_load = np.zeros(m, dtype=np.int64)
         self.finished_at: float | None = None
+        self._event_chunks: list[np.ndarray] = []  # the bus events processed, chunk by chunk
 
     @property
     def n_passengers(self) -> int:
@@ -299,6 +344,11 @@ class TransitState:
             raise RuntimeError("simulation already finished")
         if len(ev_t) == 0:
             return
+        chunk = np.empty(len(ev_t), dtype=BUS_EVENT_DTYPE)
+        for name, col in zip(BUS_EVENT_DTYPE.names, (ev_t, ev_kind, ev_bus, ev_route, ev_dir,
+                                                     ev_pos)):
+            chunk[name] = col
+        self._event_chunks.append(chunk)
         _process(np.ascontiguousarray(ev_t, dtype=np.float64),
                  np.ascontiguousarray(ev_kind, dtype=np.int64),
                  np.ascontiguousarray(ev_bus, dtype=np.int64),
@@ -323,12 +373,25 @@ class TransitState:
         self.finished_at = float(horizon)
 
     @property
+    def bus_event_log(self) -> np.ndarray:
+        """Every bus stop event processed so far, in processing order: a structured array
+        with the fields of `BUS_EVENT_DTYPE` (t, kind, bus, route, dir, pos)."""
+        if len(self._event_chunks) > 1:
+            self._event_chunks = [np.concatenate(self._event_chunks)]
+        return self._event_chunks[0] if self._event_chunks else np.empty(0, BUS_EVENT_DTYPE)
+
+    @property
     def max_load(self) -> int:
         return int(self.stats[0])
 
     @property
     def n_boardings(self) -> int:
         return int(self.stats[1])
+
+    @property
+    def n_stayed_on(self) -> int:
+        """Leg changes made without leaving the bus (the bus served the next leg too)."""
+        return int(self.stats[2])
 
     def boardings(self) -> dict:
         """Log of every boarding (only with record=True)."""

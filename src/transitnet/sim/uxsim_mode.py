@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from transitnet.sim.passengers import car_platoons
+from transitnet.sim.passengers import car_platoons, cars_not_simulated
 from transitnet.sim.transit import ALIGHT, BOARD
 from transitnet.sim.uxworld import add_cars, build_world, cpp_available
 
@@ -44,7 +44,6 @@ class _EventSink:
         self.state = state
         self.heap: list = []  # (t, kind, bus, route, dir, pos)
         self.n = 0
-        self.log: list = []
 
     def push(self, t, kind, bus, route, d, pos):
         heapq.heappush(self.heap, (float(t), int(kind), int(bus), int(route), int(d), int(pos)))
@@ -56,7 +55,6 @@ class _EventSink:
         while h and h[0][0] <= t_until:
             out.append(heapq.heappop(h))
         if out:
-            self.log.extend(out)
             a = np.array(out)
             self.state.process(a[:, 0], a[:, 1].astype(np.int64), a[:, 2].astype(np.int64),
                                a[:, 3].astype(np.int64), a[:, 4].astype(np.int64),
@@ -270,9 +268,10 @@ def run_uxsim(sc, state):
             progress[0].stop()
     sink.flush(H)
     state.finish(H)
-    state.bus_event_log = np.array(sink.log).reshape(-1, 6)
     extras = {"engine": engine, "bus_events": int(sink.n), "uxsim_step_s": float(W.DELTAT)}
-    return platoons.to_json(), extras
+    cars = (platoons.to_json() if c.uxsim_cars
+            else cars_not_simulated(platoons.intended_cars, c.delta_n))
+    return cars, extras
 
 
 def _progress(enabled: bool, total: float):

@@ -1,4 +1,5 @@
-"""Building UXsim worlds of a city (spec §3): every link both ways, one lane, UXsim defaults.
+"""Building UXsim worlds of a city (spec §3): every link both ways, one lane, UXsim defaults
+except the jam density, which is `SimConfig.jam_density` (default UXsim's 0.2 veh/m).
 
 UXsim node names are the node indices as strings; UXsim link names are the *directed* link
 indices of `city.directed_edges` (link l driven from link_ends[l,0] to link_ends[l,1] is "l",
@@ -39,11 +40,12 @@ def build_world(city, config: SimConfig, *, cpp: bool, seed: int, tmax: float | 
             W.addNode(str(i), float(city.xy[i, 0]), float(city.xy[i, 1]))
         m = city.n_links
         speed = city.link_length / city.link_time  # honours link_time_override
+        jam = float(config.jam_density)  # the fast mover's link capacities use it too
         for l in range(m):
             u, v = int(city.link_ends[l, 0]), int(city.link_ends[l, 1])
             L, s = float(city.link_length[l]), float(speed[l])
-            W.addLink(str(l), str(u), str(v), L, s, number_of_lanes=1)
-            W.addLink(str(l + m), str(v), str(u), L, s, number_of_lanes=1)
+            W.addLink(str(l), str(u), str(v), L, s, jam_density=jam, number_of_lanes=1)
+            W.addLink(str(l + m), str(v), str(u), L, s, jam_density=jam, number_of_lanes=1)
     return W
 
 

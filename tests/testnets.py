@@ -1,4 +1,5 @@
-"""Seeded random-walk route networks, for the fast-vs-UXsim agreement check and benchmarks.
+"""Seeded random-walk route networks for the tests, the fast-vs-UXsim agreement check and the
+benchmarks (which put tests/ on their path).
 
 (The design helpers have their own `random_walk` designer; this one only needs to be small,
 seeded and valid: K routes, each a simple walk of up to `max_nodes` nodes from a random start.)

@@ -49,10 +49,12 @@ def test_simulate_fast_mode_switches_reach_the_result(data_dir, tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--alpha", "nan"], "--alpha must be a number in [0, 1], got nan"),
-    (["--alpha", "inf"], "--alpha must be a number in [0, 1], got inf"),
-    (["--alpha", "-inf"], "--alpha must be a number in [0, 1], got -inf"),
-    (["--alpha", "0.3", "--seed", "-3"], "--seed must be >= 0, got -3"),
+    (["--alpha", "nan"], "--alpha: alpha must lie in (0, 1]"),
+    (["--alpha", "inf"], "--alpha: alpha must lie in (0, 1]"),
+    (["--alpha", "-inf"], "--alpha: alpha must lie in (0, 1]"),
+    (["--alpha", "0"], "--alpha: alpha must lie in (0, 1]"),
+    (["--alpha", "0.3", "--seed", "-3"], "--seed: seed must be a whole number >= 0, got -3"),
+    (["--alpha", "0.3", "--mode", "warp"], "--mode: mode must be one of fast, uxsim"),
     (["--alpha", "0.3", "--link-times", "jammed"], "--link-times must be one of congested, free"),
 ])
 def test_simulate_bad_numbers_are_one_line(args, message):
@@ -61,11 +63,11 @@ def test_simulate_bad_numbers_are_one_line(args, message):
     assert message in res.output and "Traceback" not in res.output
 
 
-@pytest.mark.parametrize("alpha", ["nan", "inf"])
-def test_network_check_refuses_alpha_that_is_not_a_number(alpha):
+@pytest.mark.parametrize("alpha", ["nan", "inf", "0"])
+def test_network_check_refuses_alpha_outside_the_scenario_rule(alpha):
     res = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes", "existing",
                               "--alpha", alpha])
-    assert res.exit_code == 2 and "--alpha must be a number in [0, 1]" in res.output
+    assert res.exit_code == 2 and "--alpha: alpha must lie in (0, 1]" in res.output
 
 
 @pytest.fixture

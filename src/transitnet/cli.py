@@ -10,7 +10,6 @@ settings, the JSON output) is in transitnet.cli_support.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from typing import Optional
 
@@ -19,8 +18,8 @@ from rich.console import Console
 from rich.table import Table
 
 from transitnet.cli_errors import user_errors
-from transitnet.cli_support import (design_constraints, load_city_arg, load_network_arg,
-                                    require_demand)
+from transitnet.cli_support import (check_scenario_options, design_constraints, load_city_arg,
+                                    load_network_arg, require_demand)
 from transitnet.errors import TransitnetError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -91,12 +90,10 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
 
     A routes file is held to the design constraints K, L_min, L_max (the city's metadata unless
     given here); `existing` routes are checked as stop sequences only."""
-    from transitnet.errors import TransitnetError
     from transitnet.network import (bus_trips, coverage_potential, max_load_frequencies, overlap,
                                     vehicles_per_route)
 
-    if not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
-        raise TransitnetError(f"--alpha must be a number in [0, 1], got {alpha}")
+    check_scenario_options(alpha=alpha)
     c = _load(city)
     net = load_network_arg(c, routes, design_rules=True,
                            constraints=design_constraints(c, n_routes, min_nodes, max_nodes))

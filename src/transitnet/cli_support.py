@@ -68,6 +68,21 @@ def load_network_arg(c, routes: str, *, design_rules: bool, constraints=None):
     return load_routes_json(routes, c, constraints=constraints if design_rules else None)
 
 
+def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python") -> None:
+    """The one scenario rule (`sim.scenario`), its messages prefixed with the option that
+    carried the value."""
+    from transitnet.sim.scenario import (validate_alpha, validate_engine, validate_mode,
+                                         validate_seed)
+
+    for option, check, value in (("--alpha", validate_alpha, alpha), ("--seed", validate_seed, seed),
+                                 ("--mode", validate_mode, mode),
+                                 ("--engine", validate_engine, engine)):
+        try:
+            check(value)
+        except TransitnetError as exc:
+            raise TransitnetError(f"{option}: {exc}") from None
+
+
 def sim_config_from_options(*, link_times: str = "congested", bus_queueing: bool = True,
                             uxsim_steps: bool = True, **settings):
     """A SimConfig from the fast-mode switches of `simulate`/`experiment` (defaults: the
@@ -110,22 +125,13 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
                      link_times="congested", bus_queueing=True, uxsim_steps=True,
                      allow_disconnected=False) -> dict:
     """`transitnet simulate`: every check before the run, the run, the table, the JSON."""
-    import math
-
     from rich.table import Table
 
     from transitnet.sim import evaluate
-    from transitnet.sim.evaluate import MODES, warmup
+    from transitnet.sim.evaluate import warmup
     from transitnet.sim.metrics import summary_table_rows
 
-    if mode not in MODES:
-        raise TransitnetError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if engine not in ("python", "cpp"):
-        raise TransitnetError(f"--engine must be python or cpp, got {engine!r}")
-    if not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
-        raise TransitnetError(f"--alpha must be a number in [0, 1], got {alpha}")
-    if seed < 0:
-        raise TransitnetError(f"--seed must be >= 0, got {seed}")
+    check_scenario_options(alpha=alpha, seed=seed, mode=mode, engine=engine)
     cfg = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
                                   uxsim_steps=uxsim_steps, uxsim_engine=engine,
                                   progress=(mode == "uxsim"))

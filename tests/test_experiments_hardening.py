@@ -279,7 +279,8 @@ def test_a_table_that_cannot_be_read_is_one_error_and_left_alone(tmp_path, data_
 # ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("extra, message", [
     (["--city", "mandll"], "unknown city"),
-    (["--sim-seed", "-1"], "--sim-seed must be a whole number >= 0"),
+    (["--sim-seed", "-1"], "--sim-seed: seed must be a whole number >= 0"),
+    (["--designers", "genetic", "--sim-seed", "-1"], "--sim-seed: seed must be"),  # before designing
     (["--designers", "bogus"], "unknown designer"),
     (["--alpha", "1.5"], "alpha must lie in (0, 1]"),
     (["--link-times", "jammed"], "--link-times must be one of congested, free"),
@@ -314,6 +315,12 @@ def test_out_that_is_a_file_and_broken_experiment_json(tmp_path, data_dir):
         assert res.exit_code == 2, res.output
         assert message in res.output and str(meta) in " ".join(res.output.split())
         assert not (out / "results.csv").exists()
+    # a table whose record of settings is gone: its rows cannot be trusted
+    meta.unlink()
+    (out / "results.csv").write_text("designer,alpha\nx,0.3\n")
+    res = runner.invoke(app, MANDL + ["--out", str(out)])
+    assert res.exit_code == 2 and "has no experiment.json beside it" in res.output
+    assert not meta.exists()
 
 
 # ----------------------------------------------------------------------------------------------

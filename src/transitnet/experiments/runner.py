@@ -28,14 +28,17 @@ Guarantees (each one mechanism, checked before anything is written):
   metadata), the evaluation mode and seeds, the genetic budget, the simulation settings
   (`SimConfig`, fast-mode switches included), the reward coefficients (`RewardConfig`) and the
   transitnet version. A rerun with different inputs is refused with a message saying what
-  changed; a damaged or foreign experiment.json is one clear error.
+  changed; a damaged or foreign experiment.json is one clear error, and so is a results.csv
+  without an experiment.json beside it (nothing says what its rows were computed from).
 - **A damaged results.csv is not trusted.** On resume every row is checked (complete, numeric
   metrics, a well-formed key, no duplicated key, its design file unchanged); a bad row is
   reported as a warning with file and line and recomputed (the rewritten table drops it). A
   table whose header lacks a needed column, or that is not UTF-8 text, stops the run with one
   error and is left untouched (its rows may be someone's only copy).
-- **Validate before writing.** Settings, the city and the output path are checked before DIR or
-  any file in it is created; every budget is finite.
+- **Validate before writing.** Settings (α, seeds, mode through the one scenario rule of
+  `sim.scenario`), the city and the output path are checked before DIR or any file in it is
+  created; every budget is finite (`ga_seconds = inf` needs `ga_evaluations`). summary.md is
+  rewritten after every recorded row, so it never describes another table than results.csv.
 - **Interrupts.** Ctrl-C stops the run (workers ignore SIGINT; the parent cancels the queued
   jobs and terminates the workers), keeps every row recorded so far and raises
   `ExperimentInterrupted` ("interrupted; rerun the same command to resume"). With `jobs > 1` a
@@ -539,15 +542,15 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     return row
 
 
-def _init_worker(lock_fd: int) -> None:
-    """Workers leave Ctrl-C to the parent (which stops them) and drop their copy of the lock."""
+def _init_worker() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them.
+
+    A forked worker shares the parent's lock on DIR/.lock (one open file description), so the
+    folder stays locked while any process that may still write to it lives — even a worker
+    orphaned by a parent killed outright."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        os.close(lock_fd)  # the parent's descriptor keeps the lock
-    except OSError:
-        pass
 
 
 def _worker(args):
@@ -576,6 +579,8 @@ def plan_jobs(settings: ExperimentSettings) -> list[Job]:
 def _check_settings(settings: ExperimentSettings) -> None:
     from transitnet.designers import DESIGNERS
     from transitnet.env.construction import INITS
+    from transitnet.network.service import validate_alpha
+    from transitnet.sim.scenario import validate_engine, validate_mode, validate_seed
 
     if not settings.designers:
         raise TransitnetError("--designers: name at least one designer")
@@ -589,18 +594,19 @@ def _check_settings(settings: ExperimentSettings) -> None:
     for i in settings.inits:
         if i not in INITS:
             raise TransitnetError(f"unknown init {i!r}; choose from {', '.join(INITS)}")
+    if not isinstance(settings.sim, SimConfig):
+        raise TransitnetError(f"sim settings must be a SimConfig, got {type(settings.sim).__name__}")
+    # the one scenario rule (sim.scenario), named after the option that gave the value
     for a in settings.alphas:
-        if not 0.0 < float(a) <= 1.0:
-            raise TransitnetError(f"alpha must lie in (0, 1], got {a}")
-    if settings.eval_mode not in ("fast", "uxsim"):
-        raise TransitnetError(f"eval mode must be fast or uxsim, got {settings.eval_mode!r}")
+        _scenario_check("--alpha", lambda: validate_alpha(a))
+    _scenario_check("--eval-mode", lambda: validate_mode(settings.eval_mode))
+    _scenario_check("SimConfig.uxsim_engine", lambda: validate_engine(settings.sim.uxsim_engine))
     if settings.n_designs < 1:
         raise TransitnetError("--designs must be at least 1")
     if not settings.sim_seeds:
         raise TransitnetError("need at least one simulation seed")
-    for s in settings.sim_seeds:
-        if isinstance(s, bool) or int(s) != s or s < 0:
-            raise TransitnetError(f"--sim-seed must be a whole number >= 0, got {s}")
+    for seed in settings.sim_seeds:
+        _scenario_check("--sim-seed", lambda: validate_seed(seed))
     if settings.jobs < 1:
         raise TransitnetError("--jobs must be at least 1")
     gs = float(settings.ga_seconds)
@@ -614,14 +620,21 @@ def _check_settings(settings: ExperimentSettings) -> None:
     if int(settings.ga_population) < 2:
         raise TransitnetError(f"the genetic population must be at least 2, got "
                               f"{settings.ga_population}")
-    if not isinstance(settings.sim, SimConfig):
-        raise TransitnetError(f"sim settings must be a SimConfig, got {type(settings.sim).__name__}")
     if not isinstance(settings.reward, RewardConfig):
         raise TransitnetError(f"reward settings must be a RewardConfig, got "
                               f"{type(settings.reward).__name__}")
     for k, v in asdict(settings.reward).items():
         if not math.isfinite(float(v)):
             raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
+
+
+def _scenario_check(option: str, check) -> None:
+    from transitnet.network.service import ScenarioError
+
+    try:
+        check()
+    except ScenarioError as exc:
+        raise TransitnetError(f"{option}: {exc}") from None
 
 
 def _check_out(out: Path) -> None:
@@ -680,13 +693,13 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
     fp = settings.fingerprint(city)
 
     out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out) as lock_fd:
-        return _run_locked(out, settings, city, fp, lock_fd, console)
+    with folder_lock(out):
+        return _run_locked(out, settings, city, fp, console)
 
 
-def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd: int,
-                console) -> list[dict]:
-    from transitnet.experiments.report import write_reports
+def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console) -> list[dict]:
+    from transitnet.atomic import atomic_write_text as write_text
+    from transitnet.experiments.report import summary_markdown, write_reports
 
     say = console.print if console is not None else (lambda *a, **k: None)
 
@@ -705,13 +718,20 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd
             for p in remove_stale_temp_files(folder):
                 say(f"removed {p} (left by an interrupted run)", highlight=False)
     meta_path = out / "experiment.json"
+    csv_path = out / "results.csv"
     if meta_path.exists():
         check_resume(meta_path, fp, out)
-    else:
-        atomic_write_text(meta_path, json.dumps(fp, indent=1, allow_nan=False) + "\n")
-
-    csv_path = out / "results.csv"
-    rows, problems = read_results(csv_path, out)
+    elif csv_path.is_file() and csv_path.stat().st_size > 0:
+        raise TransitnetError(f"{csv_path} has no {meta_path.name} beside it, so nothing says "
+                              f"what its rows were computed from; use another --out folder")
+    rows, problems = read_results(csv_path, out)  # read-only: a bad header changes nothing
+    if not meta_path.exists():
+        try:
+            text = json.dumps(fp, indent=1, allow_nan=False) + "\n"
+        except ValueError:
+            raise TransitnetError(f"the experiment's settings hold a non-finite number: "
+                                  f"{fp}") from None
+        atomic_write_text(meta_path, text)
     for msg in problems:
         warn(f"{msg}; the row is not counted as done and will be recomputed")
     if problems:  # the table on disk holds only trusted rows from here on
@@ -719,6 +739,11 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd
     done = {tuple(r[k] for k in KEY_COLUMNS) for r in rows}
     plan = plan_jobs(settings)
     todo = [j for j in plan if j.key not in done]
+    planned = {j.key for j in plan}
+
+    def plan_rows() -> list[dict]:
+        return [r for r in rows if tuple(str(r[k]) for k in KEY_COLUMNS) in planned]
+
     t_start = time.perf_counter()
     say(f"{len(todo)} design(s) to run, {len(plan) - len(todo)} already in {csv_path}",
         highlight=False)
@@ -726,6 +751,8 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd
     def record(job: Job, row: dict):
         rows.append({k: str(v) if k in KEY_COLUMNS else v for k, v in row.items()})
         write_rows(csv_path, rows)
+        # summary.md always describes the table as it is on disk (figures: at the end)
+        write_text(out / "summary.md", summary_markdown(plan_rows(), settings))
         say(f"  {job.name}: R_final {row['reward']:.3f}  service {row.get('service_rate', 0):.1f}%"
             f"  ({row['design_s']:.1f} s design, {row['eval_s']:.1f} s eval)")
 
@@ -736,26 +763,24 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, lock_fd
         except KeyboardInterrupt:
             raise ExperimentInterrupted() from None
     else:
-        _run_pool(out, settings, todo, lock_fd, record)
+        _run_pool(out, settings, todo, record)
     elapsed = time.perf_counter() - t_start
-    planned = {j.key for j in plan}
-    plan_rows = [r for r in rows if tuple(str(r[k]) for k in KEY_COLUMNS) in planned]
-    if len(plan_rows) < len(rows):
-        say(f"{len(rows) - len(plan_rows)} row(s) of results.csv lie outside this run's plan: "
+    mine = plan_rows()
+    if len(mine) < len(rows):
+        say(f"{len(rows) - len(mine)} row(s) of results.csv lie outside this run's plan: "
             f"kept, not summarised", highlight=False)
-    write_reports(out, plan_rows, settings, elapsed_s=elapsed)
-    return plan_rows
+    write_reports(out, mine, settings, elapsed_s=elapsed)
+    return mine
 
 
-def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], lock_fd: int,
-              record) -> None:
+def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], record) -> None:
     """Run `todo` in worker processes; Ctrl-C cancels the queue and terminates the workers."""
     import multiprocessing as mp
 
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     errors = []
     pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx,
-                               initializer=_init_worker, initargs=(lock_fd,))
+                               initializer=_init_worker)
     futs = []
     try:
         futs = [pool.submit(_worker, (settings, j, str(out))) for j in todo]

@@ -393,7 +393,7 @@ def test_reward_and_simulation_settings_are_used_and_recorded(tmp_path, data_dir
     assert (meta["sim_config"]["link_times"], meta["sim_config"]["fast_bus_queueing"],
             meta["sim_config"]["fast_uxsim_steps"]) == ("free", False, False)
     assert meta["reward"] == RewardConfig().to_dict()
-    assert "fast-mode link times free, bus queueing off, exact times" in \
+    assert "fast-mode link times free, bus queueing off, bus link times exact" in \
         (out / "summary.md").read_text()
     city = resolve_city("mandl")
     net = load_routes_json(out / "designs" / "random_walk__random__a0.3__s0.json", city)

@@ -128,7 +128,7 @@ def _sim_line(settings) -> str:
     if sim is not None:
         parts.append(f"fast-mode link times {'congested' if sim.link_times == 'uxsim' else 'free'}, "
                      f"bus queueing {'on' if sim.fast_bus_queueing else 'off'}, "
-                     f"{'UXsim steps' if sim.fast_uxsim_steps else 'exact times'}")
+                     f"bus link times {'on UXsim steps' if sim.fast_uxsim_steps else 'exact'}")
     reward = getattr(settings, "reward", None)
     if reward is not None:
         parts.append("reward β3..β6 = " + ", ".join(

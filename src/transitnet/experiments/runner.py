@@ -694,7 +694,10 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
 
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out):
-        return _run_locked(out, settings, city, fp, console)
+        try:
+            return _run_locked(out, settings, city, fp, console)
+        except KeyboardInterrupt:  # e.g. while the figures are drawn: every row is recorded
+            raise ExperimentInterrupted() from None
 
 
 def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console) -> list[dict]:

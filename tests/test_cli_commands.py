@@ -83,10 +83,12 @@ def test_city_without_demand_is_shown_with_a_warning_and_not_evaluated(no_demand
     assert res.exit_code == 0, res.output
     s = json.loads(res.stdout)
     assert s["od_pairs"] == 0 and any("no OD pair has positive demand" in w for w in s["warnings"])
-    for cmd in (["simulate", "--alpha", "0.3"], ["static-eval"]):
-        res = runner.invoke(app, [*cmd, "--city", str(no_demand_city), "--routes", "existing"])
+    for cmd in (["simulate", "--alpha", "0.3", "--routes", "existing"],
+                ["static-eval", "--routes", "existing"], ["demo", "--out", str(no_demand_city / "o")]):
+        res = runner.invoke(app, [*cmd, "--city", str(no_demand_city)])
         assert res.exit_code == 2, (cmd, res.output)
         assert "has no demand" in res.output and "nothing to evaluate" in res.output
+    assert not (no_demand_city / "o").exists()
 
 
 def test_demo_for_a_city_without_existing_routes_writes_nothing(tmp_path):

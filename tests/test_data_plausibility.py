@@ -146,3 +146,23 @@ def test_empty_demand_is_a_warning(bloom):
     city = load(bloom)
     assert len(city.od_pairs) == 0
     assert any("no OD pair has positive demand" in w for w in city.warnings)
+
+
+def test_implausible_coordinates(bloom, mumford):
+    p = bloom / "nodes.csv"
+    set_field(p, 9, 1, "1e300")
+    expect_error(lambda: load(bloom), p, 9, "'1e300'", match=r"implausible x .*-1e\+08\.\.1e\+08 m")
+    c = mumford / "MandlCoords.txt"
+    lines = c.read_text().split("\n")
+    lineno = next(i for i, ln in enumerate(lines) if i > 0 and len(ln.split()) == 2) + 1
+    lines[lineno - 1] = "5 -3e12"
+    c.write_text("\n".join(lines))
+    expect_error(lambda: load_mumford(mumford, "Mandl"), c, lineno, "'5 -3e12'",
+                 match="implausible coordinates")
+
+
+def test_existing_routes_json_that_is_a_folder_is_an_error(bloom):
+    (bloom / "existing_routes.json").unlink()
+    (bloom / "existing_routes.json").mkdir()
+    expect_error(lambda: load(bloom), bloom / "existing_routes.json", None, None,
+                 match="is a folder, expected a file")

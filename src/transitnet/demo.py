@@ -12,6 +12,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from transitnet.cli_support import require_demand
 from transitnet.data import load_city
 from transitnet.errors import TransitnetError
 from transitnet.sim.metrics import METRIC_LABELS
@@ -43,6 +44,7 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
         raise TransitnetError(f"city {city.name} has no existing routes (no "
                               f"existing_routes.json): the demo starts from them; use a city "
                               f"that has them, e.g. bloomington")
+    require_demand(city)
     s = city.summary()
     console.rule(f"[bold]1. city {s['name']}")
     console.print(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "

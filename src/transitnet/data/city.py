@@ -27,6 +27,8 @@ MAX_LINK_LENGTH_M = 100_000.0
 MIN_SPEED_MPS = 1.0
 MAX_SPEED_MPS = 70.0
 """Free-flow speeds outside 1 .. 70 m/s (3.6 .. 252 km/h) are refused."""
+MAX_COORD_M = 1e8
+"""Node coordinates beyond ±100,000 km are refused (UTM values stay below 10,000 km)."""
 MAX_OD_VOLUME = 100_000.0
 """Trips per hour of one OD pair above this are refused (a freeway lane carries ~2,000 veh/h)."""
 

@@ -18,9 +18,9 @@ import numpy as np
 import pandas as pd
 from scipy.sparse import csgraph
 
-from transitnet.data.city import (DEFAULT_SPEED_MPS, MAX_LINK_LENGTH_M, MAX_OD_VOLUME,
-                                  MAX_SPEED_MPS, MIN_LINK_LENGTH_M, MIN_SPEED_MPS, City,
-                                  DesignConstraints, ExistingRoute)
+from transitnet.data.city import (DEFAULT_SPEED_MPS, MAX_COORD_M, MAX_LINK_LENGTH_M,
+                                  MAX_OD_VOLUME, MAX_SPEED_MPS, MIN_LINK_LENGTH_M, MIN_SPEED_MPS,
+                                  City, DesignConstraints, ExistingRoute)
 from transitnet.errors import DataError
 
 MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
@@ -181,7 +181,7 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
                 source_files=[str(folder / f) for f in ("nodes.csv", "links.csv", "demand.csv")]
                 + ([str(meta_path)] if meta_path.exists() else []))
     rpath = folder / "existing_routes.json"
-    if rpath.is_file():
+    if rpath.exists():  # a folder of that name is an error, not "no routes"
         city.existing_routes = load_existing_routes(rpath, city)
         city.source_files.append(str(rpath))
     return city
@@ -211,6 +211,10 @@ def _read_nodes(npath: Path) -> tuple[list[str], np.ndarray]:
                             file=str(npath), line=_line_of(nodes, k), value=nid)
         seen[nid] = _line_of(nodes, k)
     xy = np.stack([_numeric(nodes, "x", npath, "x"), _numeric(nodes, "y", npath, "y")], axis=1)
+    for col in (0, 1):
+        name = "xy"[col]
+        _check_range(xy[:, col], nodes[name].astype(str).str.strip().tolist(), -MAX_COORD_M,
+                     MAX_COORD_M, name, "m", npath, lambda k: _line_of(nodes, k))
     return node_ids, xy
 
 
@@ -587,6 +591,10 @@ def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
             xy[r] = [float(toks[0]), float(toks[1])]
             if not np.isfinite(xy[r]).all():
                 raise ValueError
+            if (np.abs(xy[r]) > MAX_COORD_M).any():
+                raise DataError(f"implausible coordinates {' '.join(toks)!r}: outside "
+                                f"-{MAX_COORD_M:g}..{MAX_COORD_M:g}", file=str(cpath),
+                                line=lineno, value=" ".join(toks))
         except ValueError:
             raise DataError(f"expected 'x y', found {' '.join(toks)!r}", file=str(cpath),
                             line=lineno, value=" ".join(toks)) from None

@@ -125,13 +125,73 @@ def test_genetic_small_budget_is_valid_and_seeded(bloomington, init):
     assert again.routes == res.routes and again.fitness == res.fitness
 
 
-def test_genetic_stops_at_time_budget(bloomington):
-    import time
-
+def test_genetic_runs_until_the_time_budget(bloomington):
+    """Without an evaluation budget the search ends only once the time is spent (how soon after
+    is a timing, measured in benchmarks, not asserted here)."""
     cfg = DesignConfig(init="random", progress=False, ga=GAConfig(time_budget_s=1.5, population=8))
-    t = time.perf_counter()
-    genetic_search(bloomington, cfg, seed=0)
-    assert time.perf_counter() - t < 6.0
+    res = genetic_search(bloomington, cfg, seed=0)
+    assert res.elapsed_s >= 1.5 and res.generations >= 1
+
+
+def test_genetic_reports_each_generation_through_the_callback(bloomington):
+    cfg = DesignConfig(init="random", progress=False,
+                       ga=GAConfig(time_budget_s=1e9, max_evaluations=30, population=8))
+    seen = []
+    res = genetic_search(bloomington, cfg, seed=1, on_generation=seen.append)
+    assert [s.generation for s in seen] == list(range(res.generations + 1))
+    assert [(s.generation, s.evaluations, s.best_fitness) for s in seen] == res.history
+    assert all(a.evaluations <= b.evaluations and a.best_fitness <= b.best_fitness
+               and a.elapsed_s <= b.elapsed_s for a, b in zip(seen, seen[1:]))
+    assert seen[-1].evaluations == res.evaluations == 30
+    assert seen[-1].best_fitness == res.fitness
+    # the callback only observes: the same search without it finds the same network
+    again = genetic_search(bloomington, cfg, seed=1)
+    assert again.routes == res.routes and again.history == res.history
+
+
+def test_genetic_designer_with_progress_bar_gives_the_same_design(bloomington):
+    ga = GAConfig(time_budget_s=1e9, max_evaluations=25, population=8)
+    quiet = design("genetic", bloomington, DesignConfig(progress=False, ga=ga), seed=4)
+    shown = design("genetic", bloomington, DesignConfig(progress=True, ga=ga), seed=4)
+    assert [r.nodes for r in shown.routes] == [r.nodes for r in quiet.routes]
+    quiet.validate(bloomington.constraints)
+
+
+def test_genetic_tuning_values_are_used(bloomington):
+    """Two GAConfig tuning fields changed: the same seed and budget search differently."""
+    base = dict(time_budget_s=1e9, max_evaluations=40, population=10)
+    cfg = DesignConfig(init="random", progress=False, ga=GAConfig(**base))
+    ref = genetic_search(bloomington, cfg, seed=0)
+    other = DesignConfig(init="random", progress=False,
+                         ga=GAConfig(**base, extend_weight=0.0, trim_weight=0.5,
+                                     min_grown_nodes=10))
+    res = genetic_search(bloomington, other, seed=0)
+    assert res.routes != ref.routes
+    assert min(len(r) for r in res.routes) >= 2 and res.evaluations == 40
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(population=1), "population"),
+    (dict(elites=24), "elites"),
+    (dict(tournament=0), "tournament"),
+    (dict(max_evaluations=0), "max_evaluations"),
+    (dict(time_budget_s=-1.0), "time_budget_s"),
+    (dict(time_budget_s=float("inf")), "time_budget_s"),
+    (dict(crossover_rate=1.5), "crossover_rate"),
+    (dict(mutation_rate=float("nan")), "mutation_rate"),
+    (dict(repeat_mutation_rate=1.0), "repeat_mutation_rate"),
+    (dict(extend_weight=0.5), "mutation weights"),
+    (dict(fill_demand_bias_min=0.8, fill_demand_bias_max=0.5), "fill_demand_bias_max"),
+    (dict(child_attempts_per_slot=0), "child_attempts_per_slot"),
+    (dict(route_attempts=2.5), "route_attempts"),
+    (dict(min_grown_nodes=1), "min_grown_nodes"),
+    (dict(demand_weight_floor=0.0), "demand_weight_floor"),
+    (dict(reroute_jitter_min=2.0, reroute_jitter_max=1.0), "reroute_jitter_max"),
+    (dict(fitness_seed_offset=-1), "fitness_seed_offset"),
+])
+def test_ga_config_rejects_bad_values(kw, field):
+    with pytest.raises(TransitnetError, match=f"GAConfig.*{field}"):
+        GAConfig(**kw)
 
 
 @pytest.mark.slow

@@ -8,7 +8,8 @@ from transitnet.designers.base import (DESIGNERS, DesignConfig, GAConfig, design
                                        register)
 from transitnet.designers import heuristics as _heuristics  # noqa: F401  (registers)
 from transitnet.designers import genetic as _genetic  # noqa: F401  (registers)
-from transitnet.designers.genetic import GAResult, genetic_search
+from transitnet.designers.genetic import (CandidateNetwork, GAResult, GenerationStats,
+                                          genetic_search)
 
 __all__ = ["DESIGNERS", "DesignConfig", "GAConfig", "design", "get_designer", "register",
-           "genetic_search", "GAResult"]
+           "genetic_search", "GAResult", "GenerationStats", "CandidateNetwork"]

@@ -8,6 +8,8 @@ reward coefficients) and the genetic algorithm's budget.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -20,21 +22,136 @@ from transitnet.sim.scenario import validate_scenario
 
 @dataclass(frozen=True)
 class GAConfig:
-    """Budget and operators of the genetic designer (see `designers.genetic`)."""
+    """Budget, operators and every tuning value of the genetic designer (`designers.genetic`).
 
+    The defaults are the values the designs in README/BENCHMARKS were made with. Rates are
+    probabilities in [0, 1]; "attempts" and "rounds" bound loops that may fail to produce a
+    feasible network, so the search always ends.
+    """
+
+    # ----- budget ---------------------------------------------------------------------------
     time_budget_s: float = 60.0
-    """Stop after this many seconds (the generation in progress is finished first)."""
+    """Stop after this many seconds (checked before each child; the initial population is
+    always evaluated whole)."""
     max_evaluations: int | None = None
     """Stop after this many simulations (fitness evaluations); None = time budget only."""
-    population: int = 24
-    elites: int = 2
-    tournament: int = 3
-    crossover_rate: float = 0.9
-    mutation_rate: float = 0.9
-    """Probability that a child gets at least one mutation (more follow with probability 1/2)."""
     fitness_seed_offset: int = 1000
     """Fitness simulations use seed `fitness_seed_offset + design seed`, not the seeds the
     experiments evaluate with, so the search cannot tune itself to one draw of the passengers."""
+
+    # ----- population and selection --------------------------------------------------------
+    population: int = 24
+    """Networks per generation."""
+    elites: int = 2
+    """Best networks copied unchanged into the next generation."""
+    tournament: int = 3
+    """Networks drawn (without replacement) per tournament; the fittest is a parent."""
+
+    # ----- initial population --------------------------------------------------------------
+    seeding_rounds: int = 2
+    """Networks each construction rule (greedy demand, greedy shortest, random walk) is asked
+    for, before repair, at the start."""
+    fill_attempts_per_slot: int = 50
+    """Random networks tried per population slot to fill the first generation."""
+    fill_demand_bias_min: float = 0.3
+    fill_demand_bias_max: float = 1.0
+    """Each route of a random network is grown with a demand bias drawn uniformly from
+    [min, max] (see `demand_weight_floor`)."""
+
+    # ----- breeding -------------------------------------------------------------------------
+    child_attempts_per_slot: int = 20
+    """Children tried per population slot in one generation (duplicates and unrepairable
+    children are discarded)."""
+    crossover_rate: float = 0.9
+    """Probability that a child is a crossover of two parents (else a copy of the first)."""
+    mutation_rate: float = 0.9
+    """Probability that a child gets at least one mutation."""
+    repeat_mutation_rate: float = 0.5
+    """After each mutation, the probability of one more."""
+    extend_weight: float = 0.3
+    """Share of mutations that extend a terminal by one node."""
+    trim_weight: float = 0.2
+    """Share of mutations that drop a terminal node."""
+    replace_weight: float = 0.25
+    """Share of mutations that replace a route by a newly grown one."""
+    reroute_weight: float = 0.25
+    """Share of mutations that re-route a segment of a route (the four shares sum to 1)."""
+
+    # ----- route generators and repair ------------------------------------------------------
+    min_grown_nodes: int = 4
+    """A grown route's target length is drawn from max(L_min, min(L_max, this))..L_max."""
+    demand_weight_floor: float = 1.0
+    """A route grown with demand bias b draws, per step with probability b, the next node
+    ∝ (demand to the route so far + this floor), else uniformly; the floor keeps a node
+    without demand possible."""
+    extend_demand_rate: float = 0.5
+    """Probability that an extension draws the new terminal ∝ demand (else uniformly)."""
+    route_attempts: int = 20
+    """Tries to grow one new route before giving up."""
+    covered_start_rate: float = 0.8
+    """init="random": probability that a new route starts on a node the network already
+    covers (keeps the network connected); else anywhere on the road graph."""
+    repair_rounds_per_route: int = 4
+    repair_rounds_extra: int = 10
+    """Repair replaces one bad route per round, for at most per_route × K + extra rounds."""
+    reroute_jitter_min: float = 0.5
+    reroute_jitter_max: float = 2.0
+    """A re-routed segment is a shortest path on link lengths × U(min, max) (randomised)."""
+    reroute_avoid_interior_rate: float = 0.7
+    """Probability that the new segment must avoid the old one's interior nodes."""
+
+    def __post_init__(self):
+        def bad(field: str, why: str):
+            raise TransitnetError(f"GAConfig.{field} {why}, got {getattr(self, field)!r}")
+
+        def whole(field: str, lo: int):
+            v = getattr(self, field)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+                bad(field, f"must be a whole number >= {lo}")
+
+        def number(field: str, lo: float, hi: float = math.inf, lo_open: bool = False):
+            v = getattr(self, field)
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and not math.isnan(v)
+            if not ok or v > hi or v < lo or (lo_open and v == lo):
+                bad(field, f"must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+
+        number("time_budget_s", 0.0)
+        if self.max_evaluations is not None:
+            whole("max_evaluations", 1)
+        elif math.isinf(self.time_budget_s):
+            bad("time_budget_s", "must be finite when max_evaluations is None (else no end)")
+        whole("fitness_seed_offset", 0)
+        whole("population", 2)
+        whole("elites", 0)
+        if self.elites >= self.population:
+            bad("elites", f"must be < population ({self.population})")
+        whole("tournament", 1)
+        whole("seeding_rounds", 0)
+        for f in ("fill_attempts_per_slot", "child_attempts_per_slot", "route_attempts",
+                  "repair_rounds_per_route", "repair_rounds_extra"):
+            whole(f, 1)
+        whole("min_grown_nodes", 2)
+        for f in ("fill_demand_bias_min", "fill_demand_bias_max", "crossover_rate",
+                  "mutation_rate", "repeat_mutation_rate", "extend_weight", "trim_weight",
+                  "replace_weight", "reroute_weight", "extend_demand_rate", "covered_start_rate",
+                  "reroute_avoid_interior_rate"):
+            number(f, 0.0, 1.0)
+        if self.fill_demand_bias_max < self.fill_demand_bias_min:
+            bad("fill_demand_bias_max", f"must be >= fill_demand_bias_min "
+                                        f"({self.fill_demand_bias_min})")
+        if self.repeat_mutation_rate == 1.0:
+            bad("repeat_mutation_rate", "must be < 1 (else mutation never stops)")
+        if abs(sum(self.mutation_weights) - 1.0) > 1e-9:
+            raise TransitnetError("GAConfig mutation weights (extend, trim, replace, reroute) "
+                                  f"must sum to 1, got {self.mutation_weights}")
+        number("demand_weight_floor", 0.0, lo_open=True)
+        number("reroute_jitter_min", 0.0, lo_open=True)
+        number("reroute_jitter_max", self.reroute_jitter_min)
+
+    @property
+    def mutation_weights(self) -> tuple[float, float, float, float]:
+        """(extend, trim, replace, reroute) probabilities."""
+        return (self.extend_weight, self.trim_weight, self.replace_weight, self.reroute_weight)
 
 
 @dataclass(frozen=True)

@@ -24,26 +24,46 @@ Operators:
 - tournament selection, elitism; a fitness cache so no network is simulated twice.
 
 Everything stochastic draws from one `numpy.random.Generator` seeded by the design seed; the run
-stops at the time or evaluation budget, and a Rich progress bar shows the best reward so far.
+stops at the time or evaluation budget. Every tuning value is a `GAConfig` field.
+
+`genetic_search` reads top to bottom: initial population, evaluate, then per generation
+elitism + children (tournament selection, crossover, mutation, repair, evaluation). It reports
+progress only through its optional `on_generation(GenerationStats)` callback; the `genetic`
+designer (the layer a user runs) turns that into a Rich progress bar.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
+from typing import Callable, Iterator
 
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
 from transitnet.data.city import City
-from transitnet.designers.base import DesignConfig, register
+from transitnet.designers.base import DesignConfig, GAConfig, register
 from transitnet.designers.heuristics import (choose_random, construct, make_choose_demand,
                                              make_choose_shortest)
 from transitnet.env.reward import terminal_reward
 from transitnet.errors import TransitnetError
 
-Routes = tuple  # tuple of route tuples
+CandidateNetwork = tuple
+"""One individual of the search: a tuple of K routes, each a tuple of node indices in canonical
+orientation (`_Space.canon`). Hashable, so it can key the fitness cache and be compared."""
+
+
+@dataclass
+class GenerationStats:
+    """What `on_generation` receives after the initial population (generation 0) and after
+    every generation."""
+
+    generation: int
+    evaluations: int  # simulations so far
+    best_fitness: float  # best R_final so far
+    elapsed_s: float
 
 
 @dataclass
@@ -62,7 +82,7 @@ class _Space:
     """Feasibility rules and valid-route generators."""
 
     def __init__(self, city: City, cfg: DesignConfig, rng: np.random.Generator):
-        self.city, self.rng = city, rng
+        self.city, self.rng, self.ga = city, rng, cfg.ga
         self.K, self.L, self.Lmin = cfg.n_routes, cfg.max_nodes, max(2, cfg.min_nodes)
         if self.Lmin > self.L:
             raise TransitnetError(f"min_nodes {self.Lmin} exceeds max_nodes {self.L}")
@@ -132,10 +152,12 @@ class _Space:
         """A self-avoiding walk from `start` of a random target length in Lmin..L.
 
         With probability `demand_bias` per step the next node is drawn with weights ∝ demand
-        to the route so far (+1 to keep every candidate possible), else uniformly.
+        to the route so far (+ `ga.demand_weight_floor`, so every candidate stays possible),
+        else uniformly.
         """
         rng = self.rng
-        target = int(rng.integers(max(self.Lmin, min(self.L, 4)), self.L + 1))
+        target = int(rng.integers(max(self.Lmin, min(self.L, self.ga.min_grown_nodes)),
+                                  self.L + 1))
         r = [int(start)]
         seen = {int(start)}
         while len(r) < target:
@@ -144,8 +166,7 @@ class _Space:
             if cand.size == 0:
                 break
             if rng.random() < demand_bias:
-                w = self.sym[np.ix_(cand, np.asarray(r))].sum(axis=1) + 1.0
-                v = int(cand[rng.choice(cand.size, p=w / w.sum())])
+                v = self._demand_weighted(cand, r)
             else:
                 v = int(cand[rng.integers(cand.size)])
             r.append(v)
@@ -154,16 +175,21 @@ class _Space:
             return None
         return self._oriented(r)
 
+    def _demand_weighted(self, cand: np.ndarray, route) -> int:
+        """One of `cand`, drawn ∝ its demand to the nodes of `route` + the weight floor."""
+        w = self.sym[np.ix_(cand, np.asarray(route))].sum(axis=1) + self.ga.demand_weight_floor
+        return int(cand[self.rng.choice(cand.size, p=w / w.sum())])
+
     def new_route(self, others, demand_bias: float | None = None) -> tuple | None:
         """A fresh valid route; in random mode it starts on the covered network when there is one."""
         rng = self.rng
         bias = rng.random() if demand_bias is None else demand_bias
-        for _ in range(20):
+        for _ in range(self.ga.route_attempts):
             if self.tc is not None:
                 start = self.tc
             else:
                 covered = sorted({v for r in others for v in r})
-                if covered and rng.random() < 0.8:
+                if covered and rng.random() < self.ga.covered_start_rate:
                     start = covered[rng.integers(len(covered))]
                 else:
                     start = int(self.linkable[rng.integers(self.linkable.size)])
@@ -172,10 +198,10 @@ class _Space:
                 return r
         return None
 
-    def repair(self, routes) -> Routes | None:
+    def repair(self, routes) -> CandidateNetwork | None:
         """Make a route list feasible: fix length/validity, duplicates, detached routes."""
         rs = [tuple(r) for r in routes][: self.K]
-        for _ in range(4 * self.K + 10):
+        for _ in range(self.ga.repair_rounds_per_route * self.K + self.ga.repair_rounds_extra):
             keys = [self.canon(r) for r in rs]
             bad = next((i for i, r in enumerate(rs) if not self.route_ok(r)), None)
             if bad is None:
@@ -220,9 +246,8 @@ class _Space:
         cand = np.array([v for v in self.nb[r[end]] if v not in seen], dtype=np.int64)
         if cand.size == 0:
             return None
-        if self.rng.random() < 0.5:
-            w = self.sym[np.ix_(cand, np.asarray(r))].sum(axis=1) + 1.0
-            v = int(cand[self.rng.choice(cand.size, p=w / w.sum())])
+        if self.rng.random() < self.ga.extend_demand_rate:
+            v = self._demand_weighted(cand, r)
         else:
             v = int(cand[self.rng.integers(cand.size)])
         return self.canon(r + (v,) if end == -1 else (v,) + r)
@@ -242,11 +267,12 @@ class _Space:
         j = int(rng.integers(i + 2, min(len(r), i + 2 + self.L)))
         keep = set(r[:i]) | set(r[j + 1:])
         a = self.adj.tocoo()
-        w = a.data * rng.uniform(0.5, 2.0, size=a.data.size)
+        w = a.data * rng.uniform(self.ga.reroute_jitter_min, self.ga.reroute_jitter_max,
+                                 size=a.data.size)
         ok = ~(np.isin(a.row, list(keep)) | np.isin(a.col, list(keep)))
         # forbid the old interior so that the segment really changes
         interior = set(r[i + 1:j])
-        if interior and rng.random() < 0.7:
+        if interior and rng.random() < self.ga.reroute_avoid_interior_rate:
             ok &= ~(np.isin(a.row, list(interior)) | np.isin(a.col, list(interior)))
         g = sparse.csr_matrix((w[ok], (a.row[ok], a.col[ok])), shape=a.shape)
         _, pred = csgraph.dijkstra(g, indices=r[i], return_predecessors=True)
@@ -261,10 +287,11 @@ class _Space:
             return None
         return self.canon(new)
 
-    def mutate(self, routes: Routes) -> Routes | None:
+    def mutate(self, routes: CandidateNetwork) -> CandidateNetwork | None:
+        """One mutation of one random route (None when it cannot apply)."""
         rs = list(routes)
         k = int(self.rng.integers(len(rs)))
-        op = self.rng.choice(4, p=[0.3, 0.2, 0.25, 0.25])
+        op = self.rng.choice(4, p=list(self.ga.mutation_weights))
         if op == 0:
             new = self.extend(rs[k])
         elif op == 1:
@@ -278,152 +305,243 @@ class _Space:
         rs[k] = new
         return tuple(rs)
 
-    def crossover(self, a: Routes, b: Routes) -> Routes:
+    def crossover(self, a: CandidateNetwork, b: CandidateNetwork) -> CandidateNetwork:
+        """The child draws its K routes from the union of both parents' routes."""
         pool = list(dict.fromkeys(a + b))
         pick = self.rng.choice(len(pool), size=min(self.K, len(pool)), replace=False)
         return tuple(pool[i] for i in sorted(pick))
 
 
-def genetic_search(city: City, config: DesignConfig, seed: int) -> GAResult:
-    """Run the genetic algorithm; see the module docstring."""
+class _CachedFitness:
+    """R_final of a candidate network, simulated once per distinct set of routes."""
+
+    def __init__(self, city: City, cfg: DesignConfig, seed: int):
+        self.city, self.cfg = city, cfg
+        self.sim_seed = int(cfg.ga.fitness_seed_offset) + int(seed)
+        self._cache: dict[frozenset, tuple[float, dict]] = {}
+
+    @property
+    def evaluations(self) -> int:
+        return len(self._cache)
+
+    def __call__(self, candidate: CandidateNetwork) -> float:
+        return self._entry(candidate)[0]
+
+    def parts(self, candidate: CandidateNetwork) -> dict:
+        return self._entry(candidate)[1]
+
+    def _entry(self, candidate: CandidateNetwork) -> tuple[float, dict]:
+        key = frozenset(candidate)
+        hit = self._cache.get(key)
+        if hit is None:
+            c = self.cfg
+            val, parts, _ = terminal_reward(self.city, [list(r) for r in candidate], alpha=c.alpha,
+                                            mode=c.sim_mode, seed=self.sim_seed, reward=c.reward,
+                                            sim_config=c.sim_config)
+            hit = self._cache[key] = (float(val), parts)
+        return hit
+
+
+class _Budget:
+    """The stopping rule: `ga.max_evaluations` simulations or `ga.time_budget_s` seconds."""
+
+    def __init__(self, ga: GAConfig, fitness: _CachedFitness):
+        self.ga, self.fitness = ga, fitness
+        self.t0 = time.perf_counter()
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def exhausted(self) -> bool:
+        if self.ga.max_evaluations is not None and \
+                self.fitness.evaluations >= self.ga.max_evaluations:
+            return True
+        return self.elapsed_s >= self.ga.time_budget_s
+
+
+# ----- the steps of the algorithm -----------------------------------------------------------
+def constructed_candidates(city: City, cfg: DesignConfig, space: _Space,
+                           rng: np.random.Generator) -> list[tuple[str, CandidateNetwork]]:
+    """Networks of the environment's construction rules, repaired into the feasible set,
+    `ga.seeding_rounds` per rule, named by rule."""
+    rules = [("greedy_demand", make_choose_demand(city)),
+             ("greedy_shortest", make_choose_shortest(city)),
+             ("random_walk", choose_random)]
+    out = []
+    for _ in range(cfg.ga.seeding_rounds):
+        for name, choose in rules:
+            try:
+                raw = construct(city, cfg, int(rng.integers(2**31)), choose)
+            except TransitnetError:  # this rule cannot reach L_min here: no seed from it
+                continue
+            fixed = space.repair(raw)
+            if fixed is not None:
+                out.append((name, fixed))
+    return out
+
+
+def random_candidate(space: _Space, rng: np.random.Generator, ga: GAConfig
+                     ) -> CandidateNetwork | None:
+    """K routes grown with random demand biases, repaired (None if unrepairable)."""
+    raw = []
+    for _ in range(space.K):
+        nr = space.new_route(raw, demand_bias=float(rng.uniform(ga.fill_demand_bias_min,
+                                                                ga.fill_demand_bias_max)))
+        if nr is not None:
+            raw.append(nr)
+    return space.repair(raw)
+
+
+def initial_population(city: City, cfg: DesignConfig, space: _Space, rng: np.random.Generator,
+                       fitness: _CachedFitness) -> tuple[list[CandidateNetwork], dict]:
+    """Distinct constructed networks (each evaluated: the best per rule is returned), then
+    random networks up to `ga.population`."""
+    ga = cfg.ga
+    population: list[CandidateNetwork] = []
+    seed_fitness: dict[str, float] = {}
+    for name, candidate in constructed_candidates(city, cfg, space, rng):
+        if candidate not in population:
+            population.append(candidate)
+            seed_fitness[name] = max(seed_fitness.get(name, -np.inf), fitness(candidate))
+    attempts = 0
+    while len(population) < ga.population and attempts < ga.fill_attempts_per_slot * ga.population:
+        attempts += 1
+        candidate = random_candidate(space, rng, ga)
+        if candidate is not None and candidate not in population:
+            population.append(candidate)
+    if not population:
+        raise TransitnetError(f"genetic: could not build any feasible network on {city.name}")
+    return population, seed_fitness
+
+
+def tournament(population: list[CandidateNetwork], fits: list[float], rng: np.random.Generator,
+               size: int) -> CandidateNetwork:
+    """The fittest of `size` networks drawn without replacement."""
+    idx = rng.choice(len(population), size=min(size, len(population)), replace=False)
+    return population[max(idx, key=lambda i: fits[i])]
+
+
+def mutated(child: CandidateNetwork, space: _Space, rng: np.random.Generator, ga: GAConfig
+            ) -> CandidateNetwork:
+    """With `ga.mutation_rate` one mutation, then more, each with `ga.repeat_mutation_rate`."""
+    if rng.random() < ga.mutation_rate:
+        while True:
+            m = space.mutate(child)
+            if m is not None:
+                child = m
+            if rng.random() < 1.0 - ga.repeat_mutation_rate:
+                break
+    return child
+
+
+def bred_child(population: list[CandidateNetwork], fits: list[float], space: _Space,
+               rng: np.random.Generator, ga: GAConfig) -> CandidateNetwork | None:
+    """Select, cross over, mutate, repair: one feasible child, or None if unrepairable."""
+    first = tournament(population, fits, rng, ga.tournament)
+    if rng.random() < ga.crossover_rate:
+        child = space.crossover(first, tournament(population, fits, rng, ga.tournament))
+    else:
+        child = first
+    child = mutated(child, space, rng, ga)
+    if not space.acceptable(child):
+        child = space.repair(child)
+    return child
+
+
+def next_generation(population: list[CandidateNetwork], fits: list[float], space: _Space,
+                    rng: np.random.Generator, ga: GAConfig, fitness: _CachedFitness,
+                    budget: _Budget) -> tuple[list[CandidateNetwork], list[float], int]:
+    """Elitism, then distinct evaluated children until the population is full, the budget is
+    spent or `ga.child_attempts_per_slot × population` tries are used. Returns the new
+    population, its fitness values and the number of elites at its head."""
+    order = np.argsort(fits)[::-1]
+    new_pop = [population[i] for i in order[: ga.elites]]
+    new_fits = [fits[i] for i in order[: ga.elites]]
+    n_elites = len(new_pop)
+    attempts = 0
+    while len(new_pop) < ga.population and attempts < ga.child_attempts_per_slot * ga.population:
+        attempts += 1
+        if budget.exhausted():
+            break
+        child = bred_child(population, fits, space, rng, ga)
+        if child is None or child in new_pop:
+            continue
+        new_pop.append(child)
+        new_fits.append(fitness(child))
+    return new_pop, new_fits, n_elites
+
+
+def genetic_search(city: City, config: DesignConfig, seed: int, *,
+                   on_generation: Callable[[GenerationStats], None] | None = None) -> GAResult:
+    """Run the genetic algorithm (see the module docstring); `on_generation` is called with the
+    stats after the initial population (generation 0) and after every generation."""
     cfg = config.resolved(city)
     ga = cfg.ga
-    if ga.population < 2 or not 0 <= ga.elites < ga.population:
-        raise TransitnetError("genetic: need population >= 2 and 0 <= elites < population")
     rng = np.random.default_rng(seed)
     space = _Space(city, cfg, rng)
-    fit_seed = int(ga.fitness_seed_offset) + int(seed)
-    cache: dict[frozenset, tuple[float, dict]] = {}
-    t0 = time.perf_counter()
-    state = {"evals": 0}
+    fitness = _CachedFitness(city, cfg, seed)
+    budget = _Budget(ga, fitness)
+    history: list[tuple[int, int, float]] = []  # (generation, evaluations, best so far)
 
-    def out_of_budget() -> bool:
-        if ga.max_evaluations is not None and state["evals"] >= ga.max_evaluations:
-            return True
-        return time.perf_counter() - t0 >= ga.time_budget_s
+    def report(generation: int, best_fitness: float) -> None:
+        history.append((generation, fitness.evaluations, best_fitness))
+        if on_generation is not None:
+            on_generation(GenerationStats(generation, fitness.evaluations, best_fitness,
+                                          budget.elapsed_s))
 
-    def fitness(routes: Routes) -> float:
-        key = frozenset(routes)
-        hit = cache.get(key)
-        if hit is None:
-            val, parts, _ = terminal_reward(city, [list(r) for r in routes], alpha=cfg.alpha,
-                                            mode=cfg.sim_mode, seed=fit_seed, reward=cfg.reward,
-                                            sim_config=cfg.sim_config)
-            hit = (float(val), parts)
-            cache[key] = hit
-            state["evals"] += 1
-        return hit[0]
-
-    progress = None
-    if cfg.progress:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-        progress = Progress(TextColumn("[bold]genetic[/] {task.description}"), BarColumn(),
-                            TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=True)
-        total = float(ga.max_evaluations) if ga.max_evaluations is not None else ga.time_budget_s
-        task = progress.add_task(f"α={cfg.alpha:g} {cfg.init} seed {seed}", total=total, info="")
-        progress.start()
-
-    def tick(best: float, gen: int):
-        if progress is None:
-            return
-        done = (state["evals"] if ga.max_evaluations is not None
-                else min(time.perf_counter() - t0, ga.time_budget_s))
-        progress.update(task, completed=done,
-                        info=f"gen {gen} · {state['evals']} sims · best R_final {best:.3f}")
-
-    try:
-        # ----- initial population: environment constructions, repaired ----------------------
-        seeds: list[tuple[str, Routes]] = []
-        sources = [("greedy_demand", make_choose_demand(city)),
-                   ("greedy_shortest", make_choose_shortest(city)),
-                   ("random_walk", choose_random)]
-        for s_i in range(2):
-            for name, choose in sources:
-                try:
-                    raw = construct(city, cfg, int(rng.integers(2**31)), choose)
-                except TransitnetError:  # this rule cannot reach L_min here: no seed from it
-                    continue
-                fixed = space.repair(raw)
-                if fixed is not None:
-                    seeds.append((name, fixed))
-        pop: list[Routes] = []
-        seed_fitness: dict[str, float] = {}
-        for name, r in seeds:
-            if r not in pop:
-                pop.append(r)
-                f = fitness(r)
-                seed_fitness[name] = max(seed_fitness.get(name, -np.inf), f)
-        attempts = 0
-        while len(pop) < ga.population and attempts < 50 * ga.population:
-            attempts += 1
-            raw = []
-            for _ in range(space.K):
-                nr = space.new_route(raw, demand_bias=float(rng.uniform(0.3, 1.0)))
-                if nr is not None:
-                    raw.append(nr)
-            fixed = space.repair(raw)
-            if fixed is not None and fixed not in pop:
-                pop.append(fixed)
-        if not pop:
-            raise TransitnetError(f"genetic: could not build any feasible network on {city.name}")
-        fits = []
-        for r in pop:
-            fits.append(fitness(r))
-            tick(max(fits), 0)
-        history = [(0, state["evals"], max(fits))]
-        gen = 0
-        best_r, best_f = pop[int(np.argmax(fits))], max(fits)
-
-        def tournament() -> Routes:
-            idx = rng.choice(len(pop), size=min(ga.tournament, len(pop)), replace=False)
-            return pop[max(idx, key=lambda i: fits[i])]
-
-        while not out_of_budget():
-            gen += 1
-            order = np.argsort(fits)[::-1]
-            new_pop = [pop[i] for i in order[: ga.elites]]
-            new_fits = [fits[i] for i in order[: ga.elites]]
-            tries = 0
-            while len(new_pop) < ga.population and tries < 20 * ga.population:
-                tries += 1
-                if out_of_budget():
-                    break
-                a = tournament()
-                child = space.crossover(a, tournament()) if rng.random() < ga.crossover_rate else a
-                if rng.random() < ga.mutation_rate:
-                    while True:
-                        m = space.mutate(child)
-                        if m is not None:
-                            child = m
-                        if rng.random() < 0.5:
-                            break
-                if not space.acceptable(child):
-                    child = space.repair(child)
-                    if child is None:
-                        continue
-                if child in new_pop:
-                    continue
-                f = fitness(child)
-                new_pop.append(child)
-                new_fits.append(f)
-                if f > best_f:
-                    best_r, best_f = child, f
-                tick(best_f, gen)
-            pop, fits = new_pop, new_fits
-            history.append((gen, state["evals"], best_f))
-    finally:
-        if progress is not None:
-            progress.stop()
-    return GAResult(routes=[tuple(r) for r in best_r], fitness=best_f,
-                    parts=cache[frozenset(best_r)][1], evaluations=state["evals"],
-                    generations=gen, elapsed_s=time.perf_counter() - t0, history=history,
+    population, seed_fitness = initial_population(city, cfg, space, rng, fitness)
+    fits = [fitness(c) for c in population]
+    best, best_fitness = population[int(np.argmax(fits))], max(fits)
+    generation = 0
+    report(generation, best_fitness)
+    while not budget.exhausted():
+        generation += 1
+        population, fits, n_elites = next_generation(population, fits, space, rng, ga, fitness,
+                                                     budget)
+        for child, f in zip(population[n_elites:], fits[n_elites:]):  # in the order bred
+            if f > best_fitness:
+                best, best_fitness = child, f
+        report(generation, best_fitness)
+    return GAResult(routes=[tuple(r) for r in best], fitness=best_fitness,
+                    parts=fitness.parts(best), evaluations=fitness.evaluations,
+                    generations=generation, elapsed_s=budget.elapsed_s, history=history,
                     seed_fitness=seed_fitness)
+
+
+# ----- the designer: the search plus its progress bar ----------------------------------------
+@contextlib.contextmanager
+def _progress_bar(cfg: DesignConfig, seed: int
+                  ) -> Iterator[Callable[[GenerationStats], None] | None]:
+    """A Rich bar over the evaluation (or time) budget, fed by `on_generation`; None when
+    `cfg.progress` is off."""
+    if not cfg.progress:
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    ga = cfg.ga
+    by_evaluations = ga.max_evaluations is not None
+    progress = Progress(TextColumn("[bold]genetic[/] {task.description}"), BarColumn(),
+                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=True)
+    task = progress.add_task(f"α={cfg.alpha:g} {cfg.init} seed {seed}", info="",
+                             total=float(ga.max_evaluations) if by_evaluations
+                             else ga.time_budget_s)
+
+    def on_generation(stats: GenerationStats) -> None:
+        done = stats.evaluations if by_evaluations else min(stats.elapsed_s, ga.time_budget_s)
+        progress.update(task, completed=done,
+                        info=f"gen {stats.generation} · {stats.evaluations} sims · "
+                             f"best R_final {stats.best_fitness:.3f}")
+
+    with progress:
+        yield on_generation
 
 
 @register("genetic")
 def genetic(city: City, config: DesignConfig, seed: int):
     from transitnet.network.routes import Route, RouteNetwork
 
-    res = genetic_search(city, config, seed)
+    with _progress_bar(config, seed) as on_generation:
+        res = genetic_search(city, config, seed, on_generation=on_generation)
     return RouteNetwork(city, [Route(r, f"route {k + 1}") for k, r in enumerate(res.routes)])

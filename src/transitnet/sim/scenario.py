@@ -18,6 +18,8 @@ import numbers
 
 from transitnet.network.service import ScenarioError, validate_alpha
 
+__all__ = ["MODES", "ENGINES", "ScenarioError", "validate_scenario", "validate_alpha",
+           "validate_seed", "validate_mode", "validate_engine"]  # validate_alpha: network's rule
 MODES = ("fast", "uxsim")
 """Simulation modes of `evaluate`."""
 ENGINES = ("python", "cpp")

@@ -242,3 +242,27 @@ def test_no_transit_centre_is_a_clear_error(name):
     cfg = DesignConfig(init="transit_center", progress=False, ga=GAConfig(max_evaluations=2))
     with pytest.raises(TransitnetError, match="no transit centre"):
         design(name, c, cfg, seed=0)
+
+
+def test_genetic_design_on_mandl_is_reproducible_and_valid():
+    """The designer path (design("genetic")) on a second city: a fixed seed and evaluation budget
+    give the same network twice, a feasible one, no worse than its best seeding construction."""
+    import warnings
+
+    from transitnet.data import load_city
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        mandl = load_city("mandl")
+    cfg = DesignConfig(init="random", alpha=1.0, progress=False,
+                       ga=GAConfig(time_budget_s=1e9, max_evaluations=30, population=8))
+    a = design("genetic", mandl, cfg, seed=3)
+    b = design("genetic", mandl, cfg, seed=3)
+    assert [r.nodes for r in a.routes] == [r.nodes for r in b.routes]
+    a.validate(mandl.constraints)
+    _acceptable(mandl, [list(r.nodes) for r in a.routes])
+    res = genetic_search(mandl, cfg, seed=3)
+    assert [tuple(r.nodes) for r in a.routes] == res.routes
+    assert res.fitness >= max(res.seed_fitness.values()) - 1e-9
+    v, _, _ = terminal_reward(mandl, a, alpha=1.0, mode="fast", seed=cfg.ga.fitness_seed_offset + 3)
+    assert v == pytest.approx(res.fitness)

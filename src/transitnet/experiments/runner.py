@@ -25,9 +25,9 @@ Guarantees (each one mechanism, checked before anything is written):
   row whose design file is missing or has changed is recomputed from the file.
 - **Resume only against the same inputs.** `experiment.json` records the city's data (SHA-256 of
   each file it was loaded from, and of its content: nodes, links, demand, existing routes,
-  metadata), the evaluation mode and seeds, the genetic budget, the simulation settings
-  (`SimConfig`, fast-mode switches included), the reward coefficients (`RewardConfig`) and the
-  transitnet version. A rerun with different inputs is refused with a message saying what
+  metadata), the evaluation mode and seeds, the genetic budget and tuning (`GAConfig`), the
+  simulation settings (`SimConfig`, fast-mode switches included), the reward coefficients
+  (`RewardConfig`) and the transitnet version. A rerun with different inputs is refused with a message saying what
   changed; a damaged or foreign experiment.json is one clear error, and so is a results.csv
   without an experiment.json beside it (nothing says what its rows were computed from).
 - **A damaged results.csv is not trusted.** On resume every row is checked (complete, numeric
@@ -109,6 +109,13 @@ class ExperimentSettings:
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward coefficients of the `reward` column (and of the genetic designer's objective)."""
 
+    def genetic_config(self):
+        """The `GAConfig` of the genetic designs (budget from these settings)."""
+        from transitnet.designers import GAConfig
+
+        return GAConfig(time_budget_s=float(self.ga_seconds), max_evaluations=self.ga_evaluations,
+                        population=int(self.ga_population))
+
     def fingerprint(self, city=None) -> dict:
         """Everything that fixes what a row means (a resumed run must match it exactly).
 
@@ -128,6 +135,10 @@ class ExperimentSettings:
                                           else float(self.ga_seconds)),
                               "evaluations": self.ga_evaluations,
                               "population": self.ga_population},
+                # and on every other tuning value of the genetic algorithm
+                "ga_config": _json_safe({k: v for k, v in asdict(self.genetic_config()).items()
+                                         if k not in ("time_budget_s", "max_evaluations",
+                                                      "population")}),
                 "sim_config": sim,
                 "reward": self.reward.to_dict()}
 
@@ -227,6 +238,19 @@ def city_fingerprint(city, name: str) -> dict:
                                       [cons.n_routes, cons.min_nodes, cons.max_nodes]),
         },
     }
+
+
+def _json_safe(obj):
+    """Plain JSON values: tuples as lists, non-finite floats as null, other objects as text."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    return str(obj)
 
 
 def _short(v) -> str:
@@ -479,14 +503,12 @@ def _mean_rows(rows: list[dict]) -> dict:
 
 
 def design_config_for(settings: ExperimentSettings, job: Job):
-    from transitnet.designers import DesignConfig, GAConfig
+    from transitnet.designers import DesignConfig
 
     init = "transit_center" if job.init == REAL_WORLD_INIT else job.init
     return DesignConfig(init=init, alpha=float(job.alpha), sim_mode="fast",
                         sim_config=settings.sim, reward=settings.reward,
-                        ga=GAConfig(time_budget_s=float(settings.ga_seconds),
-                                    max_evaluations=settings.ga_evaluations,
-                                    population=int(settings.ga_population)),
+                        ga=settings.genetic_config(),
                         progress=settings.progress and settings.jobs == 1)
 
 

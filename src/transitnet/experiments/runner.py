@@ -758,7 +758,8 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
                                   f"{fp}") from None
         atomic_write_text(meta_path, text)
     for msg in problems:
-        warn(f"{msg}; the row is not counted as done and will be recomputed")
+        warn(f"{msg}; not counted as done: dropped from the table, recomputed if this run "
+             f"plans it")
     if problems:  # the table on disk holds only trusted rows from here on
         write_rows(csv_path, rows)
     done = {tuple(r[k] for k in KEY_COLUMNS) for r in rows}

@@ -347,6 +347,15 @@ def test_ctrl_c_is_one_line_and_the_rerun_resumes(tmp_path, data_dir, jobs):
     assert "interrupted; rerun the same command to resume" in err
     assert len(err.strip().splitlines()) <= 2, err
     assert "Traceback" not in err
+
+    def group_gone():  # no worker outlives the interrupted run
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    _wait_for(group_gone, timeout=10.0, what="the workers to end")
     kept = _rows(out / "results.csv")
     assert 1 <= len(kept) < 4
     res = runner.invoke(app, args)

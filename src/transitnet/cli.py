@@ -98,12 +98,12 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     net = load_network_arg(c, routes, design_rules=True,
                            constraints=design_constraints(c, n_routes, min_nodes, max_nodes))
     fr = max_load_frequencies(c, net, alpha)
-    veh = vehicles_per_route(c, net, fr.freq)
+    veh = vehicles_per_route(c, net, fr.freq, service=fr.service)
     lengths, times = net.route_lengths_m(), net.route_times(fr.service.dwell_s)
     out = {
         "city": c.name, "routes_source": routes, "valid": True, "alpha": alpha,
         "psi": coverage_potential(c, net), "omega": overlap(c, net),
-        "fleet_size": int(veh.sum()), "bus_trips": bus_trips(c, net, fr.freq),
+        "fleet_size": int(veh.sum()), "bus_trips": bus_trips(c, net, fr.freq, service=fr.service),
         "nodes_covered": net.nodes_covered, "edges_used": net.edges_used,
         "edges_shared": net.edges_shared,
         "routes": [{"name": r.name or f"route {k + 1}", "nodes": c.ids(r.nodes),

@@ -90,8 +90,7 @@ class _Space:
             raise TransitnetError(f"{city.name} has no transit centre; use init='random'")
         self.tc = int(city.transit_center) if cfg.init == "transit_center" else None
         self.nb = city.neighbors
-        d = np.array(city.demand, dtype=float)
-        np.fill_diagonal(d, 0.0)
+        d = city.demand  # zero diagonal (City enforces it)
         self.sym = d + d.T
         self.adj = city.adjacency.tocsr()
         self.n = city.n_nodes

@@ -40,8 +40,7 @@ def choose_random(builder: RouteBuilder, cand: np.ndarray, rng: np.random.Genera
 
 
 def make_choose_demand(city: City):
-    d = np.array(city.demand, dtype=float)
-    np.fill_diagonal(d, 0.0)
+    d = city.demand  # zero diagonal (City enforces it)
     sym = d + d.T
 
     def choose(builder: RouteBuilder, cand: np.ndarray, rng: np.random.Generator) -> int:

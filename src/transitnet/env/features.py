@@ -79,8 +79,7 @@ class FeatureState:
     def __init__(self, city: City):
         self.city = city
         n = city.n_nodes
-        d = np.array(city.demand, dtype=float)
-        np.fill_diagonal(d, 0.0)
+        d = np.array(city.demand, dtype=float)  # zero diagonal (City enforces it)
         ref = demand_scale(d)
         self._dn = d / ref if ref > 0 else np.zeros_like(d)  # scaled demand
         self._dn_t = np.ascontiguousarray(self._dn.T)

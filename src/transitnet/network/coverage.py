@@ -23,9 +23,8 @@ from transitnet.network.routes import as_node_lists, as_stop_lists
 
 
 def _offdiag_demand(city: City) -> np.ndarray:
-    d = np.array(city.demand, dtype=float)
-    np.fill_diagonal(d, 0.0)
-    return d
+    # a private copy: the trackers keep it; the zero diagonal is City's promise
+    return np.array(city.demand, dtype=float)
 
 
 def transit_components(city: City, routes) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import pytest
 
@@ -23,11 +24,26 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
-def test_experiment_cli_files_and_resume(tmp_path, data_dir):
-    out = tmp_path / "exp"
+@pytest.fixture(scope="module")
+def experiment_run(tmp_path_factory, data_dir):
+    """One small experiment, run once for the tests below (they copy it before changing it)."""
+    out = tmp_path_factory.mktemp("exp") / "exp"
     res = runner.invoke(app, ARGS + ["--out", str(out)])
     assert res.exit_code == 0, res.output
-    rows = _rows(out / "results.csv")
+    return out, _rows(out / "results.csv")
+
+
+def _copy(run, tmp_path):
+    import shutil
+
+    out, rows = run
+    dst = tmp_path / "exp"
+    shutil.copytree(out, dst)
+    return dst, rows
+
+
+def test_experiment_writes_every_row_file_and_figure(experiment_run):
+    out, rows = experiment_run
     # per α: real_world once + 4 designers × 2 inits × 1 seed
     assert len(rows) == 2 * (1 + 4 * 2 * 1)
     cols = list(rows[0])
@@ -41,7 +57,7 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
     assert ("real_world", "1.0", "existing", "0") in keys
     assert ("genetic", "0.3", "random", "0") in keys
     for r in rows:
-        assert float(r["reward"]) == float(r["reward"])  # finite numbers
+        assert math.isfinite(float(r["reward"]))
         assert (out / "designs" / f"{r['designer']}__{r['init']}__a{r['alpha']}__s{r['seed']}.json").is_file()
     assert len(list((out / "maps").glob("*.png"))) == len(rows)
     assert (out / "bars.png").stat().st_size > 0
@@ -52,11 +68,15 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
     assert len(designs) == 16
     # every design evaluated with the same simulation seed and mode
     assert {(r["sim_seed"], r["eval_mode"]) for r in rows} == {("0", "fast")}
-    # reward = R_final of the complete network, from the evaluation simulation (seed 0)
+
+
+def test_experiment_reward_is_r_final_of_the_saved_design(experiment_run):
+    """reward = R_final of the complete network, from the evaluation simulation (seed 0)."""
     from transitnet.env import terminal_reward
     from transitnet.env.design_env import resolve_city
     from transitnet.network.routes import load_routes_json
 
+    out, rows = experiment_run
     city = resolve_city("bloomington")
     for name in ("genetic__random__a0.3__s0", "greedy_demand__transit_center__a1.0__s0"):
         net = load_routes_json(out / "designs" / f"{name}.json", city)
@@ -67,15 +87,20 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
         want, _, _ = terminal_reward(city, net, alpha=float(a[1:]), mode="fast", seed=0)
         assert float(row["reward"]) == pytest.approx(want, rel=1e-9)
 
-    # resume: nothing to do, rows unchanged
+
+def test_experiment_resume_with_nothing_to_do_keeps_the_table(experiment_run, tmp_path):
+    out, _ = _copy(experiment_run, tmp_path)
     before = (out / "results.csv").read_text()
     res = runner.invoke(app, ARGS + ["--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "0 design(s) to run" in res.output
     assert (out / "results.csv").read_text() == before
 
-    # drop two rows (as if interrupted): a rerun adds exactly those back, reusing saved designs
-    lines = before.splitlines(keepends=True)
+
+def test_experiment_resume_adds_back_exactly_the_missing_rows(experiment_run, tmp_path):
+    """Drop two rows (as if interrupted): a rerun adds exactly those back, reusing saved designs."""
+    out, rows = _copy(experiment_run, tmp_path)
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
     (out / "results.csv").write_text("".join(lines[:-2]))
     res = runner.invoke(app, ARGS + ["--out", str(out)])
     assert res.exit_code == 0, res.output
@@ -87,6 +112,10 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
         assert float(by_key[(r["designer"], r["alpha"], r["init"], r["seed"])]) == \
             float(r["reward"])
 
+
+def test_experiment_resume_with_other_settings_is_refused(experiment_run, tmp_path):
+    out, _ = _copy(experiment_run, tmp_path)
+    before = (out / "results.csv").read_text()
     # a different evaluation mode into the same folder is refused with one clear line
     res = runner.invoke(app, [a if a != "fast" else "uxsim" for a in ARGS] + ["--out", str(out)])
     assert res.exit_code == 2
@@ -97,6 +126,7 @@ def test_experiment_cli_files_and_resume(tmp_path, data_dir):
     res = runner.invoke(app, other + ["--out", str(out)])
     assert res.exit_code == 2
     assert "different experiment" in res.output and "ga_budget" in res.output
+    assert (out / "results.csv").read_text() == before
 
 
 def test_experiment_cli_bad_input(tmp_path, data_dir):

@@ -13,65 +13,113 @@ one car-only UXsim run of the scenario (`linktable.py`, cached on disk).
 from __future__ import annotations
 
 import heapq
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from transitnet.sim.fifo import fifo_pop, fifo_push
 from transitnet.sim.fleet import Fleet
 from transitnet.sim.passengers import cars_not_simulated
-from transitnet.sim.transit import ALIGHT, BOARD
+from transitnet.sim.transit import ALIGHT, BOARD, BusEvents, RouteWalks
+
+
+class BusFleet(NamedTuple):
+    """The fleet as the kernels read it (`fleet.Fleet`)."""
+
+    route: np.ndarray  # (B,) route of each bus
+    dir: np.ndarray  # (B,) direction of its first departure
+    pos: np.ndarray  # (B,) stop position of its first departure
+    t0: np.ndarray  # (B,) time of its first departure
+    routes: RouteWalks
+    seg_off: np.ndarray  # (K,) first segment of route k in seg_fwd / seg_bwd
+    seg_fwd: np.ndarray  # directed link of segment j driven forward
+    seg_bwd: np.ndarray  # ... and backward
+
+
+class Road(NamedTuple):
+    """The road the buses drive on: link times and, for the queueing mover, the one-lane
+    links' rules."""
+
+    table: np.ndarray  # (2m, bins) travel time of a vehicle entering link dl in bin ib
+    bin_s: float
+    dwell: float
+    horizon: float
+    link_cap: np.ndarray  # (2m,) buses a link holds in a jam
+    gap: float  # from a bus leaving a stop to the queued bus behind reaching it
+    hold_extra: np.ndarray  # (2m,) extra hold at a stop before entering link dl (step grid)
+    dl_start: np.ndarray  # (2m,) node where link dl starts
+    n_nodes: int
+    step: float  # a link takes one new vehicle per step
+
+
+# The kernels take their arguments as named tuples (the fleet, the road, the output buffers),
+# take the arrays out of them once, at their top, and their steps are inner functions that
+# numba inlines (see transit._process: a numba function taking a named tuple of arrays pays a
+# reference count per array per call). The FIFO queues of waiting buses are `sim.fifo`'s, the
+# same as the transit logic's passenger queues.
 
 
 @njit(cache=True)
-def _bus_events(fill, out_t, out_kind, out_bus, out_route, out_dir, out_pos,
-                bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
-                table, bin_s, dwell, horizon, r_stop):
-    """Stop events of every bus (free of each other). A position that is not a stop (r_stop)
-    is driven through: no events, no dwell."""
+def _link_time(table, bin_s, dl, t):
+    """Travel time of a vehicle entering link dl at time t (the last bin after the table)."""
+    ib = int(t / bin_s)
     nb = table.shape[1]
+    if ib >= nb:
+        ib = nb - 1
+    return table[dl, ib]
+
+
+@njit(cache=True)
+def _next_link(seg_off, seg_fwd, seg_bwd, k, d, pos):
+    """The directed link a bus of route k at position pos drives next in direction d."""
+    if d == 0:
+        return seg_fwd[seg_off[k] + pos]
+    return seg_bwd[seg_off[k] + pos - 1]
+
+
+@njit(cache=True)
+def _bus_events(fill, out, fleet, road):
+    """Stop events of every bus (free of each other); counts them, and writes them into `out`
+    when `fill`. A position that is not a stop is driven through: no events, no dwell."""
+    out_t, out_kind, out_bus, out_route, out_dir, out_pos = out
+    nodes, is_stop, r_off = fleet.routes
+    bus_route, bus_dir, bus_pos, bus_t0 = fleet.route, fleet.dir, fleet.pos, fleet.t0
+    seg_off, seg_fwd, seg_bwd = fleet.seg_off, fleet.seg_fwd, fleet.seg_bwd
+    table, bin_s, dwell, horizon = road.table, road.bin_s, road.dwell, road.horizon
+
+    def put(c, t, kind, b, k, d, pos):
+        if fill:
+            out_t[c] = t
+            out_kind[c] = kind
+            out_bus[c] = b
+            out_route[c] = k
+            out_dir[c] = d
+            out_pos[c] = pos
+
     c = 0
     for b in range(bus_route.shape[0]):
         k = bus_route[b]
         ro = r_off[k]
         n = r_off[k + 1] - ro
-        so = seg_off[k]
         d = bus_dir[b]
         pos = bus_pos[b]
         t = bus_t0[b]
-        at_stop = r_stop[ro + pos]
+        at_stop = is_stop[ro + pos]
         while t <= horizon:
             if at_stop:
-                if fill:
-                    out_t[c] = t
-                    out_kind[c] = BOARD
-                    out_bus[c] = b
-                    out_route[c] = k
-                    out_dir[c] = d
-                    out_pos[c] = pos
+                put(c, t, BOARD, b, k, d, pos)
                 c += 1
-            if d == 0:
-                dl = seg_fwd[so + pos]
-                nxt = pos + 1
-            else:
-                dl = seg_bwd[so + pos - 1]
-                nxt = pos - 1
-            ib = int(t / bin_s)
-            if ib >= nb:
-                ib = nb - 1
-            t = t + table[dl, ib]
+            dl = _next_link(seg_off, seg_fwd, seg_bwd, k, d, pos)
+            nxt = pos + 1 if d == 0 else pos - 1
+            t = t + _link_time(table, bin_s, dl, t)
             if t > horizon:
                 break
             pos = nxt
-            at_stop = r_stop[ro + pos]
+            at_stop = is_stop[ro + pos]
             if not at_stop:
                 continue
-            if fill:
-                out_t[c] = t
-                out_kind[c] = ALIGHT
-                out_bus[c] = b
-                out_route[c] = k
-                out_dir[c] = d
-                out_pos[c] = pos
+            put(c, t, ALIGHT, b, k, d, pos)
             c += 1
             if (d == 0 and pos == n - 1) or (d == 1 and pos == 0):
                 d = 1 - d
@@ -85,82 +133,7 @@ _ADMIT = 2
 
 
 @njit(cache=True)
-def _enter(x, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
-           blocked_until, step, table, bin_s, gap, heap, seq):
-    """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's end.
-    The next vehicle can enter once x has moved on (one step later)."""
-    nb = table.shape[1]
-    nxt_on[x] = -1
-    if tail[nl] < 0:
-        head[nl] = x
-    else:
-        nxt_on[tail[nl]] = x
-    tail[nl] = x
-    occ[nl] += 1
-    if t + step > blocked_until[nl]:
-        blocked_until[nl] = t + step
-    ib = int(t / bin_s)
-    if ib >= nb:
-        ib = nb - 1
-    t_free[x] = t + table[nl, ib]
-    cur_link[x] = nl
-    if head[nl] == x:
-        ta = t_free[x]
-        if ta < last_leave[nl] + gap:
-            ta = last_leave[nl] + gap
-        if ta <= horizon:
-            heapq.heappush(heap, (ta, seq, _ARRIVE, x))
-            seq += 1
-    return seq
-
-
-@njit(cache=True)
-def _leave(x, dl, t, gap, horizon, head, tail, nxt_on, occ, last_leave, t_free, cur_link,
-           link_cap, blocked_until, step, heap, seq):
-    """Bus x (the head of link dl) leaves the stop at its end at time t. The bus behind it may
-    now reach the stop. If the link was full (jammed to its entrance), its entrance frees
-    only when the backward wave has moved every remaining bus up one place (one step each);
-    then an ADMIT event lets a waiting bus in."""
-    full = occ[dl] >= link_cap[dl]
-    h = nxt_on[x]
-    head[dl] = h
-    if h < 0:
-        tail[dl] = -1
-    nxt_on[x] = -1
-    occ[dl] -= 1
-    cur_link[x] = -1
-    last_leave[dl] = t
-    if h >= 0:
-        ta = t_free[h]
-        if ta < t + gap:
-            ta = t + gap
-        if ta <= horizon:
-            heapq.heappush(heap, (ta, seq, _ARRIVE, h))
-            seq += 1
-    t_f = t + occ[dl] * step if full else t
-    if t_f > blocked_until[dl]:
-        blocked_until[dl] = t_f
-    if blocked_until[dl] <= horizon:
-        heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
-        seq += 1
-    return seq
-
-
-@njit(cache=True)
-def _fifo_push(q_head, q_tail, q_next, q, b):
-    """Append bus b to FIFO queue q (linked list: head/tail per queue, next per bus)."""
-    if q_tail[q] < 0:
-        q_head[q] = b
-    else:
-        q_next[q_tail[q]] = b
-    q_tail[q] = b
-
-
-@njit(cache=True)
-def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
-                       bus_route, bus_dir, bus_pos, bus_t0, r_off, seg_off, seg_fwd, seg_bwd,
-                       table, bin_s, dwell, horizon, r_stop, link_cap, gap, hold_extra,
-                       r_nodes, dl_start, n_nodes, step):
+def _bus_events_queued(out, fleet, road):
     """Buses on one-lane links, event by event (a heap of ARRIVE / RELEASE / ADMIT events).
 
     Each directed link is a FIFO: no overtaking, and a bus reaches the stop at the link's end
@@ -172,31 +145,157 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     rest, and which goes before buses waiting on the road (UXsim generates before it
     transfers). A link takes one new vehicle per step. A bus physically leaves its stop
     hold_extra[next link] after its dwell (UXsim step grid, see `bus_link_times`). At a
-    position that is not a stop (r_stop) the bus is handled as at a stop with no dwell and no
-    events (it drives through).
-    Returns the number of events, or -1 when the output arrays are too small.
+    position that is not a stop the bus is handled as at a stop with no dwell and no events
+    (it drives through).
+    Returns the number of events, or -1 when the output buffers are too small.
     """
+    out_t, out_kind, out_bus, out_route, out_dir, out_pos = out
+    nodes, is_stop, r_off = fleet.routes
+    bus_route, bus_t0 = fleet.route, fleet.t0
+    seg_off, seg_fwd, seg_bwd = fleet.seg_off, fleet.seg_fwd, fleet.seg_bwd
+    table, bin_s, dwell, horizon = road.table, road.bin_s, road.dwell, road.horizon
+    link_cap, gap, hold_extra, dl_start = road.link_cap, road.gap, road.hold_extra, road.dl_start
+    step = road.step
     n_dl = table.shape[0]
     cap = out_t.shape[0]
     B = bus_route.shape[0]
+    # per directed link: its buses in order (head = the one at / heading for the end stop)
     head = np.full(n_dl, -1, np.int64)
     tail = np.full(n_dl, -1, np.int64)
-    nxt_on = np.full(B, -1, np.int64)
+    nxt_on = np.full(B, -1, np.int64)  # the bus behind on the same link
     occ = np.zeros(n_dl, np.int64)
-    blocked_until = np.full(n_dl, -np.inf)
+    blocked_until = np.full(n_dl, -np.inf)  # the link takes no new vehicle before this time
+    last_leave = np.full(n_dl, -np.inf)  # the last bus left the link's end stop
+    # waiting buses: on the road to enter a link (wl_*), at a node to start a run (g_*)
     wl_head = np.full(n_dl, -1, np.int64)
     wl_tail = np.full(n_dl, -1, np.int64)
-    wl_next = np.full(B, -1, np.int64)
-    g_head = np.full(n_nodes, -1, np.int64)
-    g_tail = np.full(n_nodes, -1, np.int64)
-    last_leave = np.full(n_dl, -np.inf)
-    cur_link = np.full(B, -1, np.int64)
-    want = np.full(B, -1, np.int64)
-    t_free = np.zeros(B)
-    cur_dir = bus_dir.copy()
-    cur_pos = bus_pos.copy()
+    g_head = np.full(road.n_nodes, -1, np.int64)
+    g_tail = np.full(road.n_nodes, -1, np.int64)
+    wait_next = np.full(B, -1, np.int64)  # FIFO links (a bus waits in at most one queue)
+    want = np.full(B, -1, np.int64)  # link a waiting bus wants to enter
+    cur_link = np.full(B, -1, np.int64)  # -1: off the road
+    t_free = np.zeros(B)  # when the bus would reach its link's end unhindered
+    cur_dir = fleet.dir.copy()
+    cur_pos = fleet.pos.copy()
     heap = [(0.0, 0, 0, 0)]
     heap.pop()
+
+    def put(c, t, kind, b, k, d, pos):
+        out_t[c] = t
+        out_kind[c] = kind
+        out_bus[c] = b
+        out_route[c] = k
+        out_dir[c] = d
+        out_pos[c] = pos
+
+    def enter(x, nl, t, seq):
+        """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's
+        end. The next vehicle can enter once x has moved on (one step later)."""
+        nxt_on[x] = -1
+        if tail[nl] < 0:
+            head[nl] = x
+        else:
+            nxt_on[tail[nl]] = x
+        tail[nl] = x
+        occ[nl] += 1
+        if t + step > blocked_until[nl]:
+            blocked_until[nl] = t + step
+        t_free[x] = t + _link_time(table, bin_s, nl, t)
+        cur_link[x] = nl
+        if head[nl] == x:
+            ta = t_free[x]
+            if ta < last_leave[nl] + gap:
+                ta = last_leave[nl] + gap
+            if ta <= horizon:
+                heapq.heappush(heap, (ta, seq, _ARRIVE, x))
+                seq += 1
+        return seq
+
+    def leave(x, dl, t, seq):
+        """Bus x (the head of link dl) leaves the stop at its end at time t. The bus behind
+        it may now reach the stop. If the link was full (jammed to its entrance), its entrance
+        frees only when the backward wave has moved every remaining bus up one place (one
+        step each); then an ADMIT event lets a waiting bus in."""
+        full = occ[dl] >= link_cap[dl]
+        h = nxt_on[x]
+        head[dl] = h
+        if h < 0:
+            tail[dl] = -1
+        nxt_on[x] = -1
+        occ[dl] -= 1
+        cur_link[x] = -1
+        last_leave[dl] = t
+        if h >= 0:
+            ta = t_free[h]
+            if ta < t + gap:
+                ta = t + gap
+            if ta <= horizon:
+                heapq.heappush(heap, (ta, seq, _ARRIVE, h))
+                seq += 1
+        t_f = t + occ[dl] * step if full else t
+        if t_f > blocked_until[dl]:
+            blocked_until[dl] = t_f
+        if blocked_until[dl] <= horizon:
+            heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
+            seq += 1
+        return seq
+
+    def admit(dl, t, seq):
+        """The entrance of link dl may be open at t: first the departure queue of its start
+        node (head first; it blocks the rest), then a bus waiting on the road to enter dl."""
+        node = dl_start[dl]
+        while g_head[node] >= 0:
+            g = g_head[node]
+            nl = want[g]
+            if occ[nl] >= link_cap[nl]:
+                break
+            if t < blocked_until[nl] - 1e-9:
+                heapq.heappush(heap, (blocked_until[nl], seq, _ADMIT, nl))
+                seq += 1
+                break
+            fifo_pop(g_head, g_tail, wait_next, node)
+            want[g] = -1
+            seq = enter(g, nl, t, seq)
+        if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
+            if t < blocked_until[dl] - 1e-9:
+                heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
+                seq += 1
+            else:
+                x = fifo_pop(wl_head, wl_tail, wait_next, dl)
+                want[x] = -1
+                seq = leave(x, cur_link[x], t, seq)
+                seq = enter(x, dl, t, seq)
+        return seq
+
+    def depart(b, t, seq):
+        """Bus b's dwell at its stop is over at t: onto its next link, or into the queue for
+        it."""
+        k = bus_route[b]
+        nl = _next_link(seg_off, seg_fwd, seg_bwd, k, cur_dir[b], cur_pos[b])
+        free = occ[nl] < link_cap[nl]
+        open_now = free and t >= blocked_until[nl] - 1e-9
+        if cur_link[b] < 0:
+            # off the road (run start): through the node's departure queue
+            node = nodes[r_off[k] + cur_pos[b]]
+            if g_head[node] < 0 and open_now:
+                seq = enter(b, nl, t, seq)
+            else:
+                want[b] = nl
+                fifo_push(g_head, g_tail, wait_next, node, b)
+                if free:
+                    heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
+                    seq += 1
+        elif open_now and wl_head[nl] < 0:
+            seq = leave(b, cur_link[b], t + hold_extra[nl], seq)
+            seq = enter(b, nl, t, seq)
+        else:
+            want[b] = nl
+            fifo_push(wl_head, wl_tail, wait_next, nl, b)
+            if free:
+                heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
+                seq += 1
+        return seq
+
     seq = 0
     for b in range(B):
         if bus_t0[b] <= horizon:
@@ -207,107 +306,32 @@ def _bus_events_queued(out_t, out_kind, out_bus, out_route, out_dir, out_pos,
     while len(heap) > 0:
         t, _s, typ, b = heapq.heappop(heap)
         if typ == _ADMIT:
-            dl = b
-            if t < blocked_until[dl] - 1e-9:
+            if t < blocked_until[b] - 1e-9:
                 continue  # a later ADMIT of this link is scheduled
-            # 1. the departure queue of the link's start node (head first; it blocks the rest)
-            node = dl_start[dl]
-            while g_head[node] >= 0:
-                g = g_head[node]
-                nl = want[g]
-                if occ[nl] >= link_cap[nl]:
-                    break
-                if t < blocked_until[nl] - 1e-9:
-                    heapq.heappush(heap, (blocked_until[nl], seq, _ADMIT, nl))
-                    seq += 1
-                    break
-                g_head[node] = wl_next[g]
-                if g_head[node] < 0:
-                    g_tail[node] = -1
-                wl_next[g] = -1
-                want[g] = -1
-                seq = _enter(g, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
-                             cur_link, blocked_until, step, table, bin_s, gap, heap, seq)
-            # 2. a bus waiting on the road to enter dl
-            if wl_head[dl] >= 0 and occ[dl] < link_cap[dl]:
-                if t < blocked_until[dl] - 1e-9:
-                    heapq.heappush(heap, (blocked_until[dl], seq, _ADMIT, dl))
-                    seq += 1
-                else:
-                    x = wl_head[dl]
-                    wl_head[dl] = wl_next[x]
-                    if wl_head[dl] < 0:
-                        wl_tail[dl] = -1
-                    wl_next[x] = -1
-                    want[x] = -1
-                    seq = _leave(x, cur_link[x], t, gap, horizon, head, tail, nxt_on, occ,
-                                 last_leave, t_free, cur_link, link_cap, blocked_until, step,
-                                 heap, seq)
-                    seq = _enter(x, dl, t, horizon, head, tail, nxt_on, occ, last_leave,
-                                 t_free, cur_link, blocked_until, step, table, bin_s, gap,
-                                 heap, seq)
+            seq = admit(b, t, seq)
             continue
         k = bus_route[b]
         n = r_off[k + 1] - r_off[k]
-        so = seg_off[k]
         d = cur_dir[b]
         pos = cur_pos[b]
         if c >= cap:
             return -1
-        out_t[c] = t
-        out_bus[c] = b
-        out_route[c] = k
-        out_dir[c] = d
         if typ == _RELEASE:
-            out_kind[c] = BOARD
-            out_pos[c] = pos
-            if r_stop[r_off[k] + pos]:
+            if is_stop[r_off[k] + pos]:
+                put(c, t, BOARD, b, k, d, pos)
                 c += 1
-            if d == 0:
-                nl = seg_fwd[so + pos]
-            else:
-                nl = seg_bwd[so + pos - 1]
-            free = occ[nl] < link_cap[nl]
-            open_now = free and t >= blocked_until[nl] - 1e-9
-            if cur_link[b] < 0:
-                # off the road (run start): through the node's departure queue
-                node = r_nodes[r_off[k] + pos]
-                if g_head[node] < 0 and open_now:
-                    seq = _enter(b, nl, t, horizon, head, tail, nxt_on, occ, last_leave,
-                                 t_free, cur_link, blocked_until, step, table, bin_s, gap,
-                                 heap, seq)
-                else:
-                    want[b] = nl
-                    _fifo_push(g_head, g_tail, wl_next, node, b)
-                    if free:
-                        heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
-                        seq += 1
-            elif open_now and wl_head[nl] < 0:
-                seq = _leave(b, cur_link[b], t + hold_extra[nl], gap, horizon, head, tail,
-                             nxt_on, occ, last_leave, t_free, cur_link, link_cap,
-                             blocked_until, step, heap, seq)
-                seq = _enter(b, nl, t, horizon, head, tail, nxt_on, occ, last_leave, t_free,
-                             cur_link, blocked_until, step, table, bin_s, gap, heap, seq)
-            else:
-                want[b] = nl
-                _fifo_push(wl_head, wl_tail, wl_next, nl, b)
-                if free:
-                    heapq.heappush(heap, (max(t, blocked_until[nl]), seq, _ADMIT, nl))
-                    seq += 1
+            seq = depart(b, t, seq)
         else:
-            out_kind[c] = ALIGHT
             nxt = pos + 1 if d == 0 else pos - 1
-            out_pos[c] = nxt
-            nxt_stop = r_stop[r_off[k] + nxt]
+            nxt_stop = is_stop[r_off[k] + nxt]
             if nxt_stop:
+                put(c, t, ALIGHT, b, k, d, nxt)
                 c += 1
             cur_pos[b] = nxt
             if (d == 0 and nxt == n - 1) or (d == 1 and nxt == 0):
                 cur_dir[b] = 1 - d
                 # the run ends: the bus leaves the road while it dwells at the terminal
-                seq = _leave(b, cur_link[b], t, gap, horizon, head, tail, nxt_on, occ,
-                             last_leave, t_free, cur_link, link_cap, blocked_until, step, heap,
-                             seq)
+                seq = leave(b, cur_link[b], t, seq)
             t_dep = t + dwell if nxt_stop else t
             if t_dep <= horizon:
                 heapq.heappush(heap, (t_dep, seq, _RELEASE, b))
@@ -334,6 +358,10 @@ def link_capacity(city, config) -> np.ndarray:
     return np.maximum(np.ceil(L / spacing - 1e-9), 1).astype(np.int64)
 
 
+def _event_buffers(n: int) -> BusEvents:
+    return BusEvents(np.empty(n), *(np.empty(n, dtype=np.int64) for _ in range(5)))
+
+
 def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
                queueing: bool = False, gap_s: float = 0.0, link_cap=None, hold_extra=None,
                dl_start=None, n_nodes: int = 0, step_s: float = 0.0):
@@ -346,32 +374,35 @@ def bus_events(fleet: Fleet, table: np.ndarray, bin_s: float, horizon: float, *,
     table = np.ascontiguousarray(table, dtype=np.float64)
     if table.ndim == 1:
         table = table[:, None]
-    args = (fleet.bus_route, fleet.bus_dir, fleet.bus_pos, fleet.bus_t0, fleet.routes.off,
-            np.ascontiguousarray(fleet.seg_off), fleet.seg_dl_fwd, fleet.seg_dl_bwd, table,
-            float(bin_s), float(fleet.dwell_s), float(horizon),
-            np.ascontiguousarray(fleet.routes.stop, dtype=np.bool_))
-    z_f, z_i = np.zeros(0), np.zeros(0, dtype=np.int64)
-    n = _bus_events(False, z_f, z_i, z_i, z_i, z_i, z_i, *args)
+    if queueing and dl_start is None:
+        raise ValueError("bus_events(queueing=True) needs dl_start, the start node of each link")
+    n_dl = table.shape[0]
+    kf = BusFleet(route=fleet.bus_route, dir=fleet.bus_dir, pos=fleet.bus_pos, t0=fleet.bus_t0,
+                  routes=fleet.routes.walks(), seg_off=np.ascontiguousarray(fleet.seg_off),
+                  seg_fwd=fleet.seg_dl_fwd, seg_bwd=fleet.seg_dl_bwd)
+    road = Road(table=table, bin_s=float(bin_s), dwell=float(fleet.dwell_s),
+                horizon=float(horizon),
+                link_cap=(np.full(n_dl, 1 << 30, dtype=np.int64) if link_cap is None
+                          else np.ascontiguousarray(link_cap, dtype=np.int64)),
+                gap=float(gap_s),
+                hold_extra=(np.zeros(n_dl) if hold_extra is None
+                            else np.ascontiguousarray(hold_extra, dtype=np.float64)),
+                dl_start=(np.zeros(n_dl, dtype=np.int64) if dl_start is None
+                          else np.ascontiguousarray(dl_start, dtype=np.int64)),
+                n_nodes=int(n_nodes), step=float(step_s))
+    n = _bus_events(False, _event_buffers(0), kf, road)
     if queueing:
         cap = n + 64
         while True:
-            t = np.empty(cap)
-            kind, bus, route, d, pos = (np.empty(cap, dtype=np.int64) for _ in range(5))
-            lc = (np.full(table.shape[0], 1 << 30, dtype=np.int64) if link_cap is None
-                  else np.ascontiguousarray(link_cap, dtype=np.int64))
-            he = (np.zeros(table.shape[0]) if hold_extra is None
-                  else np.ascontiguousarray(hold_extra, dtype=np.float64))
-            n = _bus_events_queued(t, kind, bus, route, d, pos, *args, lc, float(gap_s), he,
-                                   fleet.routes.nodes, np.ascontiguousarray(dl_start, dtype=np.int64),
-                                   int(n_nodes), float(step_s))
+            out = _event_buffers(cap)
+            n = _bus_events_queued(out, kf, road)
             if n >= 0:
                 break
             cap *= 2
-        t, kind, bus, route, d, pos = t[:n], kind[:n], bus[:n], route[:n], d[:n], pos[:n]
     else:
-        t = np.empty(n)
-        kind, bus, route, d, pos = (np.empty(n, dtype=np.int64) for _ in range(5))
-        _bus_events(True, t, kind, bus, route, d, pos, *args)
+        out = _event_buffers(n)
+        _bus_events(True, out, kf, road)
+    t, kind, bus, route, d, pos = (a[:n] for a in out)
     order = np.lexsort((bus, kind, t))
     return t[order], kind[order], bus[order], route[order], d[order], pos[order]
 

@@ -61,7 +61,65 @@ class _EventSink:
                                a[:, 5].astype(np.int64))
 
 
-class _PythonBuses:
+class _UXsimBuses:
+    """What both engines' bus movers share: the fleet's routes, the UXsim link lookup, and the
+    start of a bus's drive from a stop (the BOARD event, the links to drive, the vehicle)."""
+
+    def __init__(self, W, fleet, sink, horizon):
+        self.W, self.fleet, self.sink, self.H = W, fleet, sink, horizon
+        self.dt = float(W.DELTAT)
+        self.routes = fleet.routes
+        self.is_stop = fleet.routes.stop.tolist()
+        self.seg_off = fleet.seg_off
+        self.links = {}  # directed link index -> UXsim Link
+        self.n_vehicles = 0
+
+    def _link(self, dl):
+        lk = self.links.get(dl)
+        if lk is None:
+            lk = self.links[dl] = self.W.get_link(str(int(dl)))
+        return lk
+
+    def start_all(self) -> None:
+        """Every bus's first departure (the fleet's starting states)."""
+        f = self.fleet
+        for b in range(f.n_buses):
+            self.start(b, int(f.bus_dir[b]), int(f.bus_pos[b]), float(f.bus_t0[b]))
+
+    def _drive(self, b, d, pos, to_terminal: bool):
+        """Bus b leaves the stop at position pos in direction d: (route, route length, the
+        positions it passes, the directed links it drives) — to the terminal, or to the next
+        stop (over the links of any node the route only drives through)."""
+        f = self.fleet
+        k = int(f.bus_route[b])
+        ro = int(self.routes.off[k])
+        n = int(self.routes.off[k + 1]) - ro
+        so = int(self.seg_off[k])
+        positions, dls = [pos], []
+        j = pos
+        while True:
+            if d == 0:
+                dls.append(int(f.seg_dl_fwd[so + j]))
+                j += 1
+            else:
+                dls.append(int(f.seg_dl_bwd[so + j - 1]))
+                j -= 1
+            positions.append(j)
+            if j in (0, n - 1) or (not to_terminal and self.is_stop[ro + j]):
+                break
+        return k, n, positions, dls
+
+    def _add_vehicle(self, k, positions, dls, t_dep, **kw):
+        """The UXsim vehicle that drives `dls` from the node at positions[0] to positions[-1]."""
+        nodes = self.routes.route(k)
+        veh = self.W.addVehicle(str(int(nodes[positions[0]])), str(int(nodes[positions[-1]])),
+                                float(t_dep), **kw)
+        veh.enforce_route([self._link(dl) for dl in dls])
+        self.n_vehicles += 1
+        return veh
+
+
+class _PythonBuses(_UXsimBuses):
     """Buses in the Python engine, held at stops by per-step vehicle hooks.
 
     A bus that reaches the end of a link is at a stop: ALIGHT now, BOARD after the dwell. It is
@@ -73,46 +131,21 @@ class _PythonBuses:
     def __init__(self, W, city, fleet, sink, horizon):
         from transitnet.sim.fleet import link_steps
 
-        self.W, self.fleet, self.sink, self.H = W, fleet, sink, horizon
-        self.dt = float(W.DELTAT)
+        super().__init__(W, fleet, sink, horizon)
         self.dwell_steps = int(round(fleet.dwell_s / self.dt))
-        self.routes = fleet.routes
-        self.is_stop = fleet.routes.stop.tolist()
-        self.seg_off = fleet.seg_off
         n_ff, n_ux = link_steps(city, self.dt)
         self.extra = (n_ff - n_ux).tolist()  # steps added to the dwell before entering a link
-        self.links = {}  # directed link index -> UXsim Link
-        self.runs = 0
         # vehicle name -> [bus, route, dir, positions, dls, next index, release step, last link]
         self.info = {}
 
-    def _link(self, dl):
-        lk = self.links.get(dl)
-        if lk is None:
-            lk = self.links[dl] = self.W.get_link(str(int(dl)))
-        return lk
-
-    def start_run(self, b, d, pos, t_dep):
+    def start(self, b, d, pos, t_dep):
         """Add the one-way run of bus b from stop `pos` in direction d, leaving at t_dep."""
         if t_dep > self.H:
             return
-        f = self.fleet
-        k = int(f.bus_route[b])
-        n = int(self.routes.off[k + 1] - self.routes.off[k])
-        so = int(self.seg_off[k])
-        if d == 0:
-            positions = list(range(pos, n))
-            dls = [int(f.seg_dl_fwd[so + j]) for j in range(pos, n - 1)]
-        else:
-            positions = list(range(pos, -1, -1))
-            dls = [int(f.seg_dl_bwd[so + j - 1]) for j in range(pos, 0, -1)]
-        nodes = self.routes.route(k)
+        k, _n, positions, dls = self._drive(b, d, pos, to_terminal=True)
         self.sink.push(t_dep, BOARD, b, k, d, pos)
-        name = f"bus{b}_{self.runs}"
-        self.runs += 1
-        veh = self.W.addVehicle(str(int(nodes[positions[0]])), str(int(nodes[positions[-1]])),
-                                float(t_dep), name=name, user_function=self._hook)
-        veh.enforce_route([self._link(dl) for dl in dls])
+        name = f"bus{b}_{self.n_vehicles}"
+        self._add_vehicle(k, positions, dls, t_dep, name=name, user_function=self._hook)
         self.info[name] = [b, k, d, positions, dls, 1, -1, None]
 
     def _hook(self, veh):
@@ -130,7 +163,7 @@ class _PythonBuses:
             pos = positions[-1]
             self.sink.push(t, ALIGHT, b, k, d, pos)
             inf[5] = -1  # run done
-            self.start_run(b, 1 - d, pos, t + self.dwell_steps * self.dt)
+            self.start(b, 1 - d, pos, t + self.dwell_steps * self.dt)
             return
         link = veh.link
         if link is None or veh.x < link.length:
@@ -151,47 +184,23 @@ class _PythonBuses:
             veh.route_next_link = None
 
 
-class _CppBuses:
+class _CppBuses(_UXsimBuses):
     """Buses in the C++ engine: one UXsim vehicle per stop-to-stop segment, chunked stepping."""
 
     def __init__(self, W, fleet, sink, horizon):
-        self.W, self.fleet, self.sink, self.H = W, fleet, sink, horizon
-        self.dt = float(W.DELTAT)
+        super().__init__(W, fleet, sink, horizon)
         self.dwell = float(fleet.dwell_s)
-        self.routes = fleet.routes
-        self.is_stop = fleet.routes.stop.tolist()
-        self.seg_off = fleet.seg_off
         self.active = []  # (vehicle, bus, route, dir, arrival pos, route length)
-        self.n_seg = 0
 
-    def start_segment(self, b, d, pos, t_dep):
+    def start(self, b, d, pos, t_dep):
+        """Add the segment of bus b from stop `pos` to the next stop in direction d."""
         if t_dep > self.H:
             return
-        f = self.fleet
-        k = int(f.bus_route[b])
-        n = int(self.routes.off[k + 1] - self.routes.off[k])
-        so = int(self.seg_off[k])
-        # to the next stop (over the links of any node the route only drives through)
-        ro = int(self.routes.off[k])
-        dls = []
-        nxt = pos
-        while True:
-            if d == 0:
-                dls.append(int(f.seg_dl_fwd[so + nxt]))
-                nxt += 1
-            else:
-                dls.append(int(f.seg_dl_bwd[so + nxt - 1]))
-                nxt -= 1
-            if self.is_stop[ro + nxt]:
-                break
-        nodes = self.routes.route(k)
+        k, n, positions, dls = self._drive(b, d, pos, to_terminal=False)
         self.sink.push(t_dep, BOARD, b, k, d, pos)
         t_dep = max(t_dep, getattr(self.W, "T", 0) * self.dt)
-        veh = self.W.addVehicle(str(int(nodes[pos])), str(int(nodes[nxt])), float(t_dep),
-                                name=f"bus{b}_{self.n_seg}")
-        veh.enforce_route([self.W.get_link(str(dl)) for dl in dls])
-        self.n_seg += 1
-        self.active.append((veh, b, k, d, nxt, n))
+        veh = self._add_vehicle(k, positions, dls, t_dep, name=f"bus{b}_{self.n_vehicles}")
+        self.active.append((veh, b, k, d, positions[-1], n))
 
     def after_chunk(self):
         """Read the segments that arrived in the chunk; add each bus's next segment."""
@@ -203,7 +212,7 @@ class _CppBuses:
                 self.sink.push(t, ALIGHT, b, k, d, pos)
                 if (d == 0 and pos == n - 1) or (d == 1 and pos == 0):
                     d = 1 - d
-                self.start_segment(b, d, pos, t + self.dwell)
+                self.start(b, d, pos, t + self.dwell)
             else:
                 self.active.append(item)
 
@@ -229,16 +238,11 @@ def run_uxsim(sc, state):
             add_cars(W, platoons)
         if engine == "python":
             buses = _PythonBuses(W, sc.city, fleet, sink, H)
-            for b in range(fleet.n_buses):
-                buses.start_run(b, int(fleet.bus_dir[b]), int(fleet.bus_pos[b]),
-                                float(fleet.bus_t0[b]))
             chunk = 100.0
         else:
             buses = _CppBuses(W, fleet, sink, H)
-            for b in range(fleet.n_buses):
-                buses.start_segment(b, int(fleet.bus_dir[b]), int(fleet.bus_pos[b]),
-                                    float(fleet.bus_t0[b]))
             chunk = max(float(W.DELTAT), np.floor(c.dwell_s / W.DELTAT) * W.DELTAT)
+        buses.start_all()
         W.finalize_scenario()
     progress = _progress(c.progress, H)
     # Python engine: UXsim updates every living vehicle at every step, departed or not, so the

@@ -239,14 +239,15 @@ class City:
         """A hash of everything a simulation reads from the city (node count and positions,
         links, their lengths, speeds and time overrides, the demand matrix), for keying caches
         by content rather than by object identity: `city.demand *= 3` gives a new key. Cheap
-        (one blake2b pass over the arrays, ~0.2 ms for Bloomington), so the simulator calls it
+        (one SHA-1 pass over the arrays, ~0.1 ms for Bloomington; a fingerprint, not a
+        security measure — SHA-1 is the fastest hashlib digest here), so the simulator calls it
         on every evaluation. When the content has changed since the last call, the derived
         values cached on the instance (OD pairs and volumes, shortest times, link lookups …)
         are dropped (on the first call too: the content they came from is unknown), so that
         they are recomputed from the new content."""
         import hashlib
 
-        h = hashlib.blake2b(digest_size=16)
+        h = hashlib.sha1()
         h.update(str(self.n_nodes).encode())
         for a in (self.xy, self.link_ends, self.link_length, self.link_speed, self.demand,
                   self.link_time_override):

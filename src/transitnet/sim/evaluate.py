@@ -20,13 +20,14 @@ _TRIPS_CACHE: OrderedDict = OrderedDict()
 _TRIPS_CACHE_MAX = 16
 
 
-def trips_for(city, seed: int, config: SimConfig) -> Trips:
+def trips_for(city, seed: int, config: SimConfig, *, city_key: str | None = None) -> Trips:
     """Trips of (city, seed, window), memoised (the design loop evaluates many networks with
-    the same trips). Keyed by the city's *content* (`City.content_key`), not its identity, so a
-    changed demand (`city.demand *= 3`) or another city at a reused address gets its own trips;
-    the least recently used entry goes when the cache is full."""
-    key = (city.content_key(), int(seed), float(config.demand_start_s),
-           float(config.demand_end_s))
+    the same trips). Keyed by the city's *content* (`City.content_key`; `city_key` when the
+    caller has just computed it), not its identity, so a changed demand (`city.demand *= 3`)
+    or another city at a reused address gets its own trips; the least recently used entry goes
+    when the cache is full."""
+    key = (city.content_key() if city_key is None else city_key, int(seed),
+           float(config.demand_start_s), float(config.demand_end_s))
     hit = _TRIPS_CACHE.get(key)
     if hit is not None:
         _TRIPS_CACHE.move_to_end(key)
@@ -54,6 +55,7 @@ class Scenario:
     trips: Trips
     bus: np.ndarray  # (N_trips,) bool: travels by bus
     pax_trip: np.ndarray  # (N_bus,) index into trips of each bus passenger
+    city_key: str = ""  # city.content_key() when the scenario was made (keys the link table)
 
     def new_state(self, record: bool = False) -> TransitState:
         plans = self.plans
@@ -76,7 +78,9 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     # every route a simple walk of >= 2 valid nodes (a 1-node route crashed the compiled movers)
     network.validate()
     c = config
-    city.content_key()  # derived city data cached for an older content (demand changed) is dropped
+    # the content key, once per scenario; derived city data cached for an older content (a
+    # changed demand) is dropped by it
+    city_key = city.content_key()
     check_trip_volume(city, c)  # before the frequencies and the trips allocate anything
     fr = max_load_frequencies(city, network, alpha, service=c)
     freq = np.asarray(fr.freq)
@@ -85,12 +89,12 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     routes = RouteArrays.from_lists([r.nodes for r in network.routes],
                                [r.stops for r in network.routes])
     fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s)
-    trips = trips_for(city, seed, c)
+    trips = trips_for(city, seed, c, city_key=city_key)
     reachable = plans.reachable & (plans.pair_n_legs > 0)
     bus = bus_mask(trips, reachable, alpha)
     return Scenario(city=city, network=network, alpha=float(alpha), seed=int(seed), config=c,
                     freq=freq, plans=plans, routes=routes, fleet=fleet, trips=trips, bus=bus,
-                    pax_trip=np.flatnonzero(bus))
+                    pax_trip=np.flatnonzero(bus), city_key=city_key)
 
 
 def network_metrics(city, network, freq, service) -> dict:

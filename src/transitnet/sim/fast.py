@@ -421,7 +421,8 @@ def link_table_for(sc):
     if c.link_times == "uxsim":
         from transitnet.sim.linktable import car_link_table
 
-        table, bin_s = car_link_table(sc.city, sc.alpha, sc.seed, c)
+        table, bin_s = car_link_table(sc.city, sc.alpha, sc.seed, c,
+                                      city_key=sc.city_key or None)
         return table, bin_s, "uxsim"
     raise ValueError(f"config.link_times must be 'free' or 'uxsim', got {c.link_times!r}")
 

@@ -47,12 +47,13 @@ def cache_dir() -> Path:
     return shared_cache_dir("linktables")
 
 
-def _key(city, alpha: float, seed: int, config: SimConfig) -> str:
-    """Content key of a table: the city's content, the routes behind the car demand
-    (link_table_cars "existing") and every setting the car-only run depends on."""
+def _key(city, alpha: float, seed: int, config: SimConfig, city_key: str | None = None) -> str:
+    """Content key of a table: the city's content (`city_key`: its content_key, when the
+    caller has it), the routes behind the car demand (link_table_cars "existing") and every
+    setting the car-only run depends on."""
     cars = config.link_table_cars
     h = hashlib.sha1()
-    h.update(city.content_key().encode())
+    h.update((city.content_key() if city_key is None else city_key).encode())
     for v in (config.horizon_s, config.demand_start_s, config.demand_end_s, config.delta_n,
               config.reaction_time_s, config.table_bin_s, config.jam_density,
               round(float(alpha), 6), int(seed), cars):
@@ -117,9 +118,10 @@ def compute_car_link_table(city, alpha: float, seed: int, config: SimConfig):
     return table, bin_s, platoons.to_json()
 
 
-def car_link_table(city, alpha: float, seed: int, config: SimConfig = SimConfig()):
+def car_link_table(city, alpha: float, seed: int, config: SimConfig = SimConfig(), *,
+                   city_key: str | None = None):
     """(table (2m, bins) seconds, bin_s), from the disk/memory cache or a fresh UXsim run."""
-    key = _key(city, alpha, seed, config)
+    key = _key(city, alpha, seed, config, city_key)
     hit = _MEM.get(key)
     if hit is not None:
         _MEM.move_to_end(key)

@@ -140,7 +140,8 @@ def _check_tiny(city, net, st, sc):
     for bus in np.unique(a["bus"]):
         e = a[a["bus"] == bus]
         for x, y in zip(e[:-1], e[1:]):
-            if x["kind"] == BOARD and y["kind"] == ALIGHT and {int(x["pos"]), int(y["pos"])} == {1, 3}:
+            one_to_three = {int(x["pos"]), int(y["pos"])} == {1, 3}
+            if x["kind"] == BOARD and y["kind"] == ALIGHT and one_to_three:
                 assert y["t"] - x["t"] == pytest.approx(120.0)
     done = st.p_state == COMPLETED
     dest = st.leg_alight[st.p_last_leg - 1]

@@ -89,10 +89,12 @@ def check_invariants(city, net, alpha, mode, cfg, seed):
         for x, y in zip(e[:-1], e[1:]):
             d, pos = int(x["dir"]), int(x["pos"])
             if x["kind"] == BOARD:  # BOARD -> ALIGHT at the next stop in direction d
-                assert (y["kind"], y["dir"], y["pos"]) == (ALIGHT, d, pos + (1 if d == 0 else -1)), (b, x, y)
+                nxt = pos + (1 if d == 0 else -1)
+                assert (y["kind"], y["dir"], y["pos"]) == (ALIGHT, d, nxt), (b, x, y)
             else:  # ALIGHT -> BOARD at the same stop, turning only at the terminal
                 turn = (d == 0 and pos == n - 1) or (d == 1 and pos == 0)
-                assert (y["kind"], y["pos"], y["dir"]) == (BOARD, pos, 1 - d if turn else d), (b, x, y)
+                d_next = 1 - d if turn else d
+                assert (y["kind"], y["pos"], y["dir"]) == (BOARD, pos, d_next), (b, x, y)
                 assert y["t"] >= x["t"] + cfg.dwell_s - 1e-6  # the dwell
     assert_no_reboarding_of_the_same_bus(sc, state)
     # times are non-negative

@@ -19,7 +19,8 @@ from transitnet.sim.passengers import (DemandTooLargeError, car_platoons, expect
                                        generate_trips)
 from transitnet.sim.uxworld import build_world
 
-evaluate_module = import_module("transitnet.sim.evaluate")  # (transitnet.sim.evaluate is the function)
+# the module (the name transitnet.sim.evaluate is the function)
+evaluate_module = import_module("transitnet.sim.evaluate")
 SHORT = dict(horizon_s=3000.0, demand_start_s=300.0, demand_end_s=2500.0)
 
 
@@ -67,7 +68,8 @@ def test_fast_mode_reports_cars_not_simulated():
 def test_car_platoons_match_the_intended_car_trips_in_expectation(bloomington):
     """Spec §3: the cars simulated match the intended car trips within 5 % in expectation.
     Each of N car trips becomes a platoon of Δn cars with probability 1/Δn, so the simulated
-    count Δn × Binomial(N, 1/Δn) has mean N and standard deviation Δn·sqrt(N/Δn·(1 − 1/Δn)).
+    count Δn × Binomial(N, 1/Δn) has mean N and standard deviation
+    Δn·sqrt(N/Δn·(1 − 1/Δn)).
     Over S seeds the mean relative error has sd s = that / (N·sqrt(S)); it must be within 4 s
     of 0 (a failure of a right implementation is a 1-in-15,000 event), and 4 s is far below
     the promised 5 %."""

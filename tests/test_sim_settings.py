@@ -189,3 +189,17 @@ def test_link_table_cars_existing_adds_the_unconnected_pairs(bloomington):
     assert linktable.car_only_platoons(bloomington, 1.0, 0, SimConfig()).intended_cars == 0
     assert linktable._key(bloomington, 1.0, 0, cfg) != linktable._key(bloomington, 1.0, 0,
                                                                          SimConfig())
+
+
+def test_summary_table_says_when_cars_were_not_simulated():
+    from transitnet.sim.metrics import summary_table_rows
+
+    city, net = _line({(0, 3): 120.0, (1, 2): 200.0})
+    cells = {}
+    for mode, cars in (("fast", True), ("uxsim", False), ("uxsim", True)):
+        res = evaluate(city, net, alpha=0.5, mode=mode,
+                       config=SimConfig(uxsim_cars=cars, link_times="free", **SHORT))
+        cells[mode, cars] = dict(summary_table_rows(res))["cars (intended / simulated)"]
+    assert cells["fast", True].endswith("not simulated (fast mode)")
+    assert cells["uxsim", False].endswith("not simulated (uxsim_cars off)")
+    assert "not simulated" not in cells["uxsim", True]

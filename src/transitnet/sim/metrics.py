@@ -190,9 +190,17 @@ def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
         ("bus trips", f"{r.bus_trips}"),
         ("passengers generated", f"{r.generated:,}"),
         ("completed / ongoing / waiting", f"{r.completed:,} / {r.ongoing:,} / {r.waiting:,}"),
-        ("cars (intended / simulated)",
-         (f"{r.cars.get('intended', 0):,} / {r.cars.get('simulated', 0):,}" if r.mode == "uxsim"
-          else f"{r.cars.get('intended', 0):,} / not simulated (fast mode)") if r.cars else "-"),
+        ("cars (intended / simulated)", _cars_cell(r)),
         ("elapsed (s)", f"{r.elapsed_s:.3f}"),
     ]
 
+
+def _cars_cell(r: SimulationResult) -> str:
+    """Intended / simulated car trips; says why when the run did not simulate them."""
+    if not r.cars:
+        return "-"
+    intended = f"{r.cars.get('intended', 0):,}"
+    if r.cars.get("cars_simulated", r.mode == "uxsim"):
+        return f"{intended} / {r.cars.get('simulated', 0):,}"
+    why = "fast mode" if r.mode == "fast" else "uxsim_cars off"
+    return f"{intended} / not simulated ({why})"

@@ -53,6 +53,8 @@ def test_experiment_writes_every_row_file_and_figure(experiment_run):
                 "omega", "passengers.generated", "passengers.completed", "passengers.ongoing",
                 "passengers.waiting"):
         assert key in cols
+    # the simulation settings live once in experiment.json, not in every row
+    assert not [c for c in cols if c.startswith("config.")]
     keys = {(r["designer"], r["alpha"], r["init"], r["seed"]) for r in rows}
     assert ("real_world", "1.0", "existing", "0") in keys
     assert ("genetic", "0.3", "random", "0") in keys

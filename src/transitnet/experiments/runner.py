@@ -469,10 +469,13 @@ def write_rows(path: Path, rows: list[dict]) -> None:
 # one job: design + evaluation
 # ----------------------------------------------------------------------------------------------
 def flatten_metrics(js: dict) -> dict:
-    """`SimulationResult.to_json()` → flat scalar columns (nested dicts dotted, lists dropped)."""
+    """`SimulationResult.to_json()` → flat scalar columns (nested dicts dotted, lists dropped).
+
+    The simulation settings (`config`) are left out: they are the same for every row and
+    recorded once, in experiment.json."""
     out: dict = {}
     for k, v in js.items():
-        if k == "alpha":
+        if k in ("alpha", "config"):
             continue
         if k == "seed":
             k = "sim_seed"

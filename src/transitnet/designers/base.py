@@ -168,10 +168,24 @@ class DesignConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     ga: GAConfig = field(default_factory=GAConfig)
     progress: bool = True
+    # ----- the learned designers (`designers.learned`) ---------------------------------------
+    policy: str | None = None
+    """`--policy NAME|PATH`: one policy for every configuration (shipped name, policy.pt or
+    RUN_DIR); None = `policies` or the shipped policy for the city, α and init."""
+    policies: str | None = None
+    """`--policies DIR`: trained runs laid out as DIR/<city>-a<α>-<init>/policy.pt."""
+    samples: int | None = None
+    """N of `learned_best_of_n` (networks sampled, the best by the fast evaluator's R_final);
+    `learned` always decodes greedily."""
 
     def __post_init__(self):
         if self.init not in INITS:
             raise TransitnetError(f"unknown init {self.init!r}; choose one of {', '.join(INITS)}")
+        if self.samples is not None and (isinstance(self.samples, bool) or
+                                         not isinstance(self.samples, numbers.Integral)
+                                         or self.samples < 1):
+            raise TransitnetError(f"DesignConfig.samples must be a whole number >= 1, got "
+                                  f"{self.samples!r}")
         # the scenario the objective-driven designers simulate: the one rule (sim.scenario)
         validate_scenario(self.alpha, 0, self.sim_mode,
                           getattr(self.sim_config, "uxsim_engine", "python"))

@@ -1,0 +1,143 @@
+"""Where a policy comes from: the policies shipped in the package, a RUN_DIR, or a file.
+
+Every command that takes a policy (`design --policy`, `experiment --policy/--policies`, the
+`learned` designers) resolves it here, so a name means the same file everywhere.
+
+**Shipped policies** live in the package, one folder per policy::
+
+    transitnet/learn/policies/<name>/policy.pt     the trained policy (learn.policy_file format)
+    transitnet/learn/policies/<name>/config.json   the training run's config.json
+    transitnet/learn/policies/<name>/command.txt   the exact `transitnet train ...` command
+
+with `<name> = <city>-a<α>-<init>`, e.g. `bloomington-a0.3-random` (α spelled as in
+results.csv: 0.3, 1.0). A folder counts as shipped once it holds a policy.pt; until the lead adds
+them there are none, and every lookup says so instead of failing later.
+
+**Trained runs** (`--policies DIR`) use the same names: `DIR/<city>-a<α>-<init>/policy.pt`,
+i.e. DIR holds one `transitnet train --out DIR/<name>` run per configuration.
+
+**A path** names a policy.pt file, or a RUN_DIR that holds one (`RUN_DIR/policy.pt`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from pathlib import Path
+
+from transitnet.errors import TransitnetError
+
+SHIPPED_DIR = Path(__file__).resolve().parent / "policies"
+"""The package folder of the shipped policies."""
+POLICY_FILE = "policy.pt"
+SHIPPED_NAME = re.compile(r"^(?P<city>[a-z0-9_]+)-a(?P<alpha>[0-9.]+)-(?P<init>transit_center|random)$")
+"""`<city>-a<α>-<init>`: the name of a shipped policy and of a run folder under --policies."""
+
+
+def format_alpha(alpha) -> str:
+    """0.3 -> "0.3", 1 -> "1.0" (the spelling of results.csv and of the policy names)."""
+    s = f"{float(alpha):g}"
+    return s if any(ch in s for ch in ".e") else s + ".0"
+
+
+def policy_name(city: str, alpha, init: str) -> str:
+    """The name of the policy for a configuration: `bloomington-a0.3-random`."""
+    return f"{str(city).lower()}-a{format_alpha(alpha)}-{init}"
+
+
+def shipped_names() -> list[str]:
+    """Names of the policies shipped in the package (folders that hold a policy.pt)."""
+    if not SHIPPED_DIR.is_dir():
+        return []
+    return sorted(p.name for p in SHIPPED_DIR.iterdir()
+                  if SHIPPED_NAME.match(p.name) and (p / POLICY_FILE).is_file())
+
+
+def shipped_policy(city: str, alpha, init: str) -> Path | None:
+    """The shipped policy.pt for this city, α and init, or None when none is shipped."""
+    path = SHIPPED_DIR / policy_name(city, alpha, init) / POLICY_FILE
+    return path if path.is_file() else None
+
+
+def _shipped_list() -> str:
+    names = shipped_names()
+    return (f"shipped policies: {', '.join(names)}" if names
+            else "no policies are shipped in this installation yet")
+
+
+def how_to_train(city: str, alpha, init: str) -> str:
+    """The command that trains the missing policy (for error messages)."""
+    return (f"transitnet train --city {city} --alpha {format_alpha(alpha)} --init {init} "
+            f"--out RUN_DIR")
+
+
+def resolve_policy(name_or_path, *, option: str = "--policy") -> Path:
+    """The policy.pt a `--policy` word names: a shipped name, a policy file or a RUN_DIR.
+
+    A word without a path separator that matches a shipped policy is that policy (write
+    `./NAME` for a local folder of the same name). Anything else is a path; a folder must hold
+    a policy.pt. Every failure is one TransitnetError naming the word."""
+    word = os.fspath(name_or_path)
+    if not word:
+        raise TransitnetError(f"{option}: empty policy name")
+    if os.sep not in word and "/" not in word and word in shipped_names():
+        return SHIPPED_DIR / word / POLICY_FILE
+    path = Path(word)
+    if path.is_dir():
+        inner = path / POLICY_FILE
+        if not inner.is_file():
+            raise TransitnetError(f"{option} {word}: folder has no {POLICY_FILE} (a run of "
+                                  f"`transitnet train --out RUN_DIR` writes RUN_DIR/{POLICY_FILE} "
+                                  f"when it ends)")
+        return inner
+    if path.is_file():
+        return path
+    looks_like_path = os.sep in word or "/" in word or word.endswith(".pt")
+    if looks_like_path and not SHIPPED_NAME.match(word):
+        raise TransitnetError(f"{option} {word}: no such policy file or folder")
+    raise TransitnetError(f"{option} {word}: unknown policy name and no such file or folder; "
+                          f"{_shipped_list()}")
+
+
+def run_dir_policy(policies_dir, city: str, alpha, init: str) -> Path:
+    """`DIR/<city>-a<α>-<init>/policy.pt` (may not exist yet: the caller trains or refuses)."""
+    return Path(policies_dir) / policy_name(city, alpha, init) / POLICY_FILE
+
+
+def policy_for(city: str, alpha, init: str, *, policy=None, policies_dir=None) -> Path:
+    """The policy a learned design of (city, α, init) uses, by the documented precedence:
+
+    1. `policy` (`--policy NAME|PATH`): one policy for every configuration;
+    2. `policies_dir` (`--policies DIR`): `DIR/<city>-a<α>-<init>/policy.pt`;
+    3. the shipped policy for the city, α and init.
+
+    A missing policy is one error that says how to get one."""
+    if policy is not None:
+        return resolve_policy(policy)
+    if policies_dir is not None:
+        path = run_dir_policy(policies_dir, city, alpha, init)
+        if not path.is_file():
+            raise TransitnetError(
+                f"--policies {policies_dir}: no {path.relative_to(Path(policies_dir))} for "
+                f"{city}, α = {format_alpha(alpha)}, init {init}; train it with "
+                f"`{how_to_train(city, alpha, init).replace('RUN_DIR', str(path.parent))}` "
+                f"(or give --train-episodes N to `transitnet experiment`)")
+        return path
+    path = shipped_policy(city, alpha, init)
+    if path is None:
+        raise TransitnetError(
+            f"no shipped policy {policy_name(city, alpha, init)} ({_shipped_list()}); train one "
+            f"with `{how_to_train(city, alpha, init)}` and pass --policy RUN_DIR, point "
+            f"--policies at a folder of trained runs, or pass --policy with another policy")
+    return path
+
+
+def policy_sha256(path) -> str:
+    """SHA-256 of a policy file (what an experiment records, so a resume with another policy
+    is refused)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()

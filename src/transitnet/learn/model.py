@@ -1,0 +1,199 @@
+"""The GATv2 actor-critic of the paper (appendix "Policy Network") and its CPU-fast default.
+
+A linear projection of the node features, a stack of GATv2 blocks (pre-layer-norm → GATv2Conv
+with the edge features, heads averaged → tanh → dropout, plus a residual: identity when widths
+match, a linear projection otherwise), then
+
+- the actor: one MLP shared by all nodes scores every node (pointer-style); the environment's
+  action mask restricts a softmax *per graph* (`masked_log_softmax_per_graph`, a segment
+  softmax over the nodes of each graph of a batch, no padding);
+- the critic: mean ‖ max pooling of the node embeddings per graph → MLP → one value per graph.
+
+No layer depends on the number of nodes, so one set of parameters serves every city.
+
+Graphs of a batch are stacked PyG style: node rows of all graphs one after another, `batch[i]`
+the graph of node row i, edge indices offset by each graph's first row.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import torch
+from torch import nn
+from torch_geometric.nn import GATv2Conv, global_max_pool, global_mean_pool
+from torch_geometric.utils import scatter
+
+from transitnet.errors import TransitnetError
+
+MASKED_LOGIT = -1.0e9
+"""Logit given to masked nodes: exp() underflows to exactly 0, yet stays finite (no NaN in the
+entropy's p·log p or its gradient, as −inf would give)."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Every architecture setting of `ActorCritic` (saved with each policy)."""
+
+    name: str = "default"
+    node_features: int = 16
+    edge_features: int = 2
+    proj_channels: int = 32
+    channels: tuple[int, ...] = (32, 32, 32)
+    heads: tuple[int, ...] = (1, 1, 1)
+    attn_dropout: tuple[float, ...] = (0.0, 0.0, 0.0)
+    block_dropout: tuple[float, ...] = (0.0, 0.0, 0.0)  # on each block's output
+    head_dropout: float = 0.0  # in the hidden layers of the actor and critic MLPs
+    actor_hidden: tuple[int, ...] = (64, 64)
+    critic_hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    pre_layer_norm: bool = True
+
+    def __post_init__(self):
+        n = len(self.channels)
+        if n == 0:
+            raise TransitnetError("ModelConfig: at least one GATv2 block is needed")
+        for f in ("heads", "attn_dropout", "block_dropout"):
+            if len(getattr(self, f)) != n:
+                raise TransitnetError(f"ModelConfig: {f} has {len(getattr(self, f))} entries, "
+                                      f"channels has {n}")
+        if self.activation not in ACTIVATIONS:
+            raise TransitnetError(f"ModelConfig: unknown activation {self.activation!r}; "
+                                  f"choose one of {', '.join(ACTIVATIONS)}")
+        if min(self.channels) < 1 or min(self.heads) < 1 or self.proj_channels < 1:
+            raise TransitnetError("ModelConfig: channels, heads and proj_channels must be >= 1")
+
+    @classmethod
+    def named(cls, name: str) -> "ModelConfig":
+        """`paper` (the paper's model) or `default` (the CPU-fast model, see BENCHMARKS.md)."""
+        if name not in NAMED_MODELS:
+            raise TransitnetError(f"unknown model {name!r}; choose one of {', '.join(NAMED_MODELS)}")
+        return NAMED_MODELS[name]
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise TransitnetError(f"ModelConfig: unknown fields {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+NAMED_MODELS = {
+    "paper": ModelConfig(
+        name="paper", proj_channels=64, channels=(128, 128, 64, 64), heads=(8, 8, 4, 4),
+        attn_dropout=(0.0, 0.05, 0.10, 0.10), block_dropout=(0.0, 0.05, 0.10, 0.10),
+        actor_hidden=(256, 128, 64), critic_hidden=(256, 128, 64)),
+    # CPU cost per graph grows with edges x sum(heads x channels): 96 here vs 2,560 for `paper`
+    # (../shared/docs/learner-costs.md); chosen by measurement, see BENCHMARKS.md.
+    "default": ModelConfig(),
+}
+
+
+def _mlp(sizes, act, dropout: float) -> nn.Sequential:
+    layers = []
+    for a, b in zip(sizes[:-2], sizes[1:-1]):
+        layers += [nn.Linear(a, b), act()]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+    layers.append(nn.Linear(sizes[-2], sizes[-1]))
+    return nn.Sequential(*layers)
+
+
+class GATv2Block(nn.Module):
+    """Pre-LN → GATv2Conv (heads averaged, edge features) → activation → dropout, + residual."""
+
+    def __init__(self, c_in: int, c_out: int, heads: int, attn_dropout: float,
+                 block_dropout: float, edge_dim: int, act, pre_layer_norm: bool):
+        super().__init__()
+        self.norm = nn.LayerNorm(c_in) if pre_layer_norm else nn.Identity()
+        self.conv = GATv2Conv(c_in, c_out, heads=heads, concat=False, dropout=attn_dropout,
+                              edge_dim=edge_dim)
+        self.act = act()
+        self.drop = nn.Dropout(block_dropout) if block_dropout > 0 else nn.Identity()
+        self.skip = nn.Identity() if c_in == c_out else nn.Linear(c_in, c_out, bias=False)
+
+    def forward(self, h, edge_index, edge_attr):
+        y = self.conv(self.norm(h), edge_index, edge_attr)
+        return self.skip(h) + self.drop(self.act(y))
+
+
+class ActorCritic(nn.Module):
+    """Shared GATv2 backbone, per-node actor scores, per-graph critic value."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        act = ACTIVATIONS[cfg.activation]
+        self.proj = nn.Linear(cfg.node_features, cfg.proj_channels)
+        widths = (cfg.proj_channels,) + tuple(cfg.channels)
+        self.blocks = nn.ModuleList(
+            GATv2Block(widths[i], widths[i + 1], cfg.heads[i], cfg.attn_dropout[i],
+                       cfg.block_dropout[i], cfg.edge_features, act, cfg.pre_layer_norm)
+            for i in range(len(cfg.channels)))
+        d = widths[-1]
+        self.actor = _mlp((d,) + tuple(cfg.actor_hidden) + (1,), act, cfg.head_dropout)
+        self.critic = _mlp((2 * d,) + tuple(cfg.critic_hidden) + (1,), act, cfg.head_dropout)
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        """Orthogonal init of every weight matrix (gain √2, the CleanRL convention), zero
+        biases; the actor's last layer with gain 0.01 (near-uniform first policy), the critic's
+        with gain 1."""
+        for mod in self.modules():
+            w = getattr(mod, "weight", None)
+            if isinstance(mod, nn.LayerNorm) or not isinstance(w, torch.Tensor) or w.dim() != 2:
+                continue
+            nn.init.orthogonal_(w, gain=math.sqrt(2))
+            b = getattr(mod, "bias", None)
+            if isinstance(b, torch.Tensor):
+                nn.init.zeros_(b)
+        nn.init.orthogonal_(self.actor[-1].weight, gain=0.01)
+        nn.init.orthogonal_(self.critic[-1].weight, gain=1.0)
+
+    def embed(self, x, edge_index, edge_attr):
+        h = self.proj(x)
+        for blk in self.blocks:
+            h = blk(h, edge_index, edge_attr)
+        return h
+
+    def forward(self, x, edge_index, edge_attr, batch, num_graphs: int):
+        """Returns (node_logits (N_total,), values (num_graphs,)); logits are unmasked."""
+        h = self.embed(x, edge_index, edge_attr)
+        logits = self.actor(h).squeeze(-1)
+        pooled = torch.cat([global_mean_pool(h, batch, num_graphs),
+                            global_max_pool(h, batch, num_graphs)], dim=-1)
+        values = self.critic(pooled).squeeze(-1)
+        return logits, values
+
+
+def n_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def masked_log_softmax_per_graph(logits, mask, batch, num_graphs: int | None = None):
+    """log π(node) per graph: a softmax over each graph's admissible nodes (segment softmax).
+
+    Masked nodes get log-probability ≈ −1e9 (probability exactly 0); the probabilities equal
+    `torch_geometric.utils.softmax` over the masked logits. Every graph needs one admissible node.
+    """
+    masked = logits.masked_fill(~mask, MASKED_LOGIT)
+    if num_graphs is None:
+        num_graphs = int(batch.max()) + 1 if batch.numel() else 0
+    top = scatter(masked.detach(), batch, 0, dim_size=num_graphs, reduce="max")
+    shifted = masked - top[batch]
+    lse = scatter(shifted.exp(), batch, 0, dim_size=num_graphs, reduce="sum").log()
+    return shifted - lse[batch]
+
+
+def entropy_per_graph(logp, mask, batch, num_graphs: int):
+    """Entropy of each graph's masked categorical (masked nodes contribute 0)."""
+    plogp = torch.where(mask, logp.exp() * logp, torch.zeros_like(logp))
+    return -scatter(plogp, batch, 0, dim_size=num_graphs, reduce="sum")

@@ -1,0 +1,108 @@
+"""The GATv2 actor-critic: shapes, size-independent parameters, the per-graph masked softmax."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings, strategies as st
+from torch_geometric.utils import softmax as pyg_softmax
+
+from env_helpers import hand_city
+from transitnet.env import RouteDesignEnv
+from transitnet.errors import TransitnetError
+from transitnet.learn.graphs import CityGraph
+from transitnet.learn.model import (ActorCritic, ModelConfig, entropy_per_graph,
+                                    masked_log_softmax_per_graph, n_parameters)
+
+
+def _graph_inputs(env, b):
+    obs, _ = env.reset(seed=0)
+    g = CityGraph.from_env(env)
+    x = torch.from_numpy(np.concatenate([obs["x"]] * b))
+    return g, x
+
+
+@pytest.mark.parametrize("name", ["default", "paper"])
+def test_forward_shapes_and_size_independent_parameters(name, bloomington):
+    torch.manual_seed(0)
+    cfg = ModelConfig.named(name)
+    m1, m2 = ActorCritic(cfg), ActorCritic(cfg)
+    assert n_parameters(m1) == n_parameters(m2)
+    for city, b in ((hand_city(2, 3), 3), (bloomington, 2)):
+        env = RouteDesignEnv(city, init="transit_center", alpha=0.3)
+        g, x = _graph_inputs(env, b)
+        logits, values = g.forward(m1.eval(), x, b)
+        assert logits.shape == (b * city.n_nodes,)
+        assert values.shape == (b,)
+        assert torch.isfinite(logits).all() and torch.isfinite(values).all()
+    # same parameters on a 6-node and a 143-node city: nothing depends on n
+    assert {k: v.shape for k, v in m1.state_dict().items()} == \
+        {k: v.shape for k, v in m2.state_dict().items()}
+
+
+def test_paper_model_architecture():
+    cfg = ModelConfig.named("paper")
+    m = ActorCritic(cfg)
+    assert m.proj.in_features == 16 and m.proj.out_features == 64
+    assert [blk.conv.heads for blk in m.blocks] == [8, 8, 4, 4]
+    assert [blk.conv.out_channels for blk in m.blocks] == [128, 128, 64, 64]
+    assert all(blk.conv.concat is False for blk in m.blocks)
+    assert [blk.conv.dropout for blk in m.blocks] == [0.0, 0.05, 0.10, 0.10]
+    skips = [type(blk.skip).__name__ for blk in m.blocks]
+    assert skips == ["Linear", "Identity", "Linear", "Identity"]
+    assert [l.out_features for l in m.actor if isinstance(l, torch.nn.Linear)] == [256, 128, 64, 1]
+    assert m.critic[0].in_features == 128  # mean ‖ max of 64-channel embeddings
+    # orthogonal init: W Wᵀ = gain² I for a wide weight matrix
+    w = m.actor[2].weight  # 128 x 256
+    assert torch.allclose(w @ w.T, 2.0 * torch.eye(128), atol=1e-4)
+
+
+def test_model_config_round_trip_and_checks():
+    cfg = ModelConfig.named("paper")
+    assert ModelConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(TransitnetError, match="heads"):
+        ModelConfig(channels=(8, 8), heads=(1,), attn_dropout=(0, 0), block_dropout=(0, 0))
+    with pytest.raises(TransitnetError, match="unknown model"):
+        ModelConfig.named("huge")
+
+
+def test_masked_softmax_hand_example():
+    logits = torch.tensor([1.0, 2.0, 3.0, 0.0, 5.0])
+    mask = torch.tensor([True, False, True, True, False])
+    batch = torch.tensor([0, 0, 0, 1, 1])
+    logp = masked_log_softmax_per_graph(logits, mask, batch, 2)
+    p = logp.exp()
+    e1, e3 = np.exp(1.0), np.exp(3.0)
+    assert p.tolist() == pytest.approx([e1 / (e1 + e3), 0.0, e3 / (e1 + e3), 1.0, 0.0], abs=1e-6)
+    assert torch.isfinite(logp).all()
+    ent = entropy_per_graph(logp, mask, batch, 2)
+    q = e1 / (e1 + e3)
+    assert ent.tolist() == pytest.approx([-(q * np.log(q) + (1 - q) * np.log(1 - q)), 0.0], abs=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(sizes=st.lists(st.integers(1, 7), min_size=1, max_size=5), data=st.data())
+def test_masked_softmax_properties(sizes, data):
+    batch = torch.tensor(np.repeat(np.arange(len(sizes)), sizes))
+    n = int(sum(sizes))
+    logits = torch.tensor(data.draw(st.lists(st.floats(-30, 30), min_size=n, max_size=n)),
+                          dtype=torch.float32, requires_grad=True)
+    mask_list = []
+    for s in sizes:
+        m = data.draw(st.lists(st.booleans(), min_size=s, max_size=s))
+        m[data.draw(st.integers(0, s - 1))] = True  # every graph has an admissible node
+        mask_list += m
+    mask = torch.tensor(mask_list)
+    logp = masked_log_softmax_per_graph(logits, mask, batch, len(sizes))
+    p = logp.exp()
+    assert (p[~mask] == 0).all()
+    sums = torch.zeros(len(sizes)).index_add_(0, batch, p)
+    assert torch.allclose(sums, torch.ones(len(sizes)), atol=1e-5)
+    ref = pyg_softmax(logits.masked_fill(~mask, float("-inf")), batch, num_nodes=n)
+    assert torch.allclose(p, ref, atol=1e-5)
+    # the entropy and its gradient stay finite (no 0·log 0 = NaN)
+    ent = entropy_per_graph(logp, mask, batch, len(sizes)).sum()
+    ent.backward()
+    assert torch.isfinite(logits.grad).all()
+    assert (logits.grad[~mask] == 0).all()

@@ -13,14 +13,15 @@ frequencies, the fleet and the simulation of one scenario cannot use different v
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from transitnet.data.city import City
 from transitnet.network.paths import PathPlans, plan_paths
 from transitnet.network.routes import RouteNetwork
-from transitnet.network.service import DEFAULT_SERVICE, ServiceSettings, validate_alpha
+from transitnet.network.service import (DEFAULT_SERVICE, ServiceSettings, SettingsError,
+                                        validate_alpha)
 
 _ROUND_EPS = 1e-9  # ceil(2.0000000001) must be 2: loads are float sums
 
@@ -97,14 +98,25 @@ def segment_loads(city: City, network: RouteNetwork, plans: PathPlans,
 
 @dataclass
 class FrequencyResult:
-    """Max-load frequencies of a network. `freq` is buses/h per direction (int)."""
+    """Frequencies of a network, buses/h per direction: the max-load rule's whole numbers, or,
+    when the fleet budget bound (`budget_frequencies`), vehicles × 3600 / cycle (floats)."""
 
-    freq: np.ndarray  # (K,) int
+    freq: np.ndarray  # (K,) int (max-load rule) or float (set by the fleet budget)
     q_max: np.ndarray  # (K,) trips/h, the route's critical segment load share
     loads: SegmentLoads
     plans: PathPlans
     alpha: float
     service: ServiceSettings  # capacity C, load factor δ, f_min, f_max, dwell, penalty used
+    vehicles: np.ndarray | None = None
+    """(K,) vehicles per route, set by `budget_frequencies` (None from `max_load_frequencies`:
+    `vehicles_per_route` of `freq`)."""
+    max_load_freq: np.ndarray | None = None
+    """The max-load frequencies the budget step started from (None: it changed nothing)."""
+
+    @property
+    def budget_bound(self) -> bool:
+        """True when the fleet budget took vehicles away."""
+        return self.max_load_freq is not None
 
     @property
     def headways_s(self) -> np.ndarray:
@@ -185,3 +197,91 @@ def bus_trips(city: City, network: RouteNetwork, freq, *,
 def headways_from_freq(freq) -> np.ndarray:
     f = np.asarray(freq, dtype=float)
     return np.divide(3600.0, f, out=np.full(f.shape, math.inf), where=f > 0)
+
+
+# ----------------------------------------------------------------------------------------------
+# the fleet budget
+# ----------------------------------------------------------------------------------------------
+class FleetBudgetError(SettingsError):
+    """A fleet budget the network cannot run (fewer vehicles than routes)."""
+
+
+def route_boardings(city: City, fr: FrequencyResult) -> np.ndarray:
+    """(K,) boardings per hour of each route under the max-load assignment (α·D trips/h along
+    the route-aware journeys, one boarding per leg, so a transfer counts on both routes)."""
+    plans = fr.plans
+    K = fr.freq.shape[0]
+    volume = fr.alpha * city.demand[plans.pairs[:, 0], plans.pairs[:, 1]]
+    volume = np.where(plans.reachable, volume, 0.0)
+    if not len(plans.leg_pair):
+        return np.zeros(K)
+    return np.bincount(plans.leg_route, weights=volume[plans.leg_pair], minlength=K)[:K]
+
+
+def reallocate_fleet(vehicles, cycle_s, riders, budget: int, f_max: float) -> np.ndarray:
+    """Vehicles per route after taking `vehicles.sum() - budget` of them away, one at a time,
+    each from the route whose riders lose least: the route with the smallest
+    passenger-weighted added wait P_k · (h_k(n_k − 1) − h_k(n_k)) / 2, where P_k is the route's
+    boardings per hour, h_k(n) = max(cycle_k / n, 3600 / f_max) its headway with n vehicles
+    and h/2 the mean wait of passengers arriving at random. Every route keeps ≥ 1 vehicle; ties
+    go to the lower route index.
+
+    Why this rule: it minimises the total expected wait Σ_k P_k · h_k(n_k) / 2 under the fleet
+    budget Σ_k n_k ≤ B (and n_k ≤ the max-load fleet of route k) — the classic objective of
+    budget-constrained frequency setting, whose continuous optimum is the square-root rule
+    f_k ∝ √(P_k / cycle_k) (Furth & Wilson 1981, "Setting frequencies on bus routes: theory and
+    practice", Transportation Research Record 818). The objective is separable and convex in
+    n_k (cycle/n is convex), so removing the cheapest vehicle one at a time is exactly optimal
+    (marginal analysis; Fox 1966, "Discrete optimization via marginal analysis", Management
+    Science 13(3)). It ignores crowding: a route may be left above the load factor δ, and the
+    simulation then shows the passengers a full bus leaves behind.
+
+    Vectorised: a route's removal costs rise as it loses vehicles, so the one-at-a-time greedy
+    removes exactly the `excess` cheapest of all (route, n → n−1) steps, ordered by (cost,
+    route, n descending).
+    """
+    n0 = np.asarray(vehicles, dtype=np.int64)
+    K = n0.shape[0]
+    excess = int(n0.sum()) - int(budget)
+    if excess <= 0:
+        return n0.copy()
+    if budget < K:
+        raise FleetBudgetError(f"fleet budget {budget} is below the number of routes ({K}): "
+                               f"every route needs at least one vehicle")
+    cycle = np.asarray(cycle_s, dtype=float)
+    steps = np.maximum(n0 - 1, 0)  # removable vehicles of each route
+    k = np.repeat(np.arange(K), steps)
+    first = np.cumsum(steps) - steps
+    n = n0[k] - (np.arange(k.shape[0]) - first[k])  # the step takes route k from n to n − 1
+    h_min = 3600.0 / float(f_max)
+    added = np.maximum(cycle[k] / (n - 1), h_min) - np.maximum(cycle[k] / n, h_min)
+    cost = np.asarray(riders, dtype=float)[k] * added / 2.0
+    order = np.lexsort((-n, k, cost))[:excess]
+    return n0 - np.bincount(k[order], minlength=K)
+
+
+def budget_frequencies(city: City, network: RouteNetwork, alpha: float, *,
+                       service: ServiceSettings = DEFAULT_SERVICE,
+                       plans: PathPlans | None = None) -> FrequencyResult:
+    """The frequency step under the fleet budget B = `service.fleet_budget` (spec §2).
+
+    The max-load frequencies come first. With no budget, or when their fleet (Σ_k
+    ceil(f_k · cycle_k / 3600)) is at most B, they stand unchanged (`vehicles` filled in,
+    `max_load_freq` None). Otherwise vehicles are taken away by `reallocate_fleet` until the
+    fleet is B, and every route's frequency follows from its vehicles:
+    f_k = min(n_k · 3600 / cycle_k, f_max) — the headway cycle_k / n_k the evenly spread
+    vehicles actually run (`sim.fleet`). B below the number of routes is a `FleetBudgetError`.
+    """
+    fr = max_load_frequencies(city, network, alpha, service=service, plans=plans)
+    vehicles = np.maximum(vehicles_per_route(city, network, fr.freq, service=service), 1)
+    budget = service.fleet_budget
+    K = network.n_routes
+    if budget is not None and budget < K:
+        raise FleetBudgetError(f"fleet budget {budget} is below the number of routes ({K}): "
+                               f"every route needs at least one vehicle")
+    if budget is None or int(vehicles.sum()) <= budget:
+        return replace(fr, vehicles=vehicles)
+    cycle = cycle_times_s(city, network, service=service)
+    kept = reallocate_fleet(vehicles, cycle, route_boardings(city, fr), int(budget), service.f_max)
+    freq = np.minimum(kept * 3600.0 / cycle, float(service.f_max))
+    return replace(fr, freq=freq, vehicles=kept, max_load_freq=fr.freq)

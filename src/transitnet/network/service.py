@@ -2,7 +2,8 @@
 
 Path choice, max-load frequencies, cycle times, fleet and bus trips all read the same few
 numbers: the horizon H, the dwell at a stop, the transfer penalty of the path choice, the bus
-capacity C, the load factor δ and the frequency bounds. They live here, in the earliest pipeline
+capacity C, the load factor δ, the frequency bounds, and the fleet budget B with the unit
+operating costs that price the fleet. They live here, in the earliest pipeline
 step that uses them, as one frozen `ServiceSettings`; every network function takes it as the
 keyword `service` (default `DEFAULT_SERVICE`), and the simulator's `SimConfig` is a subclass, so
 `SimConfig(dwell_s=30)` changes the plans, the frequencies, the fleet and the simulation
@@ -49,6 +50,16 @@ class ServiceSettings:
     """Lowest frequency of a route (buses/h per direction); ≥ 1, so every route is served."""
     f_max: int = 30
     """Highest frequency of a route (buses/h per direction)."""
+    fleet_budget: int | None = None
+    """B: the most vehicles the network may run (None: no budget). When the max-load fleet
+    exceeds it, `frequencies.budget_frequencies` takes vehicles away one at a time; at or above
+    the max-load fleet it changes nothing. A budget below the number of routes is an error there
+    (every route keeps a vehicle)."""
+    cost_per_vehicle_hour: float = 0.0
+    """Operating cost of one vehicle-hour (any currency; 0: not costed). No default figure: we
+    have no source at hand to quote, so the operating cost is 0 unless a unit cost is given."""
+    cost_per_vehicle_km: float = 0.0
+    """Operating cost of one vehicle-km (same currency; 0: not costed)."""
 
     error_type: ClassVar[type[SettingsError]] = SettingsError
 
@@ -60,6 +71,9 @@ class ServiceSettings:
         self._check_whole("f_max", 1)
         if self.f_max < self.f_min:
             self._bad("f_max", f"must be >= f_min ({self.f_min})")
+        if self.fleet_budget is not None:
+            self._check_whole("fleet_budget", 1)
+        self._check_non_negative("cost_per_vehicle_hour", "cost_per_vehicle_km")
 
     # the checks subclasses (SimConfig) reuse for their own fields
     def _bad(self, field: str, why: str):

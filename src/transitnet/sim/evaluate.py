@@ -10,7 +10,7 @@ import numpy as np
 
 from transitnet.sim.config import SimConfig
 from transitnet.sim.fleet import Fleet, build_fleet
-from transitnet.sim.metrics import SimulationResult, passenger_metrics
+from transitnet.sim.metrics import SimulationResult, cost_metrics, passenger_metrics
 from transitnet.sim.passengers import Trips, bus_mask, check_trip_volume, generate_trips
 from transitnet.sim.transit import RouteArrays, TransitState
 
@@ -56,6 +56,7 @@ class Scenario:
     bus: np.ndarray  # (N_trips,) bool: travels by bus
     pax_trip: np.ndarray  # (N_bus,) index into trips of each bus passenger
     city_key: str = ""  # city.content_key() when the scenario was made (keys the link table)
+    budget_bound: bool = False  # the fleet budget took vehicles away (freq: n · 3600 / cycle)
 
     def new_state(self, record: bool = False) -> TransitState:
         plans = self.plans
@@ -68,8 +69,9 @@ class Scenario:
 
 def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = SimConfig()
             ) -> Scenario:
-    """Frequencies (max-load rule), plans with the headways 3600/f, passengers, fleet."""
-    from transitnet.network.frequencies import max_load_frequencies
+    """Frequencies (max-load rule, then the fleet budget `config.fleet_budget`), plans with the
+    headways 3600/f, passengers, fleet."""
+    from transitnet.network.frequencies import budget_frequencies
     from transitnet.network.paths import plan_paths
 
     alpha, seed, _, _ = validate_scenario(alpha, seed, engine=config.uxsim_engine)
@@ -82,19 +84,23 @@ def prepare(city, network, *, alpha: float, seed: int = 0, config: SimConfig = S
     # changed demand) is dropped by it
     city_key = city.content_key()
     check_trip_volume(city, c)  # before the frequencies and the trips allocate anything
-    fr = max_load_frequencies(city, network, alpha, service=c)
+    fr = budget_frequencies(city, network, alpha, service=c)  # max-load, then the budget B
     freq = np.asarray(fr.freq)
     plans = plan_paths(city, network, service=c,
                        headways_s=3600.0 / freq, pairs=city.od_pairs)
     routes = RouteArrays.from_lists([r.nodes for r in network.routes],
                                [r.stops for r in network.routes])
-    fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s)
+    # under a binding budget the vehicles are given as they are (f = n · 3600 / cycle is a
+    # float); otherwise the fleet follows from the max-load frequencies as it always has
+    fleet = build_fleet(city, routes, freq, c.dwell_s, step_s=c.delta_n * c.reaction_time_s,
+                        vehicles=fr.vehicles if fr.budget_bound else None)
     trips = trips_for(city, seed, c, city_key=city_key)
     reachable = plans.reachable & (plans.pair_n_legs > 0)
     bus = bus_mask(trips, reachable, alpha)
     return Scenario(city=city, network=network, alpha=float(alpha), seed=int(seed), config=c,
                     freq=freq, plans=plans, routes=routes, fleet=fleet, trips=trips, bus=bus,
-                    pax_trip=np.flatnonzero(bus), city_key=city_key)
+                    pax_trip=np.flatnonzero(bus), city_key=city_key,
+                    budget_bound=fr.budget_bound)
 
 
 def network_metrics(city, network, freq, service) -> dict:
@@ -120,13 +126,21 @@ def finish_result(sc: Scenario, state: TransitState, *, mode: str, t_start: floa
                            n_buses=sc.fleet.n_buses)
     nm = network_metrics(sc.city, sc.network, sc.freq, c)
     km = nm["route_length_km"]
+    cm = cost_metrics(vehicles=sc.fleet.vehicles, cycle_s=sc.fleet.cycle_s,
+                      route_length_m=sc.network.route_lengths_m(),
+                      wait_s_total=float(state.p_wait.sum()),
+                      in_vehicle_s_total=float(state.p_ivt.sum()), window_s=c.window_s,
+                      cost_per_vehicle_hour=c.cost_per_vehicle_hour,
+                      cost_per_vehicle_km=c.cost_per_vehicle_km)
     res = SimulationResult(
         mode=mode, alpha=sc.alpha, seed=sc.seed,
         route_efficiency=pm["completed"] / km if km > 0 else 0.0,
         fleet_size=int(sc.fleet.n_buses), n_routes=int(sc.network.n_routes),
-        trips_total=int(sc.trips.n), frequencies=[int(f) for f in sc.freq],
+        trips_total=int(sc.trips.n),
+        frequencies=[int(f) if float(f).is_integer() else float(f) for f in sc.freq],
         vehicles=[int(v) for v in sc.fleet.vehicles], cars=dict(cars or {}),
-        extras=dict(extras or {}), config=c.to_json(), **pm, **nm)
+        extras=dict(extras or {}), config=c.to_json(), fleet_budget=c.fleet_budget,
+        budget_bound=sc.budget_bound, **pm, **nm, **cm)
     res.elapsed_s = time.perf_counter() - t_start
     return res
 

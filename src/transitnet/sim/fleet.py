@@ -1,6 +1,7 @@
 """Bus fleet and dispatch (spec §2–§3), shared by both movers.
 
-Route k runs n_k = ceil(f_k · cycle_k / 3600) vehicles, cycle_k = 2 × (Σ link free-flow times +
+Route k runs n_k = ceil(f_k · cycle_k / 3600) vehicles (or the n_k a fleet budget set, with
+f_k = n_k · 3600 / cycle_k; see network.frequencies.budget_frequencies), cycle_k = 2 × (Σ link free-flow times +
 dwell × (stops_k − 1)); a node the route only drives through (not a stop) has no dwell. The vehicles are spread evenly around the cycle at t = 0: vehicle i has
 phase φ_i = i · cycle_k / n_k, vehicle 0 leaves terminal A (the first node) at t = 0 and, for
 even n_k, vehicle n_k/2 leaves terminal B at t = 0; the others start at the stop their phase
@@ -70,15 +71,23 @@ def link_steps(city, step_s: float) -> tuple[np.ndarray, np.ndarray]:
     return n, np.maximum(n_ux - 2, 0)
 
 
-def build_fleet(city, routes: RouteArrays, freq, dwell_s: float, step_s: float = 0.0) -> Fleet:
+def build_fleet(city, routes: RouteArrays, freq, dwell_s: float, step_s: float = 0.0, *,
+                vehicles=None) -> Fleet:
     """Vehicles per route and their starting states from the frequencies (buses/h/direction).
 
-    With step_s > 0 the first departures are put on the step grid (rounded up), as a UXsim
-    vehicle can only depart at a step."""
+    `vehicles` (K,), when given, are the vehicles per route as they are (the fleet budget sets
+    them; `freq` is then only checked for its shape): both movers take the fleet from here, so
+    they run the same vehicles. With step_s > 0 the first departures are put on the step grid
+    (rounded up), as a UXsim vehicle can only depart at a step."""
     freq = np.asarray(freq, dtype=float)
     K = routes.n_routes
     if freq.shape != (K,):
         raise ValueError(f"need one frequency per route ({K}), got shape {freq.shape}")
+    if vehicles is not None:
+        vehicles = np.asarray(vehicles, dtype=np.int64)
+        if vehicles.shape != (K,) or np.any(vehicles < 1):
+            raise ValueError(f"need one vehicle count >= 1 per route ({K}), got "
+                             f"{vehicles.tolist()}")
     fwd, bwd, tff = [], [], []
     for k in range(K):
         r = routes.route(k)
@@ -91,7 +100,8 @@ def build_fleet(city, routes: RouteArrays, freq, dwell_s: float, step_s: float =
     dws = [dwell_s * routes.route_stop(k).astype(np.float64) for k in range(K)]  # per position
     cycle = (np.array([2.0 * (tff[k].sum() + dws[k][1:].sum()) for k in range(K)]) if K
              else np.zeros(0))
-    vehicles = np.maximum(1, np.ceil(freq * cycle / 3600.0 - 1e-9)).astype(np.int64)
+    if vehicles is None:
+        vehicles = np.maximum(1, np.ceil(freq * cycle / 3600.0 - 1e-9)).astype(np.int64)
     br, bd, bp, bt = [], [], [], []
     for k in range(K):
         t = tff[k]

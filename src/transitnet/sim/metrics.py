@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from transitnet.sim.transit import COMPLETED, ON_BOARD, WAITING, TransitState
 
 
@@ -38,6 +40,14 @@ class SimulationResult:
     trips_total: int  # all trips (bus + car) generated in the window
     max_load: int
     boarded_travel_time_s: float = 0.0  # mean over all who boarded (τ of the reward, spec §6)
+    # what the service costs and what the passengers spend, per hour (see `cost_metrics`)
+    vehicle_hours_per_h: float = 0.0
+    vehicle_km_per_h: float = 0.0
+    operating_cost_per_h: float = 0.0
+    wait_pax_hours_per_h: float = 0.0
+    in_vehicle_pax_hours_per_h: float = 0.0
+    fleet_budget: int | None = None  # B of the run (None: no budget)
+    budget_bound: bool = False  # the budget took vehicles away from the max-load fleet
     frequencies: list = field(default_factory=list)
     vehicles: list = field(default_factory=list)
     cars: dict = field(default_factory=dict)
@@ -98,7 +108,16 @@ class SimulationResult:
             "route_length_km": self.route_length_km,
             "max_load": self.max_load,
             "trips_total": self.trips_total,
-            "frequencies": [int(f) for f in self.frequencies],
+            "vehicle_hours_per_h": self.vehicle_hours_per_h,
+            "vehicle_km_per_h": self.vehicle_km_per_h,
+            "operating_cost_per_h": self.operating_cost_per_h,
+            "wait_pax_hours_per_h": self.wait_pax_hours_per_h,
+            "in_vehicle_pax_hours_per_h": self.in_vehicle_pax_hours_per_h,
+            "fleet_budget": self.fleet_budget,
+            "budget_bound": bool(self.budget_bound),
+            # whole numbers from the max-load rule; vehicles × 3600 / cycle under a budget
+            "frequencies": [int(f) if float(f).is_integer() else float(f)
+                            for f in self.frequencies],
             "vehicles": [int(v) for v in self.vehicles],
             "cars": dict(self.cars),
             "mode": self.mode,
@@ -141,6 +160,34 @@ def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, ho
         "bus_utilization_frac": ivt_sum / (state.capacity * bus_seconds) if bus_seconds else 0.0,
         "generated": n_total, "completed": n_comp, "ongoing": n_on, "waiting": n_wait,
         "boarded": n_board, "max_load": state.max_load,
+    }
+
+
+def cost_metrics(*, vehicles, cycle_s, route_length_m, wait_s_total: float,
+                 in_vehicle_s_total: float, window_s: float, cost_per_vehicle_hour: float,
+                 cost_per_vehicle_km: float) -> dict:
+    """Operating cost and passenger time, each per hour, so a cost–benefit ratio is one row.
+
+    Supply, per hour of service: every vehicle runs all the time (vehicle-hours/h = the fleet)
+    and covers its route out and back once per cycle at the schedule the fleet is built on
+    (vehicle-km/h = Σ_k n_k · 2 L_k / cycle_k · 3.6, free-flow; buses slowed by traffic cover
+    fewer). Operating cost/h = vehicle-hours/h × cost per vehicle-hour + vehicle-km/h × cost
+    per vehicle-km (0 unless unit costs are set: there is no sourced default). Demand, per hour
+    of the demand window: passenger-hours of wait (waits still running at H included) and of
+    in-vehicle time (rides so far), Σ seconds / window.
+    """
+    n = np.asarray(vehicles, dtype=float)
+    cyc = np.asarray(cycle_s, dtype=float)
+    km_h = float(np.sum(np.divide(n * 2.0 * np.asarray(route_length_m, dtype=float) * 3.6, cyc,
+                                  out=np.zeros_like(n), where=cyc > 0)))
+    veh_h = float(n.sum())
+    return {
+        "vehicle_hours_per_h": veh_h,
+        "vehicle_km_per_h": km_h,
+        "operating_cost_per_h": veh_h * float(cost_per_vehicle_hour)
+        + km_h * float(cost_per_vehicle_km),
+        "wait_pax_hours_per_h": wait_s_total / window_s if window_s > 0 else 0.0,
+        "in_vehicle_pax_hours_per_h": in_vehicle_s_total / window_s if window_s > 0 else 0.0,
     }
 
 

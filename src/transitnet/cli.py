@@ -1,5 +1,5 @@
 """The `transitnet` command line (Typer + Rich): city show, network check, static-eval,
-simulate, demo, experiment.
+simulate, design, demo, experiment.
 
 Every command runs inside `user_errors` (transitnet.cli_errors), the one place that turns an
 expected failure into one line on stderr (exit code 2; Ctrl-C: exit code 130) — no traceback
@@ -179,6 +179,32 @@ def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or 
     simulate_command(console, city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,
                      json_out=json_out, engine=engine, link_times=link_times,
                      bus_queueing=bus_queueing, uxsim_steps=uxsim_steps)
+
+
+@app.command("design")
+@user_errors
+def design_cmd(policy: str = typer.Option(..., "--policy",
+                                          help="shipped policy name (e.g. bloomington-a0.3-random), "
+                                               "a policy.pt file or a training RUN_DIR"),
+               city: str = typer.Option(..., "--city", help="registry name or city folder"),
+               alpha: float = typer.Option(..., "--alpha", help="modal split α (share by bus)"),
+               init: str = typer.Option("transit_center", "--init",
+                                        help="route start: transit_center | random"),
+               seed: int = typer.Option(0, "--seed", help="design seed (random starts, samples)"),
+               samples: int = typer.Option(1, "--samples",
+                                           help="1: greedy (argmax); N > 1: best of N sampled "
+                                                "networks by the fast evaluator's R_final"),
+               out: str = typer.Option(..., "--out", help="routes JSON file to write"),
+               mode: str = typer.Option("fast", "--mode",
+                                        help="evaluation of the design: fast | uxsim"),
+               sim_seed: int = typer.Option(0, "--sim-seed", help="evaluation simulation seed"),
+               json_out: Optional[str] = typer.Option(None, "--json",
+                                                      help="write the metrics and provenance JSON here")):
+    """Design a route network with a trained policy; print Ψ, ω and the metrics."""
+    from transitnet.cli_design import design_command
+
+    design_command(console, policy=policy, city=city, alpha=alpha, init=init, seed=seed,
+                   samples=samples, out=out, mode=mode, sim_seed=sim_seed, json_out=json_out)
 
 
 @app.command("demo")

@@ -1,0 +1,82 @@
+"""`transitnet design`: a trained policy designs a network for one city, α and init.
+
+Every check comes before the work: the policy (`learn.shipped.resolve_policy`, then the file
+itself: missing, corrupt, other feature or edge dimensions), the scenario, the city, the output
+path (never one of the inputs). Then the design (greedy, or the best of N samples by the fast
+evaluator's R_final), the routes file (atomic), one evaluation of the design (the simulate
+command's table) and, with --json, the metrics and the design's provenance.
+"""
+
+from __future__ import annotations
+
+from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
+                                    require_demand, sim_config_from_options, write_json_atomic)
+from transitnet.errors import TransitnetError
+from transitnet.io_guard import city_input_files
+
+
+def design_command(console, *, policy: str, city: str, alpha: float, init: str, seed: int,
+                   samples: int, out: str, mode: str = "fast", sim_seed: int = 0,
+                   json_out: str | None = None) -> dict:
+    from rich.table import Table
+
+    from transitnet.data.city import DesignConstraints
+    from transitnet.designers import DesignConfig
+    from transitnet.designers.learned import learned_design, load_policy_file
+    from transitnet.env.construction import INITS
+    from transitnet.learn.shipped import resolve_policy
+    from transitnet.sim import evaluate
+    from transitnet.sim.metrics import summary_table_rows
+
+    check_scenario_options(alpha=alpha, seed=seed, mode=mode)
+    check_scenario_options(alpha=alpha, seed=sim_seed)
+    if init not in INITS:
+        raise TransitnetError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
+    if samples < 1:
+        raise TransitnetError(f"--samples must be at least 1, got {samples}")
+    path = resolve_policy(policy)
+    _, sha = load_policy_file(path)  # a bad file fails here, before the city is read
+    c = load_city_arg(city)
+    inputs = city_input_files(c) + [str(path)]
+    check_output_file(out, option="--out", inputs=inputs)
+    if json_out:
+        check_output_file(json_out, option="--json", inputs=inputs + [out])
+    require_demand(c)
+    if init == "transit_center" and c.transit_center is None:
+        raise TransitnetError(f"city {c.name} has no transit centre; use --init random")
+    cfg = DesignConfig(init=init, alpha=alpha, sim_config=sim_config_from_options(),
+                       progress=False)
+    net, info = learned_design(c, cfg, seed, samples=samples, policy_path=path)
+    cons = c.constraints
+    if info["short_routes"]:
+        raise TransitnetError(
+            f"the policy's network has {info['short_routes']} route(s) shorter than the city's "
+            f"{cons.min_nodes} nodes (dead ends); nothing written; try --samples N (networks "
+            f"with every route long enough are preferred) or another policy")
+    net.validate(DesignConstraints(cons.n_routes, cons.min_nodes, cons.max_nodes))
+    net.save_routes_json(out)
+    res = evaluate(c, net, alpha=alpha, mode=mode, seed=sim_seed,
+                   config=sim_config_from_options(progress=(mode == "uxsim")))
+    how = ("greedy (argmax)" if samples == 1 else
+           f"best of {samples} samples (sample {info['sample']}) by fast R_final, "
+           f"simulation seed {info['sim_seed']}")
+    t = Table(title=f"{c.name}: {net.n_routes} routes by policy {policy}, α = {alpha:g}, init "
+                    f"{init}, seed {seed}; {mode} mode, simulation seed {sim_seed}",
+              show_header=False)
+    for label, value in summary_table_rows(res):
+        t.add_row(label, value)
+    console.print(t)
+    console.print(f"design: {how}; R_final (fast, seed {info['sim_seed']}) "
+                  f"{info['r_final']:.3f}; Ψ = {info['psi']:.4f}, ω = {info['omega']:.4f}; "
+                  f"{info['fast_simulations']} fast simulations", highlight=False)
+    console.print(f"policy {path} (sha256 {sha[:12]}…); wrote {out}", highlight=False)
+    result = {"city": c.name, "policy": str(path), "policy_sha256": sha, "alpha": alpha,
+              "init": init, "seed": seed, "samples": samples, "routes_file": str(out),
+              "design": {k: info[k] for k in ("sample", "r_final", "psi", "omega", "sigma", "tau",
+                                              "episode_return", "fast_simulations", "sim_seed",
+                                              "r_finals") if k in info},
+              "evaluation": res.to_json()}
+    if json_out:
+        write_json_atomic(json_out, result)
+        console.print(f"wrote {json_out}", highlight=False)
+    return result

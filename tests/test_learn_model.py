@@ -106,3 +106,38 @@ def test_masked_softmax_properties(sizes, data):
     ent.backward()
     assert torch.isfinite(logits.grad).all()
     assert (logits.grad[~mask] == 0).all()
+
+
+@pytest.mark.parametrize("name", ["default", "paper"])
+def test_city_fast_path_equals_generic_forward(name, bloomington):
+    """forward_city (static GATv2 once per batch, dense neighbour means) == forward."""
+    torch.manual_seed(1)
+    m = ActorCritic(ModelConfig.named(name)).eval()
+    env = RouteDesignEnv(bloomington, init="random", alpha=0.3)
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    xs = []
+    for _ in range(4):  # four different states of one episode
+        xs.append(obs["x"])
+        obs, *_ = env.step(int(rng.choice(np.flatnonzero(obs["action_mask"]))))
+    g = CityGraph.from_env(env)
+    x = torch.from_numpy(np.concatenate(xs))
+    ei, ea, batch = g.stacked(4)
+    l1, v1 = m(x, ei, ea, batch, 4)
+    l2, v2 = g.forward(m, x, 4)
+    assert torch.allclose(l1, l2, atol=1e-5) and torch.allclose(v1, v2, atol=1e-5)
+    assert not torch.allclose(v1[0], v1[3])  # the states differ, so do their values
+
+
+def test_dense_log_softmax_equals_segment_version():
+    from transitnet.learn.ppo import masked_log_softmax_dense
+
+    g = torch.Generator().manual_seed(0)
+    logits = torch.randn(3, 7, generator=g)
+    mask = torch.rand(3, 7, generator=g) > 0.5
+    mask[:, 0] = True
+    batch = torch.arange(3).repeat_interleave(7)
+    seg = masked_log_softmax_per_graph(logits.reshape(-1), mask.reshape(-1), batch, 3)
+    dense = masked_log_softmax_dense(logits, mask)
+    assert torch.allclose(seg.exp(), dense.exp().reshape(-1), atol=1e-6)
+    assert torch.allclose(seg[mask.reshape(-1)], dense[mask], atol=1e-5)

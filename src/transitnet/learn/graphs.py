@@ -23,6 +23,20 @@ class CityGraph:
         self.edge_index = torch.as_tensor(np.asarray(edge_index, dtype=np.int64))
         self.edge_attr = torch.as_tensor(np.asarray(edge_attr, dtype=np.float32))
         self._cache: dict[int, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self.edge_index_dev = self.edge_index.to(self.device)
+        self.edge_attr_dev = self.edge_attr.to(self.device)
+        self._adj = None
+
+    def mean_adjacency(self) -> torch.Tensor:
+        """(n, n) dense matrix A with A[i, j] = 1/indeg(i) for each edge j → i (row 0 if none)."""
+        if self._adj is None:
+            n = self.n_nodes
+            src, dst = self.edge_index
+            a = torch.zeros(n, n, dtype=torch.float32)
+            a.index_put_((dst, src), torch.ones(src.shape[0]), accumulate=True)
+            a = a / a.sum(dim=1, keepdim=True).clamp_min(1.0)
+            self._adj = a.to(self.device)
+        return self._adj
 
     @classmethod
     def from_env(cls, env, device="cpu") -> "CityGraph":
@@ -40,6 +54,5 @@ class CityGraph:
         return self._cache[b]
 
     def forward(self, model, x: torch.Tensor, b: int):
-        """model(x, stacked graph of b copies) -> (logits (b·n,), values (b,))."""
-        ei, ea, batch = self.stacked(b)
-        return model(x, ei, ea, batch, b)
+        """model on b states of this city -> (logits (b·n,), values (b,)) (`forward_city`)."""
+        return model.forward_city(x, self, b)

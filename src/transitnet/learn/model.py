@@ -49,6 +49,13 @@ class ModelConfig:
     critic_hidden: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     pre_layer_norm: bool = True
+    # The structural saving (empty = off, the paper's model): the GATv2 stack sees only these
+    # feature columns, which do not change during an episode, so for a batch of one city's states
+    # it runs once per batch instead of once per state; the other (route-dependent) columns enter
+    # a light per-node layer and `dynamic_rounds` rounds of neighbour-mean message passing.
+    static_features: tuple[int, ...] = ()
+    dynamic_channels: int = 32
+    dynamic_rounds: int = 2
 
     def __post_init__(self):
         n = len(self.channels)
@@ -63,6 +70,21 @@ class ModelConfig:
                                   f"choose one of {', '.join(ACTIVATIONS)}")
         if min(self.channels) < 1 or min(self.heads) < 1 or self.proj_channels < 1:
             raise TransitnetError("ModelConfig: channels, heads and proj_channels must be >= 1")
+        bad = [c for c in self.static_features if not 0 <= c < self.node_features]
+        if bad or len(set(self.static_features)) != len(self.static_features):
+            raise TransitnetError(f"ModelConfig: static_features {list(self.static_features)} "
+                                  f"must be distinct columns 0..{self.node_features - 1}")
+        if len(self.static_features) == self.node_features:
+            raise TransitnetError("ModelConfig: static_features leaves no route-dependent column")
+
+    @property
+    def split(self) -> bool:
+        """Whether the model uses the static/dynamic split (the structural saving)."""
+        return bool(self.static_features)
+
+    @property
+    def dynamic_features(self) -> tuple[int, ...]:
+        return tuple(c for c in range(self.node_features) if c not in self.static_features)
 
     @classmethod
     def named(cls, name: str) -> "ModelConfig":
@@ -92,8 +114,9 @@ NAMED_MODELS = {
         attn_dropout=(0.0, 0.05, 0.10, 0.10), block_dropout=(0.0, 0.05, 0.10, 0.10),
         actor_hidden=(256, 128, 64), critic_hidden=(256, 128, 64)),
     # CPU cost per graph grows with edges x sum(heads x channels): 96 here vs 2,560 for `paper`
-    # (../shared/docs/learner-costs.md); chosen by measurement, see BENCHMARKS.md.
-    "default": ModelConfig(),
+    # (../shared/docs/learner-costs.md); and the GATv2 stack runs over the five static columns
+    # (x, y, degree, d_out, d_in) once per batch. Chosen by measurement, see BENCHMARKS.md.
+    "default": ModelConfig(static_features=(0, 1, 2, 3, 4)),
 }
 
 
@@ -132,13 +155,24 @@ class ActorCritic(nn.Module):
         super().__init__()
         self.cfg = cfg
         act = ACTIVATIONS[cfg.activation]
-        self.proj = nn.Linear(cfg.node_features, cfg.proj_channels)
+        n_in = len(cfg.static_features) if cfg.split else cfg.node_features
+        self.proj = nn.Linear(n_in, cfg.proj_channels)
         widths = (cfg.proj_channels,) + tuple(cfg.channels)
         self.blocks = nn.ModuleList(
             GATv2Block(widths[i], widths[i + 1], cfg.heads[i], cfg.attn_dropout[i],
                        cfg.block_dropout[i], cfg.edge_features, act, cfg.pre_layer_norm)
             for i in range(len(cfg.channels)))
         d = widths[-1]
+        if cfg.split:
+            dc = cfg.dynamic_channels
+            self.dyn_in = nn.Linear(len(cfg.dynamic_features) + d, dc)
+            self.dyn_rounds = nn.ModuleList(nn.Linear(2 * dc, dc)
+                                            for _ in range(cfg.dynamic_rounds))
+            self.dyn_act = act()
+            d = dc
+            self.register_buffer("_static_idx", torch.tensor(cfg.static_features), persistent=False)
+            self.register_buffer("_dynamic_idx", torch.tensor(cfg.dynamic_features),
+                                 persistent=False)
         self.actor = _mlp((d,) + tuple(cfg.actor_hidden) + (1,), act, cfg.head_dropout)
         self.critic = _mlp((2 * d,) + tuple(cfg.critic_hidden) + (1,), act, cfg.head_dropout)
         self._init_weights()
@@ -158,20 +192,63 @@ class ActorCritic(nn.Module):
         nn.init.orthogonal_(self.actor[-1].weight, gain=0.01)
         nn.init.orthogonal_(self.critic[-1].weight, gain=1.0)
 
-    def embed(self, x, edge_index, edge_attr):
+    def backbone(self, x, edge_index, edge_attr):
+        """The GATv2 stack (over the static columns only when the model is split)."""
+        if self.cfg.split:
+            x = x.index_select(-1, self._static_idx)
         h = self.proj(x)
         for blk in self.blocks:
             h = blk(h, edge_index, edge_attr)
         return h
 
-    def forward(self, x, edge_index, edge_attr, batch, num_graphs: int):
-        """Returns (node_logits (N_total,), values (num_graphs,)); logits are unmasked."""
-        h = self.embed(x, edge_index, edge_attr)
+    def _dynamic(self, x, h_static, neighbour_mean):
+        z = self.dyn_act(self.dyn_in(torch.cat([x.index_select(-1, self._dynamic_idx), h_static],
+                                                dim=-1)))
+        for lin in self.dyn_rounds:
+            z = z + self.dyn_act(lin(torch.cat([z, neighbour_mean(z)], dim=-1)))
+        return z
+
+    def _heads(self, h, batch, num_graphs):
         logits = self.actor(h).squeeze(-1)
         pooled = torch.cat([global_mean_pool(h, batch, num_graphs),
                             global_max_pool(h, batch, num_graphs)], dim=-1)
-        values = self.critic(pooled).squeeze(-1)
-        return logits, values
+        return logits, self.critic(pooled).squeeze(-1)
+
+    def forward(self, x, edge_index, edge_attr, batch, num_graphs: int):
+        """Returns (node_logits (N_total,), values (num_graphs,)); logits are unmasked.
+
+        Any batch of graphs (of any cities); see `forward_city` for the fast path of B states
+        of one city."""
+        h = self.backbone(x, edge_index, edge_attr)
+        if self.cfg.split:
+            src, dst = edge_index
+            deg = torch.zeros(x.shape[0], dtype=h.dtype, device=h.device).index_add_(
+                0, dst, torch.ones_like(dst, dtype=h.dtype))
+
+            def neighbour_mean(z):
+                s = torch.zeros_like(z).index_add_(0, dst, z.index_select(0, src))
+                return s / deg.clamp_min(1.0).unsqueeze(-1)
+
+            h = self._dynamic(x, h, neighbour_mean)
+        return self._heads(h, batch, num_graphs)
+
+    def forward_city(self, x, graph, num_graphs: int):
+        """`forward` for `num_graphs` states of one city (`graph`: a `learn.graphs.CityGraph`),
+        node rows stacked graph after graph. Same result; with the split model the GATv2 stack
+        runs once (the static columns are the same in every state of a city) and the neighbour
+        means are one dense matmul with the city's mean-adjacency matrix."""
+        b, n = num_graphs, graph.n_nodes
+        ei, ea, batch = graph.stacked(b)
+        if not self.cfg.split:
+            return self.forward(x, ei, ea, batch, b)
+        h1 = self.backbone(x[:n], graph.edge_index_dev, graph.edge_attr_dev)
+        adj = graph.mean_adjacency()
+        xb = x.view(b, n, -1)
+        hb = h1.unsqueeze(0).expand(b, n, h1.shape[-1])
+        z = self._dynamic(xb, hb, lambda z: torch.matmul(adj, z))  # (b, n, c)
+        logits = self.actor(z).reshape(b * n)
+        pooled = torch.cat([z.mean(dim=1), z.amax(dim=1)], dim=-1)
+        return logits, self.critic(pooled).squeeze(-1)
 
 
 def n_parameters(model: nn.Module) -> int:

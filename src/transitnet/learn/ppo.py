@@ -1,0 +1,588 @@
+"""PPO for the route-design policy, CleanRL style: one config dataclass, one loop, top to bottom.
+
+The loop (`train`):
+
+1. `n_envs` environments of one city run together; every step their observations are stacked
+   into one batch (the graph structure is fixed, only features and masks change: see `graphs`)
+   and one policy forward gives every env its action (sampled from the masked per-graph
+   softmax with a seeded generator). A masked action is an error (asserted).
+2. Rewards are normalised online, in this one place (`RewardNormalizer`: divided by the running
+   std of the discounted return, as Gymnasium's `NormalizeReward`; the environment gives raw
+   rewards). An env whose episode ends is reset at once with the next seed of its own sequence.
+3. Every `rollout_steps` transitions (all envs together): GAE(γ, λ) advantages, then
+   `update_epochs` passes of clipped-surrogate PPO over shuffled minibatches, with
+   per-minibatch advantage normalisation, value loss, entropy bonus and gradient clipping.
+4. One metrics row per update (CSV + TensorBoard), an atomic checkpoint every
+   `checkpoint_every` updates, `policy.pt` and `curve.png` at the end.
+
+Exact resume: a checkpoint is taken at an update boundary and holds the model, the optimiser,
+the reward normaliser, the sampling generator, torch's global RNG (dropout) and, for every env,
+the seed and the actions of its unfinished episode. On resume each env is reset with that seed
+and the actions are replayed (the environment is deterministic given both), so the resumed run
+continues bit for bit like the uninterrupted one (CPU, one torch thread).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from transitnet.atomic import atomic_path, atomic_write_text
+from transitnet.env.construction import INITS
+from transitnet.env.design_env import RouteDesignEnv, resolve_city
+from transitnet.env.reward import RewardConfig
+from transitnet.errors import TransitnetError
+from transitnet.learn.graphs import CityGraph
+from transitnet.learn.model import MASKED_LOGIT, ActorCritic, ModelConfig
+from transitnet.learn.policy_file import save_policy
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Every setting of a training run (saved as RUN_DIR/config.json).
+
+    Defaults: the paper's PPO settings (appendix "Training and Hyperparameters"); `rollout_steps`
+    is the paper's "update frequency" (transitions of all envs together per update).
+    """
+
+    city: str = "bloomington"
+    alpha: float = 0.3
+    init: str = "transit_center"
+    episodes: int = 2000
+    seed: int = 0
+    model: str = "default"
+    device: str = "cpu"
+    n_envs: int = 8
+    learning_rate: float = 5e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    update_epochs: int = 8
+    minibatch_size: int = 16
+    rollout_steps: int = 128
+    clip_coef: float = 0.2
+    ent_coef: float = 0.02
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    norm_reward: bool = True
+    norm_adv: bool = True
+    sim_seed: int = 0
+    checkpoint_every: int = 20  # updates
+    metrics_window: int = 20  # episodes averaged in each metrics row
+
+    def __post_init__(self):
+        if self.init not in INITS:
+            raise TransitnetError(f"unknown init {self.init!r}; choose one of {', '.join(INITS)}")
+        for name in ("episodes", "n_envs", "update_epochs", "minibatch_size", "rollout_steps",
+                     "checkpoint_every", "metrics_window"):
+            if int(getattr(self, name)) < 1:
+                raise TransitnetError(f"{name.replace('_', '-')} must be at least 1, "
+                                      f"got {getattr(self, name)}")
+        if self.rollout_steps % self.n_envs:
+            raise TransitnetError(f"rollout_steps {self.rollout_steps} is not a multiple of "
+                                  f"--envs {self.n_envs}")
+        if self.minibatch_size > self.rollout_steps:
+            raise TransitnetError(f"minibatch_size {self.minibatch_size} exceeds rollout_steps "
+                                  f"{self.rollout_steps}")
+        if self.device not in ("cpu", "cuda"):
+            raise TransitnetError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        ModelConfig.named(self.model)  # validates the name
+        if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise TransitnetError("gamma must be in (0, 1] and gae_lambda in [0, 1]")
+        if not self.learning_rate > 0:
+            raise TransitnetError(f"learning rate must be positive, got {self.learning_rate}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PPOConfig":
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+class RunningMeanStd:
+    """Running mean and variance of a scalar stream (parallel/Welford update, float64)."""
+
+    def __init__(self):
+        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
+
+    def update(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=np.float64)
+        b_mean, b_var, b_count = float(x.mean()), float(x.var()), x.size
+        delta = b_mean - self.mean
+        tot = self.count + b_count
+        self.mean += delta * b_count / tot
+        m2 = self.var * self.count + b_var * b_count + delta ** 2 * self.count * b_count / tot
+        self.var, self.count = m2 / tot, tot
+
+
+class RewardNormalizer:
+    """r / std(discounted return), the return tracked per env and reset at episode ends."""
+
+    def __init__(self, n_envs: int, gamma: float, enabled: bool = True):
+        self.gamma, self.enabled = gamma, enabled
+        self.returns = np.zeros(n_envs)
+        self.rms = RunningMeanStd()
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        if not self.enabled:
+            return rewards.astype(np.float32)
+        self.returns = self.returns * self.gamma + rewards
+        self.rms.update(self.returns)
+        self.returns[dones] = 0.0
+        return (rewards / math.sqrt(self.rms.var + 1e-8)).astype(np.float32)
+
+    def state(self) -> dict:
+        return {"returns": self.returns.tolist(), "mean": self.rms.mean, "var": self.rms.var,
+                "count": self.rms.count}
+
+    def load(self, s: dict) -> None:
+        self.returns = np.array(s["returns"], dtype=np.float64)
+        self.rms.mean, self.rms.var, self.rms.count = s["mean"], s["var"], s["count"]
+
+
+def episode_seed(seed: int, env_index: int, episode: int) -> int:
+    """The reset seed of env `env_index`'s `episode`-th episode (independent streams)."""
+    return int(np.random.SeedSequence([int(seed), int(env_index), int(episode)])
+               .generate_state(1, dtype=np.uint32)[0])
+
+
+def masked_log_softmax_dense(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(b, n) log-probabilities over each row's admissible nodes: the per-graph softmax of
+    `model.masked_log_softmax_per_graph` for b graphs of one city (same n), without scatter."""
+    return torch.log_softmax(logits.masked_fill(~mask, MASKED_LOGIT), dim=1)
+
+
+class EnvSlot:
+    """One environment of the rollout and the bookkeeping that makes resume exact."""
+
+    def __init__(self, env: RouteDesignEnv, index: int, seed: int):
+        self.env, self.index, self.seed = env, index, seed
+        self.episode = 0  # episodes started by this env
+        self.actions: list[int] = []  # of the unfinished episode
+        self.ep_return = 0.0
+        self.obs = None
+
+    def reset(self) -> None:
+        self.obs, _ = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+        self.actions = []
+        self.ep_return = 0.0
+
+    def replay(self, episode: int, actions: list[int], ep_return: float) -> None:
+        """Rebuild the unfinished episode of a checkpoint (deterministic given seed + actions)."""
+        self.episode = episode
+        self.reset()
+        for a in actions:
+            self.obs, _, term, trunc, _ = self.env.step(a)
+            if term or trunc:
+                raise TransitnetError("checkpoint: replayed episode ended early (corrupt checkpoint)")
+        self.actions = list(actions)
+        self.ep_return = float(ep_return)
+
+    def state(self) -> dict:
+        return {"episode": self.episode, "actions": list(self.actions), "ep_return": self.ep_return}
+
+
+METRIC_FIELDS = ("update", "episodes", "steps", "return", "r_final", "psi", "omega", "sigma",
+                 "tau", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
+                 "explained_variance", "wall_time_s")
+
+
+@dataclass
+class TrainResult:
+    out_dir: Path
+    policy_path: Path
+    updates: int
+    episodes: int
+    steps: int
+    wall_time_s: float
+    timings: dict
+    model: ActorCritic
+
+
+def run_config(cfg: PPOConfig, model_cfg: ModelConfig, reward: RewardConfig, city_label: str,
+               extra: dict | None = None) -> dict:
+    """The configuration a run is identified by (config.json; compared on --resume)."""
+    d = {"ppo": cfg.to_dict(), "model": model_cfg.to_dict(), "reward": reward.to_dict(),
+         "city": city_label}
+    if extra:
+        d.update(extra)
+    return d
+
+
+def _config_diff(old: dict, new: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _config_diff(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k}: {a!r} -> {b!r}")
+    return out
+
+
+def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
+          command: str | None = None, progress=None, stop_after_updates: int | None = None,
+          tensorboard: bool = True) -> TrainResult:
+    """Train a policy; see the module docstring. `city` overrides `cfg.city` (a City object,
+    e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
+    called after every update. `stop_after_updates` ends the run early after that many updates
+    in total, as if it had been killed right after its last checkpoint (for the resume test)."""
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    reward = reward or RewardConfig()
+    model_cfg = ModelConfig.named(cfg.model)
+    if cfg.device == "cuda" and not torch.cuda.is_available():
+        raise TransitnetError("--device cuda: no CUDA device is available here")
+    device = torch.device(cfg.device)
+    city_obj = resolve_city(city if city is not None else cfg.city)
+    config = run_config(cfg, model_cfg, reward, cfg.city, {"city_fingerprint": _city_fingerprint(city_obj)})
+    config_path, ckpt_path = out / "config.json", out / "checkpoint.pt"
+
+    # ----- the run folder: a new run, or the continuation of the same configuration ---------
+    if resume:
+        if not config_path.exists():
+            raise TransitnetError(f"{out}: nothing to resume (no config.json); run without --resume")
+        try:
+            old = json.loads(config_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise TransitnetError(f"{config_path}: unreadable ({exc})") from None
+        diff = _config_diff(old.get("run", {}), config)
+        if diff:
+            raise TransitnetError(f"{out}: --resume with a different configuration ("
+                                  f"{'; '.join(diff[:4])}{'; ...' if len(diff) > 4 else ''}); "
+                                  f"resume with the original options or use another --out")
+    elif config_path.exists() or ckpt_path.exists():
+        raise TransitnetError(f"{out}: already holds a training run; use --resume to continue it "
+                              f"or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume or not config_path.exists():
+        atomic_write_text(config_path, json.dumps({"run": config, "command": command}, indent=2) + "\n")
+
+    # ----- seeding, model, optimiser, envs ---------------------------------------------------
+    torch.manual_seed(cfg.seed)
+    model = ActorCritic(model_cfg).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5)
+    gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
+    slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
+                                    sim_seed=cfg.sim_seed, reward=reward), i, cfg.seed)
+             for i in range(cfg.n_envs)]
+    graph = CityGraph.from_env(slots[0].env, device)
+    n, n_feat, n_envs = graph.n_nodes, slots[0].env.observation_space["x"].shape[1], cfg.n_envs
+    normalizer = RewardNormalizer(n_envs, cfg.gamma, cfg.norm_reward)
+    recent: deque = deque(maxlen=cfg.metrics_window)  # finished episodes' stats
+    update, global_step, episodes_done, wall_offset = 0, 0, 0, 0.0
+    rows: list[dict] = []
+    if resume and ckpt_path.exists():
+        ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        model.load_state_dict(ck["model"])
+        optimizer.load_state_dict(ck["optimizer"])
+        gen.set_state(ck["generator"])
+        torch.set_rng_state(ck["torch_rng"])
+        normalizer.load(ck["normalizer"])
+        for slot, s in zip(slots, ck["envs"]):
+            slot.replay(s["episode"], s["actions"], s["ep_return"])
+        recent.extend(ck["recent"])
+        update, global_step = ck["update"], ck["global_step"]
+        episodes_done, wall_offset = ck["episodes_done"], ck["wall_time_s"]
+        rows = _read_metrics(out / "metrics.csv", update)
+    else:
+        for slot in slots:
+            slot.reset()
+    _write_metrics(out / "metrics.csv", rows)
+    writer = _tensorboard(out, update + 1) if tensorboard else None
+
+    steps_per_env = cfg.rollout_steps // n_envs
+    T, B = steps_per_env, n_envs
+    buf_x = torch.zeros((T, B, n, n_feat), dtype=torch.float32)
+    buf_mask = torch.zeros((T, B, n), dtype=torch.bool)
+    buf_act = torch.zeros((T, B), dtype=torch.int64)
+    buf_logp = torch.zeros((T, B))
+    buf_val = torch.zeros((T, B))
+    buf_rew = torch.zeros((T, B))
+    buf_done = torch.zeros((T, B))  # 1 where the step ended its episode
+    timings = {"rollout_forward_s": 0.0, "env_step_s": 0.0, "simulation_s": 0.0,
+               "update_s": 0.0}
+    sim_time = _SimTimer(slots)
+    t_start = time.perf_counter()
+
+    while episodes_done < cfg.episodes:
+        if stop_after_updates is not None and update >= stop_after_updates:
+            break
+        # ----- 1. rollout: n_envs × steps_per_env transitions ---------------------------------
+        model.eval()
+        ep_stats_this_update = 0
+        for t in range(T):
+            x_np = np.stack([s.obs["x"] for s in slots])
+            m_np = np.stack([s.obs["action_mask"] for s in slots]).astype(bool)
+            x, mask = torch.from_numpy(x_np), torch.from_numpy(m_np)
+            t0 = time.perf_counter()
+            with torch.no_grad():
+                logits, value = graph.forward(model, x.view(B * n, n_feat).to(device), B)
+                logp_all = masked_log_softmax_dense(logits.view(B, n), mask.to(device)).cpu()
+                gumbel = -torch.log(-torch.log(torch.rand((B, n), generator=gen).clamp_min(1e-20)))
+                action = (logp_all + gumbel).argmax(dim=1)
+            timings["rollout_forward_s"] += time.perf_counter() - t0
+            assert bool(mask[torch.arange(B), action].all()), "sampled a masked action"
+            buf_x[t], buf_mask[t], buf_act[t] = x, mask, action
+            buf_logp[t] = logp_all.gather(1, action[:, None]).squeeze(1)
+            buf_val[t] = value.cpu()
+            t0 = time.perf_counter()
+            rewards, dones = np.zeros(B), np.zeros(B, dtype=bool)
+            for i, slot in enumerate(slots):
+                a = int(action[i])
+                slot.obs, r, term, trunc, info = slot.env.step(a)
+                slot.actions.append(a)
+                slot.ep_return += r
+                rewards[i], dones[i] = r, term or trunc
+                if dones[i]:
+                    recent.append({"return": slot.ep_return,
+                                   "r_final": reward.final(info["psi"], info["sigma"], info["tau"],
+                                                           info["omega"]),
+                                   "psi": info["psi"], "omega": info["omega"],
+                                   "sigma": info["sigma"], "tau": info["tau"]})
+                    episodes_done += 1
+                    ep_stats_this_update += 1
+                    slot.episode += 1
+                    slot.reset()
+            timings["env_step_s"] += time.perf_counter() - t0
+            buf_rew[t] = torch.from_numpy(normalizer(rewards, dones))
+            buf_done[t] = torch.from_numpy(dones.astype(np.float32))
+            global_step += B
+
+        # ----- 2. GAE advantages (bootstrapped from the value of the next observation) --------
+        with torch.no_grad():
+            x_next = torch.from_numpy(np.stack([s.obs["x"] for s in slots]))
+            _, next_value = graph.forward(model, x_next.view(B * n, n_feat).to(device), B)
+            next_value = next_value.cpu()
+        advantages = torch.zeros((T, B))
+        last_gae = torch.zeros(B)
+        for t in reversed(range(T)):
+            nonterminal = 1.0 - buf_done[t]
+            v_next = next_value if t == T - 1 else buf_val[t + 1]
+            delta = buf_rew[t] + cfg.gamma * v_next * nonterminal - buf_val[t]
+            last_gae = delta + cfg.gamma * cfg.gae_lambda * nonterminal * last_gae
+            advantages[t] = last_gae
+        returns = advantages + buf_val
+
+        # ----- 3. PPO update --------------------------------------------------------------------
+        t0 = time.perf_counter()
+        model.train()
+        N = T * B
+        b_x, b_mask = buf_x.view(N, n, n_feat), buf_mask.view(N, n)
+        b_act, b_logp = buf_act.view(N), buf_logp.view(N)
+        b_adv, b_ret, b_val = advantages.view(N), returns.view(N), buf_val.view(N)
+        stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
+                 "clip_fraction": []}
+        mb = cfg.minibatch_size
+        for _epoch in range(cfg.update_epochs):
+            perm = torch.randperm(N, generator=gen)
+            for start in range(0, N, mb):
+                idx = perm[start:start + mb]
+                k = idx.numel()
+                mask_mb = b_mask[idx].to(device)
+                logits, new_value = graph.forward(model, b_x[idx].view(k * n, n_feat).to(device), k)
+                logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
+                new_logp = logp_all.gather(1, b_act[idx].to(device)[:, None]).squeeze(1)
+                p_all = logp_all.exp()
+                entropy = -(torch.where(mask_mb, p_all * logp_all, torch.zeros_like(p_all))).sum(1)
+                log_ratio = new_logp - b_logp[idx].to(device)
+                ratio = log_ratio.exp()
+                adv = b_adv[idx].to(device)
+                if cfg.norm_adv and k > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                pg_loss = torch.max(-adv * ratio,
+                                    -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+                v_loss = 0.5 * ((new_value - b_ret[idx].to(device)) ** 2).mean()
+                ent = entropy.mean()
+                loss = pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss
+                optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+                optimizer.step()
+                with torch.no_grad():
+                    stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
+                    stats["clip_fraction"].append(float(((ratio - 1).abs() > cfg.clip_coef)
+                                                        .float().mean()))
+                stats["policy_loss"].append(pg_loss.item())
+                stats["value_loss"].append(v_loss.item())
+                stats["entropy"].append(ent.item())
+        timings["update_s"] += time.perf_counter() - t0
+        update += 1
+
+        # ----- 4. metrics, checkpoint -----------------------------------------------------------
+        var_y = float(b_ret.var())
+        row = {"update": update, "episodes": episodes_done, "steps": global_step}
+        for key in ("return", "r_final", "psi", "omega", "sigma", "tau"):
+            row[key] = float(np.mean([e[key] for e in recent])) if recent else float("nan")
+        for key, vals in stats.items():
+            row[key] = float(np.mean(vals))
+        row["explained_variance"] = (float("nan") if var_y == 0
+                                     else 1.0 - float((b_ret - b_val).var()) / var_y)
+        row["wall_time_s"] = wall_offset + time.perf_counter() - t_start
+        rows.append(row)
+        _append_metric(out / "metrics.csv", row)
+        if writer is not None:
+            for key in METRIC_FIELDS[3:]:
+                if not math.isnan(row[key]):
+                    writer.add_scalar(f"train/{key}", row[key], update)
+        done = episodes_done >= cfg.episodes
+        if update % cfg.checkpoint_every == 0 or done:
+            _save_checkpoint(ckpt_path, model, optimizer, gen, normalizer, slots, recent, update,
+                             global_step, episodes_done, row["wall_time_s"])
+        if progress is not None:
+            progress(row, done)
+
+    if writer is not None:
+        writer.close()
+    timings["simulation_s"] = sim_time.total
+    timings["env_step_s"] -= sim_time.total  # env steps without their simulations
+    policy_path = out / "policy.pt"
+    if episodes_done >= cfg.episodes:
+        meta = {"city": cfg.city, "alpha": cfg.alpha, "init": cfg.init, "episodes": episodes_done,
+                "updates": update, "steps": global_step, "seed": cfg.seed, "model": cfg.model,
+                "command": command, "ppo": cfg.to_dict(), "reward": reward.to_dict()}
+        save_policy(policy_path, model, model_cfg, meta)
+        write_curve(out / "curve.png", rows, title=f"{cfg.city} α={cfg.alpha} {cfg.init}")
+    sim_time.restore()
+    return TrainResult(out, policy_path, update, episodes_done, global_step,
+                       wall_offset + time.perf_counter() - t_start, timings, model)
+
+
+# ----- helpers -------------------------------------------------------------------------------
+class _SimTimer:
+    """Adds up the time the envs spend in route-end simulations (for the time split)."""
+
+    def __init__(self, slots):
+        self.total = 0.0
+        self._saved = []
+        for slot in slots:
+            env = slot.env
+            orig = env._simulate
+            self._saved.append((env, orig))
+
+            def timed(orig=orig):
+                t0 = time.perf_counter()
+                try:
+                    return orig()
+                finally:
+                    self.total += time.perf_counter() - t0
+            env._simulate = timed
+
+    def restore(self):
+        for env, _orig in self._saved:
+            env.__dict__.pop("_simulate", None)
+
+
+def _city_fingerprint(city) -> str:
+    import hashlib
+
+    h = hashlib.sha1()
+    for arr in (city.link_ends, city.link_length, city.link_speed, city.demand, city.xy):
+        h.update(np.ascontiguousarray(np.asarray(arr, dtype=np.float64)).tobytes())
+    h.update(repr((city.transit_center, city.constraints)).encode())
+    return h.hexdigest()[:16]
+
+
+def _save_checkpoint(path, model, optimizer, gen, normalizer, slots, recent, update, global_step,
+                     episodes_done, wall_time_s) -> None:
+    payload = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+               "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
+               "normalizer": normalizer.state(), "envs": [s.state() for s in slots],
+               "recent": list(recent), "update": update, "global_step": global_step,
+               "episodes_done": episodes_done, "wall_time_s": wall_time_s}
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def _tensorboard(out: Path, first_step: int):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # pragma: no cover - tensorboard is a dependency
+        return None
+    return SummaryWriter(log_dir=str(out / "tb"), purge_step=first_step)
+
+
+def _write_metrics(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=METRIC_FIELDS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _append_metric(path: Path, row: dict) -> None:
+    """One row appended (a partial last line after a kill is dropped on resume)."""
+    buf = io.StringIO()
+    csv.DictWriter(buf, fieldnames=METRIC_FIELDS, lineterminator="\n").writerow(row)
+    with open(path, "a", newline="") as fh:
+        fh.write(buf.getvalue())
+
+
+def _read_metrics(path: Path, up_to_update: int) -> list[dict]:
+    """The metrics rows of updates 1..up_to_update (rows after the checkpoint are dropped)."""
+    if not path.exists():
+        return []
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            try:
+                row = {k: (int(r[k]) if k in ("update", "episodes", "steps") else float(r[k]))
+                       for k in METRIC_FIELDS}
+            except (TypeError, ValueError, KeyError):
+                continue
+            if row["update"] <= up_to_update:
+                rows.append(row)
+    return rows
+
+
+def smooth(values, window: int) -> np.ndarray:
+    """Trailing moving average (NaNs skipped), the same length as `values`."""
+    v = np.asarray(values, dtype=float)
+    out = np.full(v.shape, np.nan)
+    for i in range(v.size):
+        seg = v[max(0, i - window + 1):i + 1]
+        seg = seg[np.isfinite(seg)]
+        if seg.size:
+            out[i] = seg.mean()
+    return out
+
+
+def write_curve(path: Path, rows: list[dict], title: str = "") -> None:
+    """Mean episode return and R_final against episodes, smoothed (the paper's training curves)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    eps = [r["episodes"] for r in rows]
+    window = max(1, len(rows) // 50)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, label in ((axes[0], "return", "episode return"), (axes[1], "r_final", "R_final")):
+        vals = [r[key] for r in rows]
+        ax.plot(eps, vals, color="0.8", lw=0.8)
+        ax.plot(eps, smooth(vals, window), color="C0", lw=1.6)
+        ax.set_xlabel("episodes")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+
+
+def paper_config(**overrides) -> PPOConfig:
+    """The paper's PPO settings with the paper's model (the `--model paper` preset)."""
+    return replace(PPOConfig(model="paper"), **overrides)

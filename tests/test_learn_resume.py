@@ -1,0 +1,65 @@
+"""Training is reproducible: same seed → same parameters; a killed and resumed run ends with the
+same parameters as the uninterrupted one; a resume with another configuration is refused."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from env_helpers import hand_city
+from transitnet.errors import TransitnetError
+from transitnet.learn import load_policy
+from transitnet.learn.ppo import PPOConfig, train
+
+CFG = PPOConfig(city="grid6", alpha=1.0, init="random", episodes=24, n_envs=2, rollout_steps=8,
+                minibatch_size=4, update_epochs=2, checkpoint_every=3, seed=7)
+
+
+def _run(out, cfg=CFG, **kw):
+    return train(cfg, out, city=hand_city(3, 4), tensorboard=False, **kw)
+
+
+def _same(m1, m2):
+    s1, s2 = m1.state_dict(), m2.state_dict()
+    return s1.keys() == s2.keys() and all(torch.equal(s1[k], s2[k]) for k in s1)
+
+
+def test_resume_ends_with_the_same_parameters(tmp_path):
+    full = _run(tmp_path / "full")
+    assert full.episodes >= CFG.episodes and full.updates > 6
+    # killed after update 7: its last checkpoint is update 6; resume goes on from there
+    part = _run(tmp_path / "part", stop_after_updates=7)
+    assert part.updates == 7 and not (tmp_path / "part" / "policy.pt").exists()
+    resumed = _run(tmp_path / "part", resume=True)
+    assert resumed.updates == full.updates and resumed.steps == full.steps
+    assert _same(full.model, resumed.model)
+    p1, p2 = load_policy(tmp_path / "full" / "policy.pt"), load_policy(tmp_path / "part" / "policy.pt")
+    assert _same(p1.model, p2.model)
+    rows_full = (tmp_path / "full" / "metrics.csv").read_text().splitlines()
+    rows_res = (tmp_path / "part" / "metrics.csv").read_text().splitlines()
+    assert len(rows_full) == len(rows_res) == full.updates + 1
+    strip = lambda rows: [r.rsplit(",", 1)[0] for r in rows]  # wall time differs
+    assert strip(rows_full) == strip(rows_res)
+
+
+def test_same_seed_same_parameters_other_seed_differs(tmp_path):
+    cfg = PPOConfig(**{**CFG.to_dict(), "episodes": 6})
+    a, b = _run(tmp_path / "a", cfg), _run(tmp_path / "b", cfg)
+    assert _same(a.model, b.model)
+    c = _run(tmp_path / "c", PPOConfig(**{**cfg.to_dict(), "seed": 8}))
+    assert not _same(a.model, c.model)
+
+
+def test_resume_refuses_another_configuration(tmp_path):
+    _run(tmp_path / "r", stop_after_updates=3)
+    other = PPOConfig(**{**CFG.to_dict(), "learning_rate": 1e-3})
+    with pytest.raises(TransitnetError, match="different configuration.*learning_rate"):
+        _run(tmp_path / "r", other, resume=True)
+    with pytest.raises(TransitnetError, match="already holds a training run"):
+        _run(tmp_path / "r")
+    with pytest.raises(TransitnetError, match="nothing to resume"):
+        _run(tmp_path / "empty", resume=True)
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert cfg["run"]["ppo"]["seed"] == 7 and cfg["run"]["model"]["name"] == "default"

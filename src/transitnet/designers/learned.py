@@ -20,7 +20,9 @@ best-of-N is judged out of sample like the genetic designer.
 from __future__ import annotations
 
 import copy
+import zipfile
 from functools import lru_cache
+from pathlib import Path
 
 from transitnet.data.city import City, DesignConstraints
 from transitnet.designers.base import DesignConfig, register
@@ -45,6 +47,11 @@ def load_policy_file(path):
         raise PolicyError(f"{path}: policy file not found") from None
     except IsADirectoryError:
         raise PolicyError(f"{path}: is a folder, not a policy file") from None
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive with its index at the end
+        size = Path(path).stat().st_size
+        raise PolicyError(f"{path}: not a policy file ({'empty' if size == 0 else f'{size} bytes'}"
+                          f", not the archive torch.save writes: damaged, cut short or another "
+                          f"kind of file)")
     return _load(str(path), sha), sha
 
 

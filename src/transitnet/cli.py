@@ -292,6 +292,26 @@ def experiment_cmd(
     sys.stdout.write((Path(out) / "summary.md").read_text())
 
 
+@app.command("train")
+@user_errors
+def train_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+              alpha: float = typer.Option(..., "--alpha", help="modal split α of the simulations"),
+              init: str = typer.Option(..., "--init", help="route start: transit_center | random"),
+              episodes: int = typer.Option(2000, "--episodes", help="training episodes"),
+              model: str = typer.Option("default", "--model", help="policy model: default | paper"),
+              seed: int = typer.Option(0, "--seed", help="training seed"),
+              device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
+              envs: int = typer.Option(8, "--envs", help="environments stepped together"),
+              out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
+              resume: bool = typer.Option(False, "--resume",
+                                          help="continue the run in --out from its last checkpoint")):
+    """Train the GATv2 policy with PPO on the fast evaluator (paper §3.3)."""
+    from transitnet.learn.train_command import train_command
+
+    train_command(console, city=city, alpha=alpha, init=init, episodes=episodes, model=model,
+                  seed=seed, device=device, envs=envs, out=out, resume=resume)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

@@ -1,0 +1,74 @@
+"""`transitnet train`: the command-line side of the trainer (options → PPOConfig, Rich progress)."""
+
+from __future__ import annotations
+
+import shlex
+import warnings
+from pathlib import Path
+
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
+
+from transitnet.errors import TransitnetError
+
+
+def train_command_line(*, city, alpha, init, episodes, model, seed, device, envs, out) -> str:
+    """The canonical command that reproduces a run (recorded in config.json and policy.pt)."""
+    args = ["transitnet", "train", "--city", city, "--alpha", f"{alpha:g}", "--init", init,
+            "--episodes", str(episodes), "--model", model, "--seed", str(seed), "--device",
+            device, "--envs", str(envs), "--out", out]
+    return shlex.join(args)
+
+
+def train_command(console, *, city, alpha, init, episodes, model, seed, device, envs, out,
+                  resume) -> None:
+    from transitnet.cli_support import check_scenario_options, load_city_arg, require_demand
+    from transitnet.learn.ppo import PPOConfig, train
+
+    check_scenario_options(alpha=alpha, seed=seed)
+    if envs < 1:
+        raise TransitnetError(f"--envs must be at least 1, got {envs}")
+    if episodes < 1:
+        raise TransitnetError(f"--episodes must be at least 1, got {episodes}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        c = load_city_arg(city)
+    require_demand(c)
+    out_path = Path(out)
+    if out_path.exists() and not out_path.is_dir():
+        raise TransitnetError(f"--out {out}: is a file, expected a run folder")
+    rollout = 128 if 128 % envs == 0 else envs * max(1, round(128 / envs))
+    cfg = PPOConfig(city=city, alpha=alpha, init=init, episodes=episodes, seed=seed, model=model,
+                    device=device, n_envs=envs, rollout_steps=rollout)
+    command = train_command_line(city=city, alpha=alpha, init=init, episodes=episodes,
+                                 model=model, seed=seed, device=device, envs=envs, out=out)
+    progress = Progress(
+        TextColumn("[bold]train[/]"), BarColumn(bar_width=20), MofNCompleteColumn(),
+        TextColumn("episodes"),
+        TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+        TextColumn("{task.fields[stats]}"), console=console, transient=False)
+
+    task = progress.add_task("train", total=episodes, rate="", stats="")
+    started = []
+
+    def on_update(row, done):
+        if not started:  # shown from the first update on: a refused run prints no bar
+            progress.start()
+            started.append(True)
+        rate = row["episodes"] / row["wall_time_s"] if row["wall_time_s"] > 0 else 0.0
+        stats = (f"return {row['return']:.1f} R_final {row['r_final']:.2f} "
+                 f"entropy {row['entropy']:.3f}")
+        progress.update(task, completed=min(row["episodes"], episodes),
+                        rate=f"{rate:.2f} ep/s", stats=stats)
+
+    try:
+        res = train(cfg, out_path, resume=resume, city=c, command=command, progress=on_update)
+    finally:
+        if started:
+            progress.stop()
+    t = res.timings
+    console.print(f"trained {res.episodes} episodes ({res.steps} steps, {res.updates} updates) in "
+                  f"{res.wall_time_s / 60:.1f} min: simulations {t['simulation_s']:.0f} s, "
+                  f"rollout forwards {t['rollout_forward_s']:.0f} s, PPO updates "
+                  f"{t['update_s']:.0f} s (this session)")
+    console.print(f"policy: {res.policy_path}")

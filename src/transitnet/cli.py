@@ -85,20 +85,26 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
                   min_nodes: Optional[int] = typer.Option(None, "--min-nodes",
                                                           help="min nodes per route (default: the city's)"),
                   max_nodes: Optional[int] = typer.Option(None, "--max-nodes",
-                                                          help="max nodes per route (default: the city's)")):
+                                                          help="max nodes per route (default: the city's)"),
+                  fleet_budget: Optional[int] = typer.Option(
+                      None, "--fleet-budget", help="most vehicles the network may run "
+                      "(default: no budget)")):
     """Validate a route network and print Ψ, ω, per-route frequency, fleet size, route lengths.
 
     A routes file is held to the design constraints K, L_min, L_max (the city's metadata unless
-    given here); `existing` routes are checked as stop sequences only."""
-    from transitnet.network import (bus_trips, coverage_potential, max_load_frequencies, overlap,
-                                    vehicles_per_route)
+    given here); `existing` routes are checked as stop sequences only. With --fleet-budget the
+    frequencies are the budgeted ones (vehicles × 3600 / cycle when the budget binds)."""
+    from transitnet.cli_support import service_settings_from_options
+    from transitnet.network import bus_trips, coverage_potential, overlap
+    from transitnet.network.frequencies import budget_frequencies
 
     check_scenario_options(alpha=alpha)
+    service = service_settings_from_options(fleet_budget=fleet_budget)
     c = _load(city)
     net = load_network_arg(c, routes, design_rules=True,
                            constraints=design_constraints(c, n_routes, min_nodes, max_nodes))
-    fr = max_load_frequencies(c, net, alpha)
-    veh = vehicles_per_route(c, net, fr.freq, service=fr.service)
+    fr = budget_frequencies(c, net, alpha, service=service)
+    veh = fr.vehicles
     lengths, times = net.route_lengths_m(), net.route_times(fr.service.dwell_s)
     out = {
         "city": c.name, "routes_source": routes, "valid": True, "alpha": alpha,
@@ -109,9 +115,12 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
         "routes": [{"name": r.name or f"route {k + 1}", "nodes": c.ids(r.nodes),
                     "n_nodes": len(r.nodes), "stops": c.ids(r.stop_nodes),
                     "n_stops": r.n_stops, "length_m": float(lengths[k]),
-                    "one_way_time_s": float(times[k]), "frequency": int(fr.freq[k]),
+                    "one_way_time_s": float(times[k]), "frequency": _freq_value(fr.freq[k]),
                     "q_max": float(fr.q_max[k]), "vehicles": int(veh[k])}
                    for k, r in enumerate(net.routes)],
+        **({"fleet_budget": fleet_budget, "budget_bound": fr.budget_bound,
+            "max_load_fleet_size": int(vehicles_per_route_of(c, net, fr))}
+           if fleet_budget is not None else {}),
     }
     if as_json:
         print_json(out)
@@ -122,13 +131,32 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
         t.add_column(col, justify="left" if col == "route" else "right")
     for r in out["routes"]:
         t.add_row(r["name"], str(r["n_nodes"]), str(r["n_stops"]), f"{r['length_m'] / 1000:.2f}",
-                  f"{r['one_way_time_s'] / 60:.1f}", f"{r['q_max']:.1f}", str(r["frequency"]),
-                  str(r["vehicles"]))
+                  f"{r['one_way_time_s'] / 60:.1f}", f"{r['q_max']:.1f}",
+                  f"{r['frequency']:.2f}" if isinstance(r["frequency"], float)
+                  else str(r["frequency"]), str(r["vehicles"]))
     console.print(t)
     console.print(f"valid; Ψ = {out['psi']:.4f}, ω = {out['omega']:.4f}, fleet = {out['fleet_size']} "
                   f"vehicles, bus trips over H = {out['bus_trips']}, nodes covered "
                   f"{out['nodes_covered']}, edges used {out['edges_used']} "
                   f"(shared {out['edges_shared']})", highlight=False)
+    if fleet_budget is not None:
+        console.print(f"fleet budget {fleet_budget}: " + (
+            f"binding, the max-load fleet of {out['max_load_fleet_size']} vehicles cut to "
+            f"{out['fleet_size']}" if fr.budget_bound else
+            f"not binding (max-load fleet {out['max_load_fleet_size']})"), highlight=False)
+
+
+def _freq_value(f):
+    """A frequency for JSON: whole numbers as int (max-load rule), budgeted ones as float."""
+    return int(f) if float(f).is_integer() else float(f)
+
+
+def vehicles_per_route_of(c, net, fr) -> int:
+    """The max-load fleet behind a budgeted frequency result."""
+    from transitnet.network import vehicles_per_route
+
+    ml = fr.max_load_freq if fr.budget_bound else fr.freq
+    return int(vehicles_per_route(c, net, ml, service=fr.service).sum())
 
 
 @app.command("static-eval")
@@ -172,13 +200,26 @@ def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or 
                      help="fast mode: buses queue behind a bus dwelling at a single-berth stop"),
                  uxsim_steps: bool = typer.Option(
                      True, "--uxsim-steps/--exact-times",
-                     help="fast mode: bus link times on UXsim's step grid, or exact")):
-    """Simulate a route network: the seven metrics, demand served, Ψ, ω (spec §3–§4)."""
+                     help="fast mode: bus link times on UXsim's step grid, or exact"),
+                 fleet_budget: Optional[int] = typer.Option(
+                     None, "--fleet-budget",
+                     help="most vehicles the network may run (default: no budget); above the "
+                          "max-load fleet it changes nothing"),
+                 cost_per_vehicle_hour: float = typer.Option(
+                     0.0, "--cost-per-vehicle-hour", help="operating cost of a vehicle-hour "
+                     "(default 0: not costed)"),
+                 cost_per_vehicle_km: float = typer.Option(
+                     0.0, "--cost-per-vehicle-km", help="operating cost of a vehicle-km "
+                     "(default 0: not costed)")):
+    """Simulate a route network: the seven metrics, demand served, Ψ, ω, fleet and operating
+    cost (spec §3–§4)."""
     from transitnet.cli_support import simulate_command
 
     simulate_command(console, city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,
                      json_out=json_out, engine=engine, link_times=link_times,
-                     bus_queueing=bus_queueing, uxsim_steps=uxsim_steps)
+                     bus_queueing=bus_queueing, uxsim_steps=uxsim_steps,
+                     fleet_budget=fleet_budget, cost_per_vehicle_hour=cost_per_vehicle_hour,
+                     cost_per_vehicle_km=cost_per_vehicle_km)
 
 
 @app.command("design")
@@ -251,29 +292,46 @@ def experiment_cmd(
         uxsim_steps: bool = typer.Option(
             True, "--uxsim-steps/--exact-times",
             help="fast mode: bus link times on UXsim's step grid, or exact"),
+        fleet_budget: Optional[list[str]] = typer.Option(
+            None, "--fleet-budget", help="fleet budget(s) of every design and evaluation: N "
+            "vehicles or 'existing' (the real network's fleet at each α); several "
+            "(--fleet-budget 30 49 70 100) run one experiment each in OUT/budget_<B>/ and "
+            "draw the cost–service frontier (OUT/frontier.md, frontier.png)"),
+        cost_per_vehicle_hour: float = typer.Option(
+            0.0, "--cost-per-vehicle-hour", help="operating cost of a vehicle-hour (default 0)"),
+        cost_per_vehicle_km: float = typer.Option(
+            0.0, "--cost-per-vehicle-km", help="operating cost of a vehicle-km (default 0)"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
     The fast-mode switches apply to the evaluation and to the genetic designer's objective; like
     every setting a row depends on they are recorded in experiment.json, and a resume with other
-    values is refused."""
+    values is refused. So does the fleet budget: the designers optimise under it."""
     from transitnet.errors import TransitnetError
     from transitnet.experiments import ExperimentSettings, run_experiment
     from transitnet.experiments.runner import LINK_TIMES_CLI
-    from transitnet.sim.config import SimConfig
 
     if link_times not in LINK_TIMES_CLI:
         raise TransitnetError(f"--link-times must be one of {', '.join(LINK_TIMES_CLI)}, "
                               f"got {link_times!r}")
-    sim = SimConfig(link_times=LINK_TIMES_CLI[link_times], fast_bus_queueing=bus_queueing,
-                    fast_uxsim_steps=uxsim_steps)
+    from transitnet.cli_support import parse_fleet_budget, sim_config_from_options
+
+    sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
+                                  uxsim_steps=uxsim_steps,
+                                  cost_per_vehicle_hour=cost_per_vehicle_hour,
+                                  cost_per_vehicle_km=cost_per_vehicle_km)
 
     # `--alpha 0.3 1.0 --init transit_center random`: click gives each flag its first value and
-    # leaves the rest in ctx.args; names go to --init, numbers to --alpha
+    # leaves the rest in ctx.args; names go to --init, numbers to --alpha, and (with
+    # --fleet-budget) 'existing' and whole numbers > 1, which no modal split is, to the budgets
     alphas, inits = list(alpha), [i for v in init for i in v.split(",") if i]
+    budgets = [b for v in (fleet_budget or []) for b in v.split(",") if b]
     for extra in ctx.args:
         if extra in ("transit_center", "random"):
             inits.append(extra)
+            continue
+        if fleet_budget and (extra == "existing" or (extra.isdigit() and int(extra) > 1)):
+            budgets.append(extra)
             continue
         try:
             alphas.append(float(extra))
@@ -286,9 +344,20 @@ def experiment_cmd(
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(sim_seed), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim)
-    run_experiment(out, settings, console=console)
+    budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 
+    if len(budgets) > 1:  # the cost–service frontier
+        from transitnet.experiments.runner import run_frontier
+
+        run_frontier(out, settings, budgets, console=console)
+        sys.stdout.write((Path(out) / "frontier.md").read_text())
+        return
+    if budgets:
+        from dataclasses import replace
+
+        settings = replace(settings, fleet_budget=budgets[0])
+    run_experiment(out, settings, console=console)
     sys.stdout.write((Path(out) / "summary.md").read_text())
 
 

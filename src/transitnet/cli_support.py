@@ -83,17 +83,61 @@ def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python") -> No
             raise TransitnetError(f"{option}: {exc}") from None
 
 
+BUDGET_OPTIONS = {"fleet_budget": "--fleet-budget",
+                  "cost_per_vehicle_hour": "--cost-per-vehicle-hour",
+                  "cost_per_vehicle_km": "--cost-per-vehicle-km"}
+"""Command-line options of the fleet budget and the unit operating costs."""
+
+
+def _with_option_names(make, settings: dict):
+    """Build settings; a bad budget or unit cost is one line naming its option."""
+    from transitnet.network.service import SettingsError
+
+    try:
+        return make()
+    except SettingsError as exc:
+        for field_name, option in BUDGET_OPTIONS.items():
+            if f".{field_name} " in str(exc):
+                raise TransitnetError(f"{option} must be "
+                                      + ("a whole number of vehicles >= 1"
+                                         if field_name == "fleet_budget"
+                                         else "a finite number >= 0")
+                                      + f", got {settings.get(field_name)!r}") from None
+        raise
+
+
+def parse_fleet_budget(text: str):
+    """One `--fleet-budget` value: 'existing' or a whole number of vehicles >= 1."""
+    t = str(text).strip()
+    if t == "existing":
+        return t
+    if t.isdigit() and int(t) >= 1:
+        return int(t)
+    raise TransitnetError(f"--fleet-budget must be a whole number of vehicles >= 1 or "
+                          f"'existing', got {text!r}")
+
+
+def service_settings_from_options(**settings):
+    """The network rules' ServiceSettings with the command line's budget/unit costs."""
+    from transitnet.network.service import ServiceSettings
+
+    return _with_option_names(lambda: ServiceSettings(**settings), settings)
+
+
 def sim_config_from_options(*, link_times: str = "congested", bus_queueing: bool = True,
                             uxsim_steps: bool = True, **settings):
     """A SimConfig from the fast-mode switches of `simulate`/`experiment` (defaults: the
-    SimConfig defaults); other SimConfig fields pass through `settings`."""
+    SimConfig defaults); other SimConfig fields (the fleet budget and unit costs among them)
+    pass through `settings`."""
     from transitnet.sim import SimConfig
 
     if link_times not in LINK_TIMES_CHOICES:
         raise TransitnetError(f"--link-times must be one of {', '.join(LINK_TIMES_CHOICES)}, "
                               f"got {link_times!r}")
-    return SimConfig(link_times=LINK_TIMES_CHOICES[link_times], fast_bus_queueing=bus_queueing,
-                     fast_uxsim_steps=uxsim_steps, **settings)
+    return _with_option_names(
+        lambda: SimConfig(link_times=LINK_TIMES_CHOICES[link_times],
+                          fast_bus_queueing=bus_queueing, fast_uxsim_steps=uxsim_steps,
+                          **settings), settings)
 
 
 def write_json_atomic(path, obj, *, option: str = "--json") -> None:
@@ -123,7 +167,8 @@ def check_output_file(path, *, option: str, inputs=()) -> None:
 
 def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engine,
                      link_times="congested", bus_queueing=True, uxsim_steps=True,
-                     allow_disconnected=False) -> dict:
+                     allow_disconnected=False, fleet_budget=None, cost_per_vehicle_hour=0.0,
+                     cost_per_vehicle_km=0.0) -> dict:
     """`transitnet simulate`: every check before the run, the run, the table, the JSON."""
     from rich.table import Table
 
@@ -134,13 +179,18 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
     check_scenario_options(alpha=alpha, seed=seed, mode=mode, engine=engine)
     cfg = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
                                   uxsim_steps=uxsim_steps, uxsim_engine=engine,
-                                  progress=(mode == "uxsim"))
+                                  progress=(mode == "uxsim"), fleet_budget=fleet_budget,
+                                  cost_per_vehicle_hour=cost_per_vehicle_hour,
+                                  cost_per_vehicle_km=cost_per_vehicle_km)
     c = load_city_arg(city, allow_disconnected=allow_disconnected)
     if json_out:  # before the run: a wrong output path must not cost a simulation
         check_output_file(json_out, option="--json",
                           inputs=city_input_files(c) + ([] if routes == "existing" else [routes]))
     require_demand(c)
     net = load_network_arg(c, routes, design_rules=False)
+    if fleet_budget is not None and fleet_budget < net.n_routes:  # before any simulation
+        raise TransitnetError(f"--fleet-budget {fleet_budget} is below the {net.n_routes} "
+                              f"routes of {routes} (every route needs a vehicle)")
     warmup()
     if mode == "fast" and cfg.link_times == "uxsim":  # the cached car-only table is start-up
         from transitnet.sim.linktable import car_link_table
@@ -149,7 +199,8 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
     res = evaluate(c, net, alpha=alpha, mode=mode, seed=seed, config=cfg)
     out = {"city": c.name, "routes_source": routes, **res.to_json()}
     t = Table(title=f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} mode, "
-                    f"seed {seed}", show_header=False)
+                    f"seed {seed}" + (f", fleet budget {fleet_budget}" if fleet_budget is not None
+                                      else ""), show_header=False)
     for label, value in summary_table_rows(res):
         t.add_row(label, value)
     console.print(t)

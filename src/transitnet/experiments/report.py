@@ -19,6 +19,10 @@ from transitnet.sim.metrics import METRIC_LABELS, PAPER_METRICS
 METRICS = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better) for k in PAPER_METRICS]
 EXTRA = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better)
          for k in ("reward", "psi", "omega", "demand_served")]
+COST = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better)
+        for k in ("vehicle_km_per_h", "operating_cost_per_h", "wait_pax_hours_per_h",
+                  "in_vehicle_pax_hours_per_h")]
+"""What the service costs and what the passengers spend, per hour (rows after EXTRA)."""
 DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
                    "greedy_demand": "Greedy demand", "greedy_shortest": "Greedy shortest",
                    "genetic": "Genetic"}
@@ -96,7 +100,7 @@ def aggregate(rows: list[dict]) -> dict:
     out = {}
     for key, rs in groups.items():
         stats = {}
-        for col, _, _ in METRICS + EXTRA:
+        for col, _, _ in METRICS + EXTRA + COST:
             vals = np.array([_f(r.get(col)) for r in rs], dtype=float)
             vals = vals[np.isfinite(vals)]
             if vals.size:
@@ -129,6 +133,17 @@ def _sim_line(settings) -> str:
         parts.append(f"fast-mode link times {'congested' if sim.link_times == 'uxsim' else 'free'}, "
                      f"bus queueing {'on' if sim.fast_bus_queueing else 'off'}, "
                      f"bus link times {'on UXsim steps' if sim.fast_uxsim_steps else 'exact'}")
+        if sim.cost_per_vehicle_hour or sim.cost_per_vehicle_km:
+            parts.append(f"unit costs {sim.cost_per_vehicle_hour:g} per vehicle-hour, "
+                         f"{sim.cost_per_vehicle_km:g} per vehicle-km")
+        else:
+            parts.append("no unit costs (operating cost 0)")
+    budget = getattr(settings, "fleet_budget", None)
+    if budget is None and sim is not None:
+        budget = sim.fleet_budget
+    if budget is not None:
+        parts.append(f"fleet budget {budget} vehicles" if budget != "existing" else
+                     "fleet budget: the real network's fleet at each α")
     reward = getattr(settings, "reward", None)
     if reward is not None:
         parts.append("reward β3..β6 = " + ", ".join(
@@ -169,7 +184,7 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
             lines += [f"### α = {a}", ""]
             lines.append("| Metric | " + " | ".join(DESIGNER_LABELS.get(d, d) for d in ds) + " |")
             lines.append("|---|" + "---:|" * len(ds))
-            for col, label, arrow in METRICS + EXTRA:
+            for col, label, arrow in METRICS + EXTRA + COST:
                 cells = [_cell(agg[(init, a, d)].get(col), col) for d in ds]
                 lines.append(f"| {label} {arrow} | " + " | ".join(cells) + " |")
             lines.append("")
@@ -223,3 +238,110 @@ def write_reports(out: Path, rows: list[dict], settings, *, elapsed_s: float | N
         plot_bars(rows, out / "bars.png", init=main)
     elif rows:  # only real-world rows
         plot_bars(rows, out / "bars.png", init=rows[0]["init"])
+
+
+# ----------------------------------------------------------------------------------------------
+# the cost–service frontier (runner.run_frontier)
+# ----------------------------------------------------------------------------------------------
+FRONTIER_COLUMNS = ("fleet_size", "demand_served", "travel_time_min", "vehicle_km_per_h",
+                    "operating_cost_per_h", "wait_pax_hours_per_h", "in_vehicle_pax_hours_per_h")
+
+
+def frontier_points(rows: list[dict]) -> dict:
+    """{(alpha, designer, init, budget): {column: mean}} over the designs of each budget."""
+    groups: dict = defaultdict(list)
+    for r in rows:
+        groups[(str(r["alpha"]), r["designer"], r["init"], str(r["budget"]))].append(r)
+    out = {}
+    for key, rs in groups.items():
+        stats = {}
+        for col in FRONTIER_COLUMNS:
+            vals = np.array([_f(r.get(col)) for r in rs], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            if vals.size:
+                stats[col] = float(vals.mean())
+        stats["n"] = len(rs)
+        out[key] = stats
+    return out
+
+
+def _budget_order(b: str):
+    return (1, 0) if b == "existing" else (0, int(b))
+
+
+def frontier_markdown(rows: list[dict], settings, budgets) -> str:
+    """One table per α: every designer, start and budget, fleet against service and cost."""
+    pts = frontier_points(rows)
+    alphas = sorted({k[0] for k in pts}, key=float)
+    lines = [f"# Cost–service frontier: {settings.city}", "",
+             f"- fleet budgets: {', '.join(str(b) for b in budgets)} (existing = the real "
+             f"network's fleet at that α); one experiment per budget in budget_<B>/",
+             f"- evaluation: `{settings.eval_mode}` mode; cells: mean over the designs of a "
+             f"budget", _sim_line(settings),
+             "- ★ the real network at its own fleet (budget existing: unchanged)", ""]
+    head = ("Designer", "Start", "Budget", "Fleet", "Demand served (%)", "Travel time (min)",
+            "Vehicle-km/h", "Operating cost/h", "Wait pax-h/h", "In-vehicle pax-h/h")
+    for a in alphas:
+        lines += [f"## α = {a}", "", "| " + " | ".join(head) + " |",
+                  "|---|---|---:" + "|---:" * (len(head) - 3) + "|"]
+        keys = sorted((k for k in pts if k[0] == a),
+                      key=lambda k: (list(DESIGNER_LABELS).index(k[1])
+                                     if k[1] in DESIGNER_LABELS else 99, k[1], k[2],
+                                     _budget_order(k[3])))
+        for k in keys:
+            p = pts[k]
+            star = " ★" if k[1] == "real_world" and k[3] == "existing" else ""
+            cells = [DESIGNER_LABELS.get(k[1], k[1]) + star, INIT_LABELS.get(k[2], k[2]), k[3]]
+            cells += [("{:.0f}" if c == "fleet_size" else "{:.2f}").format(p[c]) if c in p
+                      else "–" for c in FRONTIER_COLUMNS]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def plot_frontier(rows: list[dict], path, *, city: str = "") -> bool:
+    """Per α: demand served and mean travel time against fleet, one line per designer and
+    start through its budgets, the real network at its own fleet as a star."""
+    pts = frontier_points(rows)
+    if not pts:
+        return False
+    plt = _mpl()
+    alphas = sorted({k[0] for k in pts}, key=float)
+    fig, axes = plt.subplots(len(alphas), 2, figsize=(12, 4.2 * len(alphas)), squeeze=False)
+    cmap = plt.get_cmap("tab10")
+    designers = _order({k[1] for k in pts})
+    styles = {"transit_center": "-", "random": "--"}
+    for i, a in enumerate(alphas):
+        for j, (col, label) in enumerate((("demand_served", "Demand served (%) ↑"),
+                                          ("travel_time_min", "Mean travel time (min) ↓"))):
+            ax = axes[i, j]
+            for di, d in enumerate(designers):
+                for init in sorted({k[2] for k in pts if k[0] == a and k[1] == d}):
+                    ks = [k for k in pts if k[:3] == (a, d, init) and col in pts[k]]
+                    if d == "real_world":
+                        own = [k for k in ks if k[3] == "existing"]
+                        for k in own:
+                            ax.scatter([pts[k]["fleet_size"]], [pts[k][col]], marker="*",
+                                       s=260, color="black", zorder=5,
+                                       label="Real-world (its own fleet)")
+                        ks = [k for k in ks if k[3] != "existing"]
+                        if not ks:
+                            continue
+                    xy = sorted((pts[k]["fleet_size"], pts[k][col]) for k in ks)
+                    if not xy:
+                        continue
+                    ax.plot([p[0] for p in xy], [p[1] for p in xy], styles.get(init, ":"),
+                            marker="o", ms=4, color="grey" if d == "real_world" else cmap(di % 10),
+                            label=f"{DESIGNER_LABELS.get(d, d)}"
+                                  + ("" if d == "real_world" else
+                                     f" ({INIT_LABELS.get(init, init)})")
+                                  + (" under the budgets" if d == "real_world" else ""))
+            ax.set_xlabel("fleet (vehicles)")
+            ax.set_title(f"{label} · α = {a}", fontsize=10)
+            ax.grid(alpha=0.3)
+        axes[i, 0].legend(fontsize=7, loc="best")
+    fig.suptitle(f"Cost–service frontier{': ' + city if city else ''}")
+    fig.tight_layout()
+    _save_fig(fig, path)
+    plt.close(fig)
+    return True

@@ -87,6 +87,21 @@ REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COL
 LOCK_NAME = ".lock"
 LINK_TIMES_CLI = {"congested": "uxsim", "free": "free"}
 """`--link-times` spelling → `SimConfig.link_times`."""
+EXISTING_BUDGET = "existing"
+"""`--fleet-budget existing`: the real network's fleet at the row's α."""
+
+
+def existing_fleet(city, alpha: float, sim: SimConfig) -> int:
+    """The max-load fleet of the city's existing routes at `alpha` (no budget)."""
+    from transitnet.network.frequencies import budget_frequencies
+    from transitnet.network.routes import RouteNetwork
+
+    if not city.existing_routes:
+        raise TransitnetError(f"--fleet-budget existing: {city.name} has no existing routes "
+                              f"to take the fleet from; give a number of vehicles")
+    net = RouteNetwork.existing(city).validate(None)
+    fr = budget_frequencies(city, net, float(alpha), service=replace(sim, fleet_budget=None))
+    return int(fr.vehicles.sum())
 
 
 @dataclass(frozen=True)
@@ -108,6 +123,24 @@ class ExperimentSettings:
     """Simulation settings of the evaluation (and of the genetic designer's objective)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward coefficients of the `reward` column (and of the genetic designer's objective)."""
+    fleet_budget: int | str | None = None
+    """The fleet budget B of every design and evaluation: a number of vehicles, "existing"
+    (the real network's max-load fleet at each α: 49 / 134 on Bloomington) or None (no budget;
+    `sim.fleet_budget` stands). A list of budgets is `run_frontier`."""
+
+    def budget_at(self, city, alpha: float) -> int | None:
+        """B at modal split `alpha` (resolves "existing" on `city`)."""
+        b = self.fleet_budget
+        if b is None:
+            return self.sim.fleet_budget
+        if b == EXISTING_BUDGET:
+            return existing_fleet(city, alpha, self.sim)
+        return int(b)
+
+    def sim_at(self, city, alpha: float) -> SimConfig:
+        """The simulation settings of the designs and evaluations at `alpha` (budget set)."""
+        b = self.budget_at(city, alpha)
+        return self.sim if b == self.sim.fleet_budget else replace(self.sim, fleet_budget=b)
 
     def genetic_config(self):
         """The `GAConfig` of the genetic designs (budget from these settings)."""
@@ -124,6 +157,12 @@ class ExperimentSettings:
 
         sim = self.sim.to_json()
         sim.pop("progress", None)  # display only
+        # settings added after experiments were first recorded: absent at their defaults, so
+        # a folder written before them resumes
+        for k, default in (("fleet_budget", None), ("cost_per_vehicle_hour", 0.0),
+                           ("cost_per_vehicle_km", 0.0)):
+            if k in sim and sim[k] == default:
+                sim.pop(k)
         return {"transitnet_version": __version__,
                 "city": (city_fingerprint(city, self.city) if city is not None
                          else {"name": self.city}),
@@ -140,7 +179,12 @@ class ExperimentSettings:
                                          if k not in ("time_budget_s", "max_evaluations",
                                                       "population")}),
                 "sim_config": sim,
-                "reward": self.reward.to_dict()}
+                "reward": self.reward.to_dict(),
+                **({"fleet_budget": {"spec": self.fleet_budget,
+                                     "vehicles": {_fmt_alpha(a): self.budget_at(city, a)
+                                                  for a in self.alphas}
+                                     if city is not None else None}}
+                   if self.fleet_budget is not None else {})}
 
 
 @dataclass(frozen=True)
@@ -327,7 +371,7 @@ def read_experiment_json(path: Path) -> dict:
 def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
     """Refuse a resume whose inputs differ from the recorded ones, saying what changed."""
     old = read_experiment_json(meta_path)
-    missing = [k for k in fp if k not in old]
+    missing = [k for k in fp if k not in old and k != "fleet_budget"]  # absent: no budget
     if missing:
         raise TransitnetError(f"{meta_path}: no {', '.join(repr(k) for k in missing)} entry "
                               f"(written by another transitnet version?); cannot tell whether "
@@ -527,7 +571,10 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     from transitnet.sim import evaluate
 
     path = out / "designs" / f"{job.name}.json"
+    sim = settings.sim_at(city, job.alpha)  # the fleet budget of this α, if any
     cfg_d = design_config_for(settings, job)
+    if sim is not settings.sim:
+        cfg_d = replace(cfg_d, sim_config=sim)
     check = job.designer != "real_world"
     t0 = time.perf_counter()
     design_s = math.nan
@@ -547,7 +594,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     t1 = time.perf_counter()
     for s in settings.sim_seeds:
         res = evaluate(city, net, alpha=float(job.alpha), mode=settings.eval_mode, seed=int(s),
-                       config=settings.sim)
+                       config=sim)
         sigma, tau = sigma_tau(res)
         rewards.append(settings.reward.final(res.psi, sigma, tau, res.omega))
         per_seed.append(flatten_metrics(res.to_json()))
@@ -653,6 +700,28 @@ def _check_settings(settings: ExperimentSettings) -> None:
             raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
 
 
+def _check_budget(settings: ExperimentSettings, city) -> None:
+    """Every budget is "existing" or a whole number of vehicles ≥ the routes of every design."""
+    b = settings.fleet_budget
+    if b is None:
+        return
+    if b != EXISTING_BUDGET and (isinstance(b, bool) or not isinstance(b, int) or b < 1):
+        raise TransitnetError(f"--fleet-budget must be a whole number of vehicles >= 1 or "
+                              f"'existing', got {b!r}")
+    routes = []
+    if any(d != "real_world" for d in settings.designers):
+        routes.append(("designs", city.constraints.n_routes))
+    if "real_world" in settings.designers and city.existing_routes:
+        routes.append(("the existing network", len(city.existing_routes)))
+    for a in settings.alphas:
+        vehicles = settings.budget_at(city, a)
+        for what, k in routes:
+            if vehicles < k:
+                raise TransitnetError(f"--fleet-budget {b}: {vehicles} vehicles at α = "
+                                      f"{_fmt_alpha(a)} is below the {k} routes of {what} "
+                                      f"(every route needs a vehicle)")
+
+
 def _scenario_check(option: str, check) -> None:
     from transitnet.network.service import ScenarioError
 
@@ -715,6 +784,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
         raise TransitnetError(f"{city.name} has no existing routes; drop real_world from --designers")
     if "transit_center" in settings.inits and city.transit_center is None:
         raise TransitnetError(f"{city.name} has no transit centre; use --init random")
+    _check_budget(settings, city)
     fp = settings.fingerprint(city)
 
     out.mkdir(parents=True, exist_ok=True)
@@ -841,3 +911,50 @@ def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], record) 
     pool.shutdown(wait=True)
     if errors:
         raise errors[0]
+
+
+# ----------------------------------------------------------------------------------------------
+# the cost–service frontier: one experiment per fleet budget
+# ----------------------------------------------------------------------------------------------
+def budget_folder(out: Path, budget) -> Path:
+    """The sub-experiment of one budget: DIR/budget_<B> (DIR/budget_existing)."""
+    return Path(out) / f"budget_{budget}"
+
+
+def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None) -> list[dict]:
+    """Run (or resume) one experiment per fleet budget, each in `budget_folder(out, B)` with
+    every guarantee of `run_experiment`, then write the frontier of all of them into DIR:
+    frontier.csv (every row, with its `budget` spec), frontier.md and frontier.png (demand
+    served and mean travel time against fleet per designer, the real network at its own
+    fleet as a marked point). When `real_world` is a designer and "existing" is not one of
+    the budgets, the real network's own point comes from budget_existing, run with the
+    real-world designer alone (one evaluation per α)."""
+    from transitnet.atomic import atomic_write_text as write_text
+    from transitnet.experiments.report import frontier_markdown, plot_frontier
+
+    budgets = list(dict.fromkeys(budgets))
+    if len(budgets) < 1:
+        raise TransitnetError("--fleet-budget: give at least one budget")
+    base = replace(settings, fleet_budget=None)
+    _check_settings(base)
+    out = Path(out_dir)
+    _check_out(out)
+    from transitnet.env.design_env import resolve_city
+
+    city = resolve_city(settings.city)
+    runs = [(b, replace(settings, fleet_budget=b)) for b in budgets]
+    if "real_world" in settings.designers and EXISTING_BUDGET not in budgets:
+        runs.append((EXISTING_BUDGET, replace(settings, fleet_budget=EXISTING_BUDGET,
+                                              designers=("real_world",))))
+    for b, st in runs:  # every budget checked before the first folder is written
+        _check_budget(st, city)
+    all_rows = []
+    for b, st in runs:
+        if console is not None:
+            console.print(f"[bold]fleet budget {b}[/]", highlight=False)
+        rows = run_experiment(budget_folder(out, b), st, console=console)
+        all_rows += [{"budget": str(b), **r} for r in rows]
+    write_rows(out / "frontier.csv", all_rows)
+    write_text(out / "frontier.md", frontier_markdown(all_rows, settings, budgets))
+    plot_frontier(all_rows, out / "frontier.png", city=settings.city)
+    return all_rows

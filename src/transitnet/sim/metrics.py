@@ -220,6 +220,14 @@ METRIC_LABELS: dict[str, MetricLabel] = {m.key: m for m in (
     MetricLabel("omega", "ω", "Overlap ω", "↓", "{:.4f}"),
     MetricLabel("reward", "terminal reward", "Terminal reward R_final", "↑", "{:.4f}"),
     MetricLabel("elapsed_s", "elapsed (s)", "Elapsed (s)", "↓", "{:.3f}"),
+    MetricLabel("vehicle_hours_per_h", "vehicle-hours per h", "Vehicle-hours per h", "↓",
+                "{:.1f}"),
+    MetricLabel("vehicle_km_per_h", "vehicle-km per h", "Vehicle-km per h", "↓", "{:.1f}"),
+    MetricLabel("operating_cost_per_h", "operating cost per h", "Operating cost per h", "↓"),
+    MetricLabel("wait_pax_hours_per_h", "wait passenger-hours per h",
+                "Wait passenger-hours per h", "↓", "{:.1f}"),
+    MetricLabel("in_vehicle_pax_hours_per_h", "in-vehicle passenger-hours per h",
+                "In-vehicle passenger-hours per h", "↓", "{:.1f}"),
 )}
 PAPER_METRICS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
                  "route_efficiency", "fleet_size", "bus_utilization")
@@ -235,6 +243,15 @@ def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
         ("Ψ / ω", f"{r.psi:.3f} / {r.omega:.3f}"),
         ("nodes covered / edges used / shared", f"{r.nodes_covered} / {r.edges_used} / {r.edges_shared}"),
         ("bus trips", f"{r.bus_trips}"),
+        *((("fleet budget", f"{r.fleet_budget} ("
+            + ("binding: vehicles taken away" if r.budget_bound else "not binding") + ")"),)
+          if r.fleet_budget is not None else ()),
+        ("vehicle-hours / vehicle-km per h", f"{r.vehicle_hours_per_h:,.1f} / "
+                                             f"{r.vehicle_km_per_h:,.1f}"),
+        ("operating cost per h", f"{r.operating_cost_per_h:,.2f}"
+         if r.operating_cost_per_h else "0 (no unit costs set)"),
+        ("passenger-hours per h: wait / in vehicle", f"{r.wait_pax_hours_per_h:,.1f} / "
+                                                    f"{r.in_vehicle_pax_hours_per_h:,.1f}"),
         ("passengers generated", f"{r.generated:,}"),
         ("completed / ongoing / waiting", f"{r.completed:,} / {r.ongoing:,} / {r.waiting:,}"),
         ("cars (intended / simulated)", _cars_cell(r)),

@@ -301,6 +301,18 @@ def experiment_cmd(
             0.0, "--cost-per-vehicle-hour", help="operating cost of a vehicle-hour (default 0)"),
         cost_per_vehicle_km: float = typer.Option(
             0.0, "--cost-per-vehicle-km", help="operating cost of a vehicle-km (default 0)"),
+        policy: Optional[str] = typer.Option(
+            None, "--policy", help="learned designers: one policy for every configuration (a "
+            "shipped name such as bloomington-a0.3-random, a policy.pt or a RUN_DIR)"),
+        policies: Optional[str] = typer.Option(
+            None, "--policies", help="learned designers: a folder of training runs, "
+            "DIR/<city>-a<α>-<init>/policy.pt (default: the shipped policies)"),
+        train_episodes: Optional[int] = typer.Option(
+            None, "--train-episodes", help="train each missing policy for N episodes first "
+            "(into --policies DIR, or OUT/policies)"),
+        learned_samples: Optional[int] = typer.Option(
+            None, "--learned-samples", help="N of learned_best_of_n (N × K fast simulations per "
+            "design; N = ⌊E / K⌋ matches a genetic budget of --ga-evaluations E)"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
@@ -343,7 +355,9 @@ def experiment_cmd(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(sim_seed), ga_seconds=ga_seconds,
-        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim)
+        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
+        policy=policy, policies=policies, train_episodes=train_episodes,
+        learned_samples=learned_samples)
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 

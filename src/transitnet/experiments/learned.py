@@ -124,12 +124,25 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
             raise TransitnetError(f"training ended without writing {path}")
 
 
-def train_policy(city, settings, alpha: float, init: str, run_dir: Path) -> None:
-    """One `transitnet train` run (the trainer's API), resumable from its checkpoints."""
-    from transitnet.learn import ppo
+def train_command(settings, alpha: float, init: str, run_dir: Path) -> str:
+    """The `transitnet train` command equivalent to one training of the experiment."""
+    from transitnet.learn.shipped import format_alpha
 
-    ppo.train_for_experiment(city, alpha=alpha, init=init, episodes=settings.train_episodes,
-                             run_dir=run_dir, sim_config=settings.sim, reward=settings.reward)
+    return (f"transitnet train --city {settings.city} --alpha {format_alpha(alpha)} --init {init} "
+            f"--episodes {settings.train_episodes} --seed 0 --out {run_dir}")
+
+
+def train_policy(city, settings, alpha: float, init: str, run_dir: Path) -> None:
+    """One training run (`learn.ppo.train`, the trainer's defaults, seed 0, the experiment's
+    reward coefficients); a run folder left by an interrupted experiment is resumed from its
+    last checkpoint."""
+    from transitnet.learn.ppo import PPOConfig, train
+
+    cfg = PPOConfig(city=str(settings.city), alpha=float(alpha), init=init,
+                    episodes=int(settings.train_episodes), seed=0)
+    resume = (Path(run_dir) / "config.json").is_file()
+    train(cfg, run_dir, resume=resume, city=city, reward=settings.reward,
+          command=train_command(settings, alpha, init, run_dir))
 
 
 def learned_fingerprint(settings, plan: dict) -> dict:
@@ -195,7 +208,7 @@ def summary_line(settings, city) -> str | None:
     parts = []
     src = (f"policy {settings.policy}" if settings.policy is not None else
            f"policies {settings.policies}/<city>-a<α>-<init>" if settings.policies is not None
-           else "the shipped policy per city, α and init")
+           else "the shipped policy per city, α and init (else OUT/policies/<city>-a<α>-<init>)")
     parts.append(f"learned: greedy decoding of {src}"
                  + (f" (missing ones trained, {settings.train_episodes} episodes)"
                     if settings.train_episodes else "")

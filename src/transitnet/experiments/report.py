@@ -25,7 +25,8 @@ COST = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better)
 """What the service costs and what the passengers spend, per hour (rows after EXTRA)."""
 DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
                    "greedy_demand": "Greedy demand", "greedy_shortest": "Greedy shortest",
-                   "genetic": "Genetic"}
+                   "genetic": "Genetic", "learned": "Learned",
+                   "learned_best_of_n": "Learned best-of-N"}
 INIT_LABELS = {"transit_center": "transit centre start", "random": "random start"}
 
 
@@ -151,6 +152,28 @@ def _sim_line(settings) -> str:
     return "- settings: " + "; ".join(parts) + " (all recorded in experiment.json)"
 
 
+def _label(designer: str, settings) -> str:
+    """A designer's column label; learned best-of-N states its N."""
+    n = getattr(settings, "learned_samples", None)
+    if designer == "learned_best_of_n" and n:
+        return f"Learned best-of-{n}"
+    return DESIGNER_LABELS.get(designer, designer)
+
+
+def _learned_lines(settings) -> list[str]:
+    """The learned designers' policies, N and simulation cost (none without them)."""
+    from transitnet.experiments.learned import summary_line
+
+    try:
+        from transitnet.env.design_env import _load_named_city
+
+        city = _load_named_city(settings.city) if isinstance(settings.city, str) else None
+    except Exception:  # noqa: BLE001 - the line then omits K; the city was checked before
+        city = None
+    line = summary_line(settings, city)
+    return [line] if line else []
+
+
 def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = None) -> str:
     agg = aggregate(rows)
     inits = [i for i in ("transit_center", "random") if any(k[0] == i for k in agg)]
@@ -171,6 +194,7 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
                          else []))
         + " per design (objective: R_final on the fast evaluator, its own simulation seed)",
         _sim_line(settings),
+        *_learned_lines(settings),
         f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"
         + (f"; wall time of the last run {elapsed_s:.0f} s" if elapsed_s is not None else ""),
         "- cells: mean ± sample std over designs (single designs: the value)", "",
@@ -182,7 +206,7 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
             if not ds:
                 continue
             lines += [f"### α = {a}", ""]
-            lines.append("| Metric | " + " | ".join(DESIGNER_LABELS.get(d, d) for d in ds) + " |")
+            lines.append("| Metric | " + " | ".join(_label(d, settings) for d in ds) + " |")
             lines.append("|---|" + "---:|" * len(ds))
             for col, label, arrow in METRICS + EXTRA + COST:
                 cells = [_cell(agg[(init, a, d)].get(col), col) for d in ds]

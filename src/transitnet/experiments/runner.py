@@ -27,7 +27,9 @@ Guarantees (each one mechanism, checked before anything is written):
   each file it was loaded from, and of its content: nodes, links, demand, existing routes,
   metadata), the evaluation mode and seeds, the genetic budget and tuning (`GAConfig`), the
   simulation settings (`SimConfig`, fast-mode switches included), the reward coefficients
-  (`RewardConfig`) and the transitnet version. A rerun with different inputs is refused with a message saying what
+  (`RewardConfig`), the SHA-256 of every policy file the learned designers use and their N
+  (`experiments.learned`; configurations not recorded yet are added) and the transitnet
+  version. A rerun with different inputs is refused with a message saying what
   changed; a damaged or foreign experiment.json is one clear error, and so is a results.csv
   without an experiment.json beside it (nothing says what its rows were computed from).
 - **A damaged results.csv is not trusted.** On resume every row is checked (complete, numeric
@@ -127,6 +129,17 @@ class ExperimentSettings:
     """The fleet budget B of every design and evaluation: a number of vehicles, "existing"
     (the real network's max-load fleet at each α: 49 / 134 on Bloomington) or None (no budget;
     `sim.fleet_budget` stands). A list of budgets is `run_frontier`."""
+    # ----- the learned designers (see `experiments.learned`) --------------------------------
+    policy: str | None = None
+    """`--policy NAME|PATH`: one policy for every configuration."""
+    policies: str | None = None
+    """`--policies DIR`: DIR/<city>-a<α>-<init>/policy.pt per configuration."""
+    train_episodes: int | None = None
+    """`--train-episodes N`: train the missing policies (N episodes each)."""
+    learned_samples: int | None = None
+    """`--learned-samples N`: the N of learned_best_of_n."""
+    learned_policy_files: tuple = ()
+    """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
 
     def budget_at(self, city, alpha: float) -> int | None:
         """B at modal split `alpha` (resolves "existing" on `city`)."""
@@ -371,12 +384,18 @@ def read_experiment_json(path: Path) -> dict:
 def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
     """Refuse a resume whose inputs differ from the recorded ones, saying what changed."""
     old = read_experiment_json(meta_path)
-    missing = [k for k in fp if k not in old and k != "fleet_budget"]  # absent: no budget
+    # absent: no budget; learned: compared entry by entry below
+    missing = [k for k in fp if k not in old and k not in ("fleet_budget", "learned")]
     if missing:
         raise TransitnetError(f"{meta_path}: no {', '.join(repr(k) for k in missing)} entry "
                               f"(written by another transitnet version?); cannot tell whether "
                               f"its rows match this run, use another --out folder")
-    changes = fingerprint_changes(old, json.loads(json.dumps(fp)))
+    from transitnet.experiments.learned import learned_changes
+
+    changes = fingerprint_changes({k: v for k, v in old.items() if k != "learned"},
+                                  json.loads(json.dumps({k: v for k, v in fp.items()
+                                                         if k != "learned"})))
+    changes += learned_changes(old.get("learned"), fp.get("learned"))
     if changes:
         raise TransitnetError(f"{out} holds results of a different experiment "
                               f"({'; '.join(changes)}); use another --out folder")
@@ -556,7 +575,20 @@ def design_config_for(settings: ExperimentSettings, job: Job):
     return DesignConfig(init=init, alpha=float(job.alpha), sim_mode="fast",
                         sim_config=settings.sim, reward=settings.reward,
                         ga=settings.genetic_config(),
-                        progress=settings.progress and settings.jobs == 1)
+                        progress=settings.progress and settings.jobs == 1,
+                        **_learned_design_options(settings, job))
+
+
+def _learned_design_options(settings: ExperimentSettings, job: Job) -> dict:
+    """The policy file (and N) of a learned design: the one resolved for its configuration."""
+    from transitnet.experiments.learned import LEARNED_DESIGNERS
+
+    if job.designer not in LEARNED_DESIGNERS:
+        return {}
+    for alpha, init, path in settings.learned_policy_files:
+        if float(alpha) == float(job.alpha) and init == job.init:
+            return {"policy": str(path), "samples": settings.learned_samples}
+    raise TransitnetError(f"no policy resolved for {job.name} (run it through run_experiment)")
 
 
 def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
@@ -698,6 +730,9 @@ def _check_settings(settings: ExperimentSettings) -> None:
     for k, v in asdict(settings.reward).items():
         if not math.isfinite(float(v)):
             raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
+    from transitnet.experiments.learned import check_learned_settings
+
+    check_learned_settings(settings)
 
 
 def _check_budget(settings: ExperimentSettings, city) -> None:
@@ -786,13 +821,37 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
         raise TransitnetError(f"{city.name} has no transit centre; use --init random")
     _check_budget(settings, city)
     fp = settings.fingerprint(city)
+    from transitnet.experiments import learned
+
+    policy_plan = learned.plan_policies(settings, city, out) if learned.uses_learned(settings) \
+        else {}
+    if policy_plan and (out / "experiment.json").is_file():  # refused before any training
+        check_resume(out / "experiment.json", fp, out)
 
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out):
         try:
+            if policy_plan:
+                learned.train_missing(policy_plan, settings, city, console)
+                fp["learned"] = learned.learned_fingerprint(settings, policy_plan)
+                settings = replace(settings, learned_policy_files=tuple(
+                    (a, i, str(p)) for (a, i), (p, _) in policy_plan.items()))
             return _run_locked(out, settings, city, fp, console)
         except KeyboardInterrupt:  # e.g. while the figures are drawn: every row is recorded
             raise ExperimentInterrupted() from None
+
+
+def _record_new_learned_entries(meta_path: Path, fp: dict) -> None:
+    """Add the policies of configurations (and an N) not recorded yet to experiment.json."""
+    from transitnet.experiments.learned import merged_learned
+
+    if "learned" not in fp:
+        return
+    old = read_experiment_json(meta_path)
+    merged = merged_learned(old.get("learned"), fp["learned"])
+    if merged != old.get("learned"):
+        atomic_write_text(meta_path, json.dumps({**old, "learned": merged}, indent=1,
+                                                allow_nan=False) + "\n")
 
 
 def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console) -> list[dict]:
@@ -819,6 +878,7 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
     csv_path = out / "results.csv"
     if meta_path.exists():
         check_resume(meta_path, fp, out)
+        _record_new_learned_entries(meta_path, fp)
     elif csv_path.is_file() and csv_path.stat().st_size > 0:
         raise TransitnetError(f"{csv_path} has no {meta_path.name} beside it, so nothing says "
                               f"what its rows were computed from; use another --out folder")

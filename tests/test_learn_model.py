@@ -12,7 +12,7 @@ from env_helpers import hand_city
 from transitnet.env import RouteDesignEnv
 from transitnet.errors import TransitnetError
 from transitnet.learn.graphs import CityGraph
-from transitnet.learn.model import (ActorCritic, ModelConfig, entropy_per_graph,
+from transitnet.learn.model import (MASKED_LOGIT, ActorCritic, ModelConfig, entropy_per_graph,
                                     masked_log_softmax_per_graph, n_parameters)
 
 
@@ -127,6 +127,12 @@ def test_city_fast_path_equals_generic_forward(name, bloomington):
     l2, v2 = g.forward(m, x, 4)
     assert torch.allclose(l1, l2, atol=1e-5) and torch.allclose(v1, v2, atol=1e-5)
     assert not torch.allclose(v1[0], v1[3])  # the states differ, so do their values
+    # scoring only the admissible nodes, and reusing the static embedding, change nothing
+    mask = torch.rand(4 * g.n_nodes, generator=torch.Generator().manual_seed(0)) > 0.7
+    emb = m.static_embedding(x[:g.n_nodes], g) if m.cfg.split else None
+    l3, v3 = g.forward(m, x, 4, mask=mask, static_embedding=emb)
+    assert torch.allclose(l3[mask], l1[mask], atol=1e-5) and (l3[~mask] == MASKED_LOGIT).all()
+    assert torch.allclose(v3, v1, atol=1e-5)
 
 
 def test_dense_log_softmax_equals_segment_version():

@@ -232,23 +232,37 @@ class ActorCritic(nn.Module):
             h = self._dynamic(x, h, neighbour_mean)
         return self._heads(h, batch, num_graphs)
 
-    def forward_city(self, x, graph, num_graphs: int):
+    def forward_city(self, x, graph, num_graphs: int, mask=None, static_embedding=None):
         """`forward` for `num_graphs` states of one city (`graph`: a `learn.graphs.CityGraph`),
         node rows stacked graph after graph. Same result; with the split model the GATv2 stack
-        runs once (the static columns are the same in every state of a city) and the neighbour
-        means are one dense matmul with the city's mean-adjacency matrix."""
+        runs once (the static columns are the same in every state of a city; pass its output
+        as `static_embedding` to reuse it while the parameters do not change, e.g. during a
+        rollout), the neighbour means are one dense matmul with the city's mean-adjacency
+        matrix, and given the action `mask` (b·n bool) only admissible nodes are scored (the
+        others get `MASKED_LOGIT`, which the masked softmax gives them anyway)."""
         b, n = num_graphs, graph.n_nodes
-        ei, ea, batch = graph.stacked(b)
         if not self.cfg.split:
-            return self.forward(x, ei, ea, batch, b)
-        h1 = self.backbone(x[:n], graph.edge_index_dev, graph.edge_attr_dev)
+            ei, ea, batch = graph.stacked(b)
+            logits, values = self.forward(x, ei, ea, batch, b)
+            return (logits if mask is None else logits.masked_fill(~mask, MASKED_LOGIT)), values
+        h1 = self.static_embedding(x[:n], graph) if static_embedding is None else static_embedding
         adj = graph.mean_adjacency()
         xb = x.view(b, n, -1)
         hb = h1.unsqueeze(0).expand(b, n, h1.shape[-1])
         z = self._dynamic(xb, hb, lambda z: torch.matmul(adj, z))  # (b, n, c)
-        logits = self.actor(z).reshape(b * n)
         pooled = torch.cat([z.mean(dim=1), z.amax(dim=1)], dim=-1)
-        return logits, self.critic(pooled).squeeze(-1)
+        values = self.critic(pooled).squeeze(-1)
+        z = z.reshape(b * n, -1)
+        if mask is None:
+            return self.actor(z).squeeze(-1), values
+        rows = mask.nonzero().squeeze(-1)
+        logits = torch.full((b * n,), MASKED_LOGIT, dtype=z.dtype, device=z.device)
+        logits = logits.index_put((rows,), self.actor(z.index_select(0, rows)).squeeze(-1))
+        return logits, values
+
+    def static_embedding(self, x_one, graph):
+        """The GATv2 stack over one state's static columns (split model only)."""
+        return self.backbone(x_one, graph.edge_index_dev, graph.edge_attr_dev)
 
 
 def n_parameters(model: nn.Module) -> int:

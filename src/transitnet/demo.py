@@ -1,8 +1,10 @@
 """`transitnet demo` (what `make demo` runs): the main job on the home city, end to end.
 
 Load Bloomington, check its existing routes, print the network summary, simulate the existing
-network (fast mode, both modal splits) and run a small design experiment — each step the same
-code the individual commands use.
+network (fast mode, both modal splits), design with a shipped policy when the package has one
+for the city (`transitnet.learn.shipped`), and run a small design experiment (with the learned
+designer when every configuration has a shipped policy) — each step the same code the
+individual commands use.
 """
 
 from __future__ import annotations
@@ -78,17 +80,52 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
             for a in (0.3, 1.0)}
     console.print(metrics_table("existing network, fast mode, seed 0", cols))
 
+    learned = learned_design_step(console, city, cols)
+
     if out is None:
         return
-    console.rule("[bold]4. design experiment (fast mode)")
-    from transitnet.experiments import ExperimentSettings, run_experiment
+    console.rule("[bold]5. design experiment (fast mode)")
+    from transitnet.experiments import ALL_DESIGNERS, ExperimentSettings, run_experiment
 
     settings = ExperimentSettings(city=city_name, alphas=(0.3, 1.0),
                                   inits=("transit_center", "random"), n_designs=designs,
-                                  eval_mode="fast", ga_seconds=ga_seconds)
+                                  eval_mode="fast", ga_seconds=ga_seconds,
+                                  designers=ALL_DESIGNERS + (("learned",) if learned else ()))
     run_experiment(out, settings, console=console)
     console.print(f"results: {out / 'results.csv'}, figures: {out / 'bars.png'}, "
                   f"{out / 'maps'}/, designs: {out / 'designs'}/", highlight=False)
     import sys
 
     sys.stdout.write((Path(out) / "summary.md").read_text())
+
+
+def learned_design_step(console: Console, city, existing: dict) -> bool:
+    """Step 4: a shipped policy designs for the city (α = 0.3, random start, greedy), shown
+    beside the existing network. Returns whether every configuration of the demo's experiment
+    has a shipped policy (then the experiment includes the learned designer)."""
+    from transitnet.designers import DesignConfig
+    from transitnet.designers.learned import learned_design
+    from transitnet.learn.shipped import policy_name, shipped_policy
+    from transitnet.sim import evaluate
+
+    configs = [(a, i) for a in (0.3, 1.0) for i in ("transit_center", "random")]
+    have = {c: shipped_policy(city.name, *c) for c in configs}
+    console.rule("[bold]4. learned design (shipped policy)")
+    alpha, init = 0.3, "random"
+    path = have[(alpha, init)] or next((p for p in have.values() if p is not None), None)
+    if path is None:
+        console.print(f"no shipped policy for {city.name} in this installation; train one with "
+                      f"`transitnet train --city {city.name} --alpha 0.3 --init random --out "
+                      f"RUN_DIR` and design with `transitnet design --policy RUN_DIR ...`",
+                      highlight=False)
+        return False
+    alpha, init = next(c for c, p in have.items() if p == path)
+    net, info = learned_design(city, DesignConfig(init=init, alpha=alpha, progress=False), 0,
+                               policy_path=path)
+    res = evaluate(city, net, alpha=alpha, mode="fast", seed=0).to_json()
+    console.print(f"policy {policy_name(city.name, alpha, init)}: greedy design, R_final "
+                  f"{info['r_final']:.2f} (fast)", highlight=False)
+    console.print(metrics_table(f"{city.name}, α = {alpha}, fast mode, seed 0",
+                                {"existing": existing[f"α = {alpha}"],
+                                 f"learned ({init} start)": res}))
+    return all(p is not None for p in have.values())

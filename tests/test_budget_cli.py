@@ -99,6 +99,13 @@ def test_frontier_files_and_the_real_network_point(frontier_run):
     md = (out / "frontier.md").read_text()
     assert "Real-world ★" in md and "Cost–service frontier" in md
     assert "## α = 0.3" in output and "## α = 1.0" in output
+    summary = (out / "budget_30" / "summary.md").read_text()
+    assert "fleet budget 30 vehicles" in summary
+    for label in ("Vehicle-km per h", "Operating cost per h", "Wait passenger-hours per h",
+                  "In-vehicle passenger-hours per h"):
+        assert f"| {label} ↓ |" in summary
+    assert "fleet budget: the real network's fleet at each α" in \
+        (out / "budget_existing" / "summary.md").read_text()
 
 
 def test_real_world_row_at_budget_existing_is_the_unbudgeted_one(frontier_run, tmp_path):

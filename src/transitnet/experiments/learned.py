@@ -67,6 +67,12 @@ def check_learned_settings(settings) -> None:
     if settings.policy is not None and settings.train_episodes is not None:
         raise TransitnetError("--train-episodes trains the missing policies of --policies DIR "
                               "(or of the shipped set); --policy names one that exists")
+    from transitnet.env.reward import RewardConfig
+
+    if settings.train_episodes is not None and settings.reward != RewardConfig():
+        raise TransitnetError("--train-episodes trains with the default reward coefficients "
+                              "(those of `transitnet train`); this experiment uses others: "
+                              "train the policies yourself and pass --policies DIR")
     if settings.policies is not None:
         p = Path(settings.policies)
         if p.exists() and not p.is_dir():
@@ -119,30 +125,29 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
             console.print(f"training the policy for {city.name}, α = {format_alpha(alpha)}, init "
                           f"{init}: {settings.train_episodes} episodes into {Path(path).parent}",
                           highlight=False)
-        train_policy(city, settings, alpha, init, Path(path).parent)
+        train_policy(city, settings, alpha, init, Path(path).parent, console)
         if not Path(path).is_file():
             raise TransitnetError(f"training ended without writing {path}")
 
 
-def train_command(settings, alpha: float, init: str, run_dir: Path) -> str:
-    """The `transitnet train` command equivalent to one training of the experiment."""
-    from transitnet.learn.shipped import format_alpha
-
-    return (f"transitnet train --city {settings.city} --alpha {format_alpha(alpha)} --init {init} "
-            f"--episodes {settings.train_episodes} --seed 0 --out {run_dir}")
+TRAIN_DEFAULTS = {"model": "default", "seed": 0, "device": "cpu", "envs": 8}
+"""The `transitnet train` options of the trainings an experiment runs (the command's defaults,
+seed 0): each one is exactly `transitnet train --city C --alpha A --init I --episodes N ...`."""
 
 
-def train_policy(city, settings, alpha: float, init: str, run_dir: Path) -> None:
-    """One training run (`learn.ppo.train`, the trainer's defaults, seed 0, the experiment's
-    reward coefficients); a run folder left by an interrupted experiment is resumed from its
-    last checkpoint."""
-    from transitnet.learn.ppo import PPOConfig, train
-
-    cfg = PPOConfig(city=str(settings.city), alpha=float(alpha), init=init,
-                    episodes=int(settings.train_episodes), seed=0)
+def train_policy(city, settings, alpha: float, init: str, run_dir: Path, console=None) -> None:
+    """One `transitnet train` run into `run_dir` (its Rich progress when there is a console);
+    a run folder left by an interrupted experiment is resumed from its last checkpoint."""
     resume = (Path(run_dir) / "config.json").is_file()
-    train(cfg, run_dir, resume=resume, city=city, reward=settings.reward,
-          command=train_command(settings, alpha, init, run_dir))
+    if console is None:
+        from rich.console import Console
+
+        console = Console(quiet=True)
+    from transitnet.learn.train_command import train_command
+
+    train_command(console, city=str(settings.city), alpha=float(alpha), init=init,
+                  episodes=int(settings.train_episodes), out=str(run_dir), resume=resume,
+                  **TRAIN_DEFAULTS)
 
 
 def learned_fingerprint(settings, plan: dict) -> dict:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
 from network_helpers import toy_city
+from test_budget_frequencies import budget_cases
 
 from transitnet.network import Route, RouteNetwork
 from transitnet.network.frequencies import FleetBudgetError
@@ -113,6 +115,26 @@ def test_environment_rewards_under_the_budget(city):
         mask = env.builder.mask()
         _, _, done, _, _ = env.step(int(np.flatnonzero(mask)[-1]))
     assert env.last_sim.fleet_size <= 2 and env.last_sim.fleet_budget == 2
+
+
+def test_environment_refuses_a_budget_below_its_routes(city):
+    from transitnet.env.design_env import RouteDesignEnv
+    from transitnet.errors import TransitnetError
+
+    with pytest.raises(TransitnetError, match="fleet budget 1 is below the 2 routes"):
+        RouteDesignEnv(city, n_routes=2, max_nodes=4, init="random", alpha=1.0,
+                       sim_config=SimConfig(fleet_budget=1, **SHORT))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(budget_cases())
+def test_simulated_fleet_never_exceeds_the_budget(case):
+    city, net, alpha, service = case
+    cfg = SimConfig(capacity=service.capacity, f_max=service.f_max,
+                    fleet_budget=service.fleet_budget, **SHORT)
+    res, sc, _ = evaluate(city, net, alpha=alpha, config=cfg, return_state=True)
+    assert res.fleet_size <= service.fleet_budget and min(res.vehicles) >= 1
+    assert sc.fleet.n_buses == sum(res.vehicles) == res.vehicle_hours_per_h
 
 
 def test_genetic_designer_optimises_under_the_budget(bloomington):

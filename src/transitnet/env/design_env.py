@@ -108,6 +108,10 @@ class RouteDesignEnv(gym.Env):
         self.builder = RouteBuilder(self.city, n_routes=n_routes, max_nodes=max_nodes, init=init,
                                     min_nodes=min_nodes)
         self.n_routes = self.builder.n_routes
+        budget = getattr(sim_config, "fleet_budget", None)
+        if budget is not None and budget < self.n_routes:  # the last routes could never run
+            raise TransitnetError(f"fleet budget {budget} is below the {self.n_routes} routes "
+                                  f"to design (every route needs a vehicle)")
         self.max_nodes = self.builder.max_nodes
         self.min_nodes = self.builder.min_nodes
         self.init = init

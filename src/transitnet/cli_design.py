@@ -29,7 +29,10 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     from transitnet.sim.metrics import summary_table_rows
 
     check_scenario_options(alpha=alpha, seed=seed, mode=mode)
-    check_scenario_options(alpha=alpha, seed=sim_seed)
+    try:
+        check_scenario_options(alpha=alpha, seed=sim_seed)
+    except TransitnetError as exc:
+        raise TransitnetError(str(exc).replace("--seed:", "--sim-seed:", 1)) from None
     if init not in INITS:
         raise TransitnetError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
     if samples < 1:

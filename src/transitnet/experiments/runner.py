@@ -11,6 +11,9 @@ Layout of the output folder DIR:
 - `designs/<designer>__<init>__a<alpha>__s<seed>.json`: each design's routes (node ids).
 - `maps/<same name>.png`, `summary.md`, `bars.png` (+ `bars_<init>.png`): see `report`.
 - `experiment.json`: the fingerprint of everything a row depends on (see `fingerprint`).
+- with several fleet budgets (`run_frontier`, `--fleet-budget 30 49 70 100`): one such
+  experiment per budget in `DIR/budget_<B>/`, and in DIR the cost–service frontier of all of
+  them: `frontier.csv` (every row with its `budget`), `frontier.md`, `frontier.png`.
 - `.lock`: the lock file that makes the folder belong to one running experiment.
 
 Guarantees (each one mechanism, checked before anything is written):
@@ -26,7 +29,8 @@ Guarantees (each one mechanism, checked before anything is written):
 - **Resume only against the same inputs.** `experiment.json` records the city's data (SHA-256 of
   each file it was loaded from, and of its content: nodes, links, demand, existing routes,
   metadata), the evaluation mode and seeds, the genetic budget and tuning (`GAConfig`), the
-  simulation settings (`SimConfig`, fast-mode switches included), the reward coefficients
+  simulation settings (`SimConfig`, fast-mode switches included), the fleet budget (and the
+  vehicles it stands for at each α), the reward coefficients
   (`RewardConfig`), the SHA-256 of every policy file the learned designers use and their N
   (`experiments.learned`; configurations not recorded yet are added) and the transitnet
   version. A rerun with different inputs is refused with a message saying what

@@ -1,4 +1,4 @@
-"""Segment loads, max-load frequencies, fleet size and bus trips (spec §2).
+"""Segment loads, max-load frequencies, the fleet budget, fleet size and bus trips (spec §2).
 
 Loads are assigned along the same route-aware journeys the simulator uses (`plan_paths`), with
 α·D trips/h and no wait term (headways are what we are computing). Per-leg loads are spread over

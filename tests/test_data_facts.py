@@ -1,4 +1,4 @@
-"""Facts of the real datasets (spec §1): Bloomington, Sioux Falls, Mandl and Mumford0-3."""
+"""Facts of the real datasets (docs/model.md §2): Bloomington, Sioux Falls, Mandl and Mumford0-3."""
 
 from __future__ import annotations
 

@@ -207,7 +207,7 @@ def test_mask_is_unvisited_neighbours_of_frontier(init, seed, picks, k, lmax):
 
 
 def test_tau_uses_everyone_who_boarded(bloomington):
-    """τ (spec §6) averages wait + in-vehicle time over all who boarded, transfers in progress too."""
+    """τ (docs/model.md §15.3) averages wait + in-vehicle time over all who boarded, transfers in progress too."""
     import numpy as np
 
     from transitnet.env.reward import sigma_tau

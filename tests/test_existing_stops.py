@@ -1,4 +1,4 @@
-"""Existing routes stop only at their published stops (spec §1): the nodes the loader inserts in
+"""Existing routes stop only at their published stops (docs/model.md §2): the nodes the loader inserts in
 a gap are driven through — no dwell, no boarding, no alighting there."""
 
 from __future__ import annotations

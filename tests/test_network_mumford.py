@@ -1,4 +1,4 @@
-"""The static evaluator reproduces all 18 of Mumford's published best route sets (spec §5).
+"""The static evaluator reproduces all 18 of Mumford's published best route sets (docs/model.md §14).
 
 Expected values: ../shared/datasets/mumford/RESULTS.md, Table IV (10 sets) and Table III (8).
 """

@@ -36,7 +36,7 @@ def _min_leg_ivt(city, net, dwell):
 
 
 def assert_no_reboarding_of_the_same_bus(sc, state):
-    """Nobody alights and boards the same bus again at the same stop visit (spec §3: a
+    """Nobody alights and boards the same bus again at the same stop visit (docs/model.md §9: a
     passenger whose next leg the bus serves stays on). Two consecutive boardings of one
     passenger on bus b, at t1 and then at stop X at t2, are a phantom transfer unless b left
     X at least once in between (t1 < BOARD of b at X < t2): the passenger got off at the first

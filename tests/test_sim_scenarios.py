@@ -79,7 +79,7 @@ def test_transfer_scenario():
     # waiting includes the transfer wait: at least the first wait, at most two headways
     heads = sc.fleet.cycle_s / sc.fleet.vehicles
     assert np.all(st.p_wait[done] <= heads.sum() + 1e-6)
-    # passengers waiting at H after a transfer count as boarded (spec §4)
+    # passengers waiting at H after a transfer count as boarded (docs/model.md §13)
     mid = (st.p_state == 1) & (st.p_nboard == 1)
     assert res.boarded == int((st.p_nboard > 0).sum())
     assert res.boarded >= res.completed + res.ongoing + int(mid.sum())
@@ -107,7 +107,7 @@ def test_capacity_bound_leaves_passengers_behind():
 
 @pytest.mark.parametrize("alpha", [0.3, 1.0])
 def test_metrics_follow_spec_section_4(alpha):
-    """Each metric recomputed from the passengers' own times by the definitions of spec §4, on a
+    """Each metric recomputed from the passengers' own times by the definitions of docs/model.md §13, on a
     scenario with completed, on-board, waiting and never-connected passengers."""
     # 0-1-2-3 served; 4 is joined by road only (4->0 trips go by car); a full bus leaves people
     city = line_city(5, demand={(0, 3): 900.0, (3, 0): 100.0, (3, 1): 50.0, (4, 0): 300.0})

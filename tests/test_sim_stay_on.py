@@ -1,4 +1,4 @@
-"""A passenger whose next leg is served by the bus they are on stays on board (spec §3): no
+"""A passenger whose next leg is served by the bus they are on stays on board (docs/model.md §9): no
 alight-and-reboard of the same bus, no transfer counted, the seat kept."""
 
 from __future__ import annotations

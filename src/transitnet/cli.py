@@ -212,7 +212,7 @@ def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or 
                      0.0, "--cost-per-vehicle-km", help="operating cost of a vehicle-km "
                      "(default 0: not costed)")):
     """Simulate a route network: the seven metrics, demand served, Ψ, ω, fleet and operating
-    cost (spec §3–§4)."""
+    cost (docs/model.md §8–§13)."""
     from transitnet.cli_support import simulate_command
 
     simulate_command(console, city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,

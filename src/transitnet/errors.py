@@ -26,7 +26,7 @@ class DataError(TransitnetError):
 
 
 class RouteError(TransitnetError):
-    """A route or route network that breaks the transit rules (spec §2).
+    """A route or route network that breaks the transit rules (docs/model.md §3).
 
     `route` is the 0-based position of the offending route in its network (None: the network as
     a whole), so that a reader of a routes file can add the file and line to the message.

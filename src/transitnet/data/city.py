@@ -17,7 +17,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 DEFAULT_SPEED_MPS = 13.89
-"""Free-flow speed used when links.csv has no speed column (spec §1)."""
+"""Free-flow speed used when links.csv has no speed column (docs/model.md §2)."""
 
 # Plausibility limits of the loaders: a value outside them is a unit or typing error, and
 # left in it would make a simulation meaningless or exhaust memory (1e9 trips/h of one pair).
@@ -55,7 +55,7 @@ class ExistingRoute:
     """A route as published: its stop sequence and the road walk the bus drives.
 
     `stops` are node indices as listed in the file; `path` is the same sequence with gaps between
-    non-adjacent consecutive stops filled by the shortest road path (spec §1).
+    non-adjacent consecutive stops filled by the shortest road path (docs/model.md §2).
     """
 
     name: str

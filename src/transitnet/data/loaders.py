@@ -1,4 +1,4 @@
-"""Loaders for the two city formats (spec §1), with validation that names file, line and value.
+"""Loaders for the two city formats (docs/model.md §2), with validation that names file, line and value.
 
 * City folder (the paper's format): nodes.csv, links.csv, demand.csv, optional
   existing_routes.json and city.json.
@@ -450,7 +450,7 @@ def read_route_file(path: str | Path, city: City) -> list[tuple[str, list[int], 
 
 def expand_stop_sequence(city: City, stops) -> tuple[tuple[int, ...], tuple[bool, ...]]:
     """A stop sequence as a road walk: non-adjacent consecutive stops joined by the free-flow
-    shortest road path (spec §1; the inserted nodes are driven through, not stops).
+    shortest road path (docs/model.md §2; the inserted nodes are driven through, not stops).
 
     Returns (walk, stop mask); ValueError when two consecutive stops have no road between them.
     """

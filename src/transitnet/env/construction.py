@@ -1,4 +1,4 @@
-"""Sequential route construction (paper §3.2, spec §6): the rules every designer shares.
+"""Sequential route construction (paper §3.2, docs/model.md §15.1): the rules every designer shares.
 
 A network of K routes is built one route at a time. Route k starts at the transit centre
 (`init="transit_center"`) or at a node drawn uniformly at random (`init="random"`, seeded); each

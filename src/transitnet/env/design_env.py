@@ -1,4 +1,4 @@
-"""The route-design MDP as a Gymnasium environment (paper §3.2, spec §6).
+"""The route-design MDP as a Gymnasium environment (paper §3.2, docs/model.md §15).
 
 One episode builds a network of K routes node by node (see `construction`). Each step appends
 one node (the action, a node index) to the route under construction:

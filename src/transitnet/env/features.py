@@ -1,4 +1,4 @@
-"""Node and edge features of the design state (paper §3.2 "State", spec §6).
+"""Node and edge features of the design state (paper §3.2 "State", docs/model.md §15.2).
 
 Columns of X_t (n × 16, float32), in the paper's six groups:
 

@@ -1,4 +1,4 @@
-"""The two-level design reward (paper §3.2 "Reward", spec §6).
+"""The two-level design reward (paper §3.2 "Reward", docs/model.md §15.3).
 
 - R_partial = β0 Ψ − β1 ω on a step that does not end a route (Ψ, ω over the completed routes
   plus the partial route);
@@ -20,7 +20,7 @@ from transitnet.data.city import City
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward coefficients β0..β6 (defaults: paper §3.2 / spec §6)."""
+    """Reward coefficients β0..β6 (defaults: paper §3.2 / docs/model.md §15.3)."""
 
     beta0: float = 40.0  # Ψ in R_partial
     beta1: float = 20.0  # ω in R_partial
@@ -48,7 +48,7 @@ def sigma_tau(result) -> tuple[float, float]:
     """σ (fraction) and τ from a SimulationResult.
 
     τ uses the mean travel time (wait + in-vehicle time so far) of every passenger who boarded
-    a bus — completed, on board, or waiting for a transfer at the horizon (spec §6, the paper's
+    a bus — completed, on board, or waiting for a transfer at the horizon (docs/model.md §15.3, the paper's
     1/N_boarded Σ τ_p). When nobody boarded there is no trip to time and τ takes its worst
     value 1 (σ is then 0 as well).
     """
@@ -63,7 +63,7 @@ def terminal_reward(city: City, routes, *, alpha: float, mode: str = "fast", see
                     reward: RewardConfig | None = None, sim_config=None):
     """Simulate `routes` and return (R_final, parts, SimulationResult).
 
-    parts = {"psi", "omega", "sigma", "tau"}; Ψ and ω are computed from the routes (spec §2).
+    parts = {"psi", "omega", "sigma", "tau"}; Ψ and ω are computed from the routes (docs/model.md §4).
     """
     from transitnet.network.coverage import coverage_potential, overlap
     from transitnet.network.routes import RouteNetwork

@@ -1,4 +1,4 @@
-"""Route-network rules (spec §2, §5): routes, Ψ/ω, path choice, frequencies, fleet, static eval."""
+"""Route-network rules (docs/model.md §3–§7, §14): routes, Ψ/ω, path choice, frequencies, fleet, static eval."""
 
 from transitnet.network.coverage import (CoverageTracker, OverlapTracker, coverage_potential,
                                          overlap, transit_components)

@@ -1,10 +1,10 @@
-"""Coverage potential Ψ and overlap ω (spec §2), batch and incremental.
+"""Coverage potential Ψ and overlap ω (docs/model.md §4), batch and incremental.
 
 The design environment grows a route one node at a time and needs Ψ and ω after every step, so
 the trackers keep just enough state to update in O(n) (Ψ) and O(1) (ω) per node instead of
 recomputing components and edge counts from scratch.
 
-Routes with non-stop positions (an existing route's gap nodes, spec §1): Ψ is about where a
+Routes with non-stop positions (an existing route's gap nodes, docs/model.md §2): Ψ is about where a
 passenger can get on, get off and transfer, so its components join each route's consecutive
 *stops* and cover only stop nodes (a node a bus merely drives through neither covers demand nor
 links two routes). ω is about the roads shared, so it counts every link the buses drive (the

@@ -1,4 +1,4 @@
-"""Segment loads, max-load frequencies, the fleet budget, fleet size and bus trips (spec §2).
+"""Segment loads, max-load frequencies, the fleet budget, fleet size and bus trips (docs/model.md §6–§7).
 
 Loads are assigned along the same route-aware journeys the simulator uses (`plan_paths`), with
 α·D trips/h and no wait term (headways are what we are computing). Per-leg loads are spread over
@@ -263,7 +263,7 @@ def reallocate_fleet(vehicles, cycle_s, riders, budget: int, f_max: float) -> np
 def budget_frequencies(city: City, network: RouteNetwork, alpha: float, *,
                        service: ServiceSettings = DEFAULT_SERVICE,
                        plans: PathPlans | None = None) -> FrequencyResult:
-    """The frequency step under the fleet budget B = `service.fleet_budget` (spec §2).
+    """The frequency step under the fleet budget B = `service.fleet_budget` (docs/model.md §6).
 
     The max-load frequencies come first. With no budget, or when their fleet (Σ_k
     ceil(f_k · cycle_k / 3600)) is at most B, they stand unchanged (`vehicles` filled in,

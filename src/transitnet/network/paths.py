@@ -1,4 +1,4 @@
-"""Route-aware passenger path choice (spec §2), vectorised over all OD pairs.
+"""Route-aware passenger path choice (docs/model.md §5), vectorised over all OD pairs.
 
 A journey is a sequence of legs (board route k in direction d at one stop, alight at a later
 stop); its cost is in-vehicle time (link free-flow times + dwell at the intermediate stops passed

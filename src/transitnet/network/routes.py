@@ -1,9 +1,9 @@
-"""Routes and route networks (spec §2): validation, JSON I/O and the per-route geometry.
+"""Routes and route networks (docs/model.md §3): validation, JSON I/O and the per-route geometry.
 
 A `Route` is a tuple of node *indices* run in both directions (the road walk the buses drive)
 with an optional per-position stop mask. Designed routes stop at every node (no mask); an
 existing route whose published stops are not adjacent has the gap nodes the loader inserted
-(spec §1) as non-stop positions: the bus drives through them without dwelling and nobody boards
+(docs/model.md §2) as non-stop positions: the bus drives through them without dwelling and nobody boards
 or alights there. Terminals are always stops. Node ids appear only in messages and files, so a
 user can find the offending route in their own data.
 """

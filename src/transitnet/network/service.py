@@ -1,4 +1,4 @@
-"""The service settings of the network rules, declared once (spec §2, §3).
+"""The service settings of the network rules, declared once (docs/model.md §1).
 
 Path choice, max-load frequencies, cycle times, fleet and bus trips all read the same few
 numbers: the horizon H, the dwell at a stop, the transfer penalty of the path choice, the bus
@@ -103,7 +103,7 @@ class ServiceSettings:
 
 
 DEFAULT_SERVICE = ServiceSettings()
-"""The defaults of every network function (spec §3)."""
+"""The defaults of every network function (docs/model.md §1)."""
 
 
 class ScenarioError(TransitnetError, ValueError):

@@ -1,4 +1,4 @@
-"""Static benchmark evaluation in the Mandl/Mumford convention (spec §5).
+"""Static benchmark evaluation in the Mandl/Mumford convention (docs/model.md §14).
 
 Each OD pair takes the journey minimising in-vehicle time + 5 min per transfer (no dwell, no
 waiting; ties to fewer transfers). This is `plan_paths` with dwell 0 and penalty 300 s, so the

@@ -1,4 +1,4 @@
-"""Simulation of buses and passengers (spec §3–§4): one transit logic, two movers.
+"""Simulation of buses and passengers (docs/model.md §8–§13): one transit logic, two movers.
 
 `evaluate(city, network, alpha=..., mode="fast"|"uxsim")` computes the max-load frequencies,
 plans every OD pair's journey with the resulting headways, generates the passengers, moves the

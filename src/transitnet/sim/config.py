@@ -1,4 +1,4 @@
-"""Simulation settings (spec §3). Every constant is a default a user can change.
+"""Simulation settings (docs/model.md §1). Every constant is a default a user can change.
 
 The service settings the network rules use as well (horizon, dwell, transfer penalty, capacity,
 load factor, frequency bounds) are inherited from `transitnet.network.ServiceSettings` and
@@ -67,7 +67,7 @@ class SimConfig(ServiceSettings):
         super().__post_init__()  # the service fields
         self._check_positive("jam_density", "reaction_time_s", "table_bin_s")
         self._check_non_negative("demand_start_s", "fast_queue_gap_s")
-        # passengers generated after H would be counted but never released (spec §3: the
+        # passengers generated after H would be counted but never released (docs/model.md §8: the
         # window lies inside the horizon)
         if not self.demand_start_s <= self.demand_end_s:
             self._bad("demand_start_s", f"must be <= demand_end_s ({self.demand_end_s})")

@@ -147,7 +147,7 @@ def finish_result(sc: Scenario, state: TransitState, *, mode: str, t_start: floa
 
 def evaluate(city, network, *, alpha: float, mode: str = "fast", seed: int = 0,
              config: SimConfig = SimConfig(), record: bool = False, return_state: bool = False):
-    """Simulate `network` on `city` and return its `SimulationResult` (spec §4).
+    """Simulate `network` on `city` and return its `SimulationResult` (docs/model.md §13).
 
     mode "fast": event-driven buses on the link travel-time table (`config.link_times`);
     mode "uxsim": buses as UXsim vehicles in car traffic. Works for any network with ≥ 1 route

@@ -1,4 +1,4 @@
-"""Fast mode: event-driven buses on a link travel-time table (spec §3).
+"""Fast mode: event-driven buses on a link travel-time table (docs/model.md §12.3, §10).
 
 With a fixed dwell, bus trajectories do not depend on passengers, so the mover computes every
 bus's stop events (arrival = ALIGHT, departure = BOARD) from the link table in one compiled

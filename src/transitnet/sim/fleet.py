@@ -1,4 +1,4 @@
-"""Bus fleet and dispatch (spec §2–§3), shared by both movers.
+"""Bus fleet and dispatch (docs/model.md §7), shared by both movers.
 
 Route k runs n_k = ceil(f_k · cycle_k / 3600) vehicles (or the n_k a fleet budget set, with
 f_k = n_k · 3600 / cycle_k; see network.frequencies.budget_frequencies), cycle_k = 2 × (Σ link free-flow times +

@@ -1,4 +1,4 @@
-"""Time-dependent link travel times for fast mode, from one car-only UXsim run (spec §3).
+"""Time-dependent link travel times for fast mode, from one car-only UXsim run (docs/model.md §12.3).
 
 The car demand of the run does not depend on the route network (so one run serves every network
 the design loop evaluates). `SimConfig.link_table_cars` says which it is:

@@ -1,4 +1,4 @@
-"""The seven simulation metrics and the rest of spec §4, taken at t = H."""
+"""The seven simulation metrics and the rest of docs/model.md §13, taken at t = H."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ class SimulationResult:
     boarded: int
     trips_total: int  # all trips (bus + car) generated in the window
     max_load: int
-    boarded_travel_time_s: float = 0.0  # mean over all who boarded (τ of the reward, spec §6)
+    boarded_travel_time_s: float = 0.0  # mean over all who boarded (τ of the reward, docs/model.md §15.3)
     # what the service costs and what the passengers spend, per hour (see `cost_metrics`)
     vehicle_hours_per_h: float = 0.0
     vehicle_km_per_h: float = 0.0
@@ -102,7 +102,7 @@ class SimulationResult:
             "nodes_covered": self.nodes_covered,
             "edges_used": self.edges_used,
             "edges_shared": self.edges_shared,
-            "boarded_travel_time_min": self.boarded_travel_time_s / 60.0,  # behind τ (spec §6)
+            "boarded_travel_time_min": self.boarded_travel_time_s / 60.0,  # behind τ (docs/model.md §15.3)
             "bus_trips": self.bus_trips,
             "n_routes": self.n_routes,
             "route_length_km": self.route_length_km,
@@ -133,7 +133,7 @@ class SimulationResult:
 
 def passenger_metrics(state: TransitState, *, alpha: float, trips_total: int, horizon: float,
                       n_buses: int) -> dict:
-    """Passenger and utilisation metrics from the transit state at t = H (spec §4)."""
+    """Passenger and utilisation metrics from the transit state at t = H (docs/model.md §13)."""
     st = state.p_state
     n_total = int(st.shape[0])
     completed = st == COMPLETED

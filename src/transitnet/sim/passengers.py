@@ -1,4 +1,4 @@
-"""Trips: Poisson arrivals per OD pair in the demand window and the modal split (spec §3).
+"""Trips: Poisson arrivals per OD pair in the demand window and the modal split (docs/model.md §8).
 
 All trips of a (city, seed) are drawn first, independently of the route network: per OD pair a
 Poisson number of trips with mean D_ij × window / 3600, arrival times uniform in the window (a
@@ -119,7 +119,7 @@ def car_platoons(trips: Trips, car: np.ndarray, delta_n: int) -> CarPlatoons:
     """Each car trip becomes a platoon of delta_n cars with probability 1/delta_n.
 
     The simulated car volume (platoons × delta_n) equals the car trips in expectation, unlike
-    UXsim's `adddemand`, which drops OD flows under delta_n and floors the rest (spec §3).
+    UXsim's `adddemand`, which drops OD flows under delta_n and floors the rest (docs/model.md §11).
     """
     car = np.asarray(car, dtype=bool)
     keep = car & (trips.u_platoon < 1.0 / delta_n)

@@ -1,4 +1,4 @@
-"""One validation of a simulation scenario: α, seed, mode and engine (spec §3, §4).
+"""One validation of a simulation scenario: α, seed, mode and engine (docs/model.md §1).
 
 A scenario is checked once, where it is made, by `validate_scenario`; `evaluate`, the design
 environment, the designers, the CLI and the experiment runner all call it, so they accept and

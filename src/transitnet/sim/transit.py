@@ -1,4 +1,4 @@
-"""The transit logic, written once for both movers (spec §3).
+"""The transit logic, written once for both movers (docs/model.md §9).
 
 A mover (fast: `transitnet.sim.fast`; UXsim: `transitnet.sim.uxsim_mode`) produces *bus stop
 events* in time order and hands them to `TransitState.process` in one or more chunks:
@@ -8,13 +8,13 @@ events* in time order and hands them to `TransitState.process` in one or more ch
   completed their trip — except a passenger whose next leg this very bus serves (it boards
   here and the bus stops at its alight stop further on: in its current direction, or on the
   way back when this stop is the terminal where it turns): they stay on board, keep their seat
-  and simply move on to the next leg (spec §3, no alight-and-reboard);
+  and simply move on to the next leg (docs/model.md §9, no alight-and-reboard);
 - kind BOARD at the time a bus leaves a stop (arrival + dwell): waiting passengers board in the
   order they joined their queue, up to the capacity, if this bus *stops* at their leg's alight
   stop further on in its current direction (common lines: any route, any bus).
 
 Only stop positions of a route (`RouteArrays.stop`) have events; a node a bus merely drives
-through (an existing route's gap node, spec §1) is never a boarding or alighting point — events
+through (an existing route's gap node, docs/model.md §2) is never a boarding or alighting point — events
 there are ignored, and it is never taken as a downstream alight stop.
 
 Waiting passengers are indexed by queue = (stop, alight stop of their current leg), each a FIFO

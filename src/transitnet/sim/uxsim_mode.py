@@ -1,4 +1,4 @@
-"""UXsim mode: buses as UXsim vehicles in car traffic (spec §3).
+"""UXsim mode: buses as UXsim vehicles in car traffic (docs/model.md §12.1–§12.2).
 
 Cars: every trip that does not go by bus (1 − α of connected pairs, all of unconnected pairs)
 becomes a platoon of Δn cars with probability 1/Δn (`passengers.car_platoons`), added with

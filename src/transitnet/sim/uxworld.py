@@ -1,4 +1,4 @@
-"""Building UXsim worlds of a city (spec §3): every link both ways, one lane, UXsim defaults
+"""Building UXsim worlds of a city (docs/model.md §11): every link both ways, one lane, UXsim defaults
 except the jam density, which is `SimConfig.jam_density` (default UXsim's 0.2 veh/m).
 
 UXsim node names are the node indices as strings; UXsim link names are the *directed* link

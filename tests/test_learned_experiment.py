@@ -153,3 +153,31 @@ def test_missing_policy_is_trained_by_the_same_command(tmp_path, data_dir):
     assert len(_rows(out)) == 2
     res = runner.invoke(app, args)
     assert res.exit_code == 0 and "0 design(s) to run" in res.output
+
+
+def test_parallel_jobs_design_the_same_networks(run, tmp_path):
+    """--jobs 2 (forked workers, each loading the policy) gives the serial run's designs."""
+    out, policy = run
+    par = tmp_path / "par"
+    res = runner.invoke(app, BASE + LEARNED + ["--policy", str(policy), "--jobs", "2",
+                                               "--out", str(par)])
+    assert res.exit_code == 0, res.output
+    for d in ("learned", "learned_best_of_n"):
+        for s in ("0", "1"):
+            name = f"designs/{d}__random__a0.3__s{s}.json"
+            assert (par / name).read_bytes() == (out / name).read_bytes()
+
+
+def test_frontier_trains_each_missing_policy_once(tmp_path, data_dir):
+    """Several fleet budgets share OUT/policies: one training per configuration, not per
+    budget, and every budget's experiment.json records the same policy."""
+    out = tmp_path / "frontier"
+    res = runner.invoke(app, BASE + ["--designers", "learned", "--train-episodes", "2",
+                                     "--fleet-budget", "20", "40", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    trained = sorted(p.relative_to(out).as_posix() for p in out.rglob("policy.pt"))
+    assert trained == ["policies/mandl-a0.3-random/policy.pt"]
+    sha = policy_sha256(out / trained[0])
+    for b in ("20", "40"):
+        fp = json.loads((out / f"budget_{b}" / "experiment.json").read_text())
+        assert fp["learned"]["policies"] == {"random a0.3": sha}

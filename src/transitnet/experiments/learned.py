@@ -105,7 +105,9 @@ def plan_policies(settings, city, out: Path) -> dict:
         if shipped is not None:
             plan[(alpha, init)] = (shipped, False)
             continue
-        path = run_dir_policy(out / TRAINED_POLICIES_FOLDER, city.name, alpha, init)
+        trained = (Path(settings.trained_policies) if settings.trained_policies is not None
+                   else out / TRAINED_POLICIES_FOLDER)
+        path = run_dir_policy(trained, city.name, alpha, init)
         if path.is_file() or settings.train_episodes is not None:
             plan[(alpha, init)] = (path, not path.is_file())
             continue

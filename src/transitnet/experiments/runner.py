@@ -142,6 +142,9 @@ class ExperimentSettings:
     """`--train-episodes N`: train the missing policies (N episodes each)."""
     learned_samples: int | None = None
     """`--learned-samples N`: the N of learned_best_of_n."""
+    trained_policies: str | None = None
+    """Where `--train-episodes` trains when no --policies is given (None: OUT/policies; the
+    frontier's budget folders share the top folder's)."""
     learned_policy_files: tuple = ()
     """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
 
@@ -1006,6 +1009,8 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     from transitnet.env.design_env import resolve_city
 
     city = resolve_city(settings.city)
+    if settings.trained_policies is None:  # one training per configuration, not per budget
+        settings = replace(settings, trained_policies=str(out / "policies"))
     runs = [(b, replace(settings, fleet_budget=b)) for b in budgets]
     if "real_world" in settings.designers and EXISTING_BUDGET not in budgets:
         runs.append((EXISTING_BUDGET, replace(settings, fleet_budget=EXISTING_BUDGET,

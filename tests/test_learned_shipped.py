@@ -85,3 +85,23 @@ def test_demo_designs_with_a_shipped_policy(shipped_dir, bloomington):
                  "bloomington-a1.0-transit_center"):
         _ship(shipped_dir, name, seed=4)
     assert learned_design_step(Console(file=io.StringIO()), bloomington, existing) is True
+
+
+def test_ship_policy_copies_a_training_run(shipped_dir, tmp_path, data_dir):
+    """A finished `transitnet train` run becomes a shipped policy: its files and the exact
+    command, under the name of its city, α and init; the name then resolves."""
+    run = tmp_path / "run"
+    res = runner.invoke(app, ["train", "--city", "mandl", "--alpha", "1.0", "--init", "random",
+                              "--episodes", "2", "--out", str(run)])
+    assert res.exit_code == 0, res.output
+    folder = shipped.ship_policy(run)
+    assert folder == shipped_dir / "mandl-a1.0-random"
+    assert sorted(p.name for p in folder.iterdir()) == sorted(shipped.SHIPPED_FILES)
+    assert (folder / "policy.pt").read_bytes() == (run / "policy.pt").read_bytes()
+    command = (folder / "command.txt").read_text().strip()
+    assert command.startswith("transitnet train --city mandl --alpha 1 --init random "
+                              "--episodes 2")
+    assert shipped.resolve_policy("mandl-a1.0-random") == folder / "policy.pt"
+    (run / "policy.pt").write_bytes(b"")  # an unfinished or damaged run is refused
+    with pytest.raises(shipped.TransitnetError):
+        shipped.ship_policy(run, dest=tmp_path / "elsewhere")

@@ -141,3 +141,48 @@ def policy_sha256(path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+SHIPPED_FILES = (POLICY_FILE, "config.json", "command.txt")
+"""What a shipped policy folder holds (and what pyproject's package-data puts in the wheel)."""
+
+
+def ship_policy(run_dir, *, dest=None) -> Path:
+    """Copy a finished `transitnet train` run into the shipped set: `dest/<name>/` with its
+    policy.pt, config.json and command.txt (the exact command, from config.json), the name from
+    the run's city, α and init. Returns the folder. The lead's one step per shipped policy:
+    `python -m transitnet.learn.shipped RUN_DIR ...`."""
+    import json
+    import shutil
+
+    from transitnet.atomic import atomic_path, atomic_write_text
+    from transitnet.learn.policy_file import load_policy
+
+    run = Path(run_dir)
+    policy = run / POLICY_FILE
+    load_policy(policy)  # a policy this transitnet reads (PolicyError otherwise)
+    try:
+        config = json.loads((run / "config.json").read_text())
+        ppo, command = config["run"]["ppo"], config["command"]
+        name = policy_name(ppo["city"], ppo["alpha"], ppo["init"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise TransitnetError(f"{run / 'config.json'}: not the config.json of a finished "
+                              f"`transitnet train` run ({exc})") from None
+    if not command or not SHIPPED_NAME.match(name):
+        raise TransitnetError(f"{run}: a shipped policy needs a registry city and the command "
+                              f"that trained it; got name {name!r}, command {command!r}")
+    folder = Path(dest if dest is not None else SHIPPED_DIR) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    for f in (POLICY_FILE, "config.json"):
+        with atomic_path(folder / f) as tmp:
+            shutil.copyfile(run / f, tmp)
+    atomic_write_text(folder / "command.txt", command + "\n")
+    return folder
+
+
+if __name__ == "__main__":  # pragma: no cover - the lead's shipping step
+    import sys
+
+    for arg in sys.argv[1:]:
+        out = ship_policy(arg)
+        print(f"{arg} -> {out} ({(out / POLICY_FILE).stat().st_size / 1e6:.2f} MB policy.pt)")

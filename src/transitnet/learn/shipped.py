@@ -129,7 +129,8 @@ def policy_for(city: str, alpha, init: str, *, policy=None, policies_dir=None) -
         raise TransitnetError(
             f"no shipped policy {policy_name(city, alpha, init)} ({_shipped_list()}); train one "
             f"with `{how_to_train(city, alpha, init)}` and pass --policy RUN_DIR, point "
-            f"--policies at a folder of trained runs, or pass --policy with another policy")
+            f"--policies at a folder of trained runs, pass --policy with another policy, or "
+            f"let `transitnet experiment --train-episodes N` train it")
     return path
 
 

@@ -56,6 +56,11 @@ class ModelConfig:
     static_features: tuple[int, ...] = ()
     dynamic_channels: int = 32
     dynamic_rounds: int = 2
+    # Standardise every node feature by running statistics over the training states (buffers
+    # of the model, saved in the policy). The demand features are tiny in raw form (mean ~0.01,
+    # std across states ~0.009 on Bloomington); without this the critic learned no value at all
+    # (explained variance 0.00 after 3 epochs of value regression; 0.3 with it).
+    normalize_inputs: bool = True
 
     def __post_init__(self):
         n = len(self.channels)
@@ -155,6 +160,10 @@ class ActorCritic(nn.Module):
         super().__init__()
         self.cfg = cfg
         act = ACTIVATIONS[cfg.activation]
+        f = cfg.node_features
+        self.register_buffer("input_mean", torch.zeros(f))
+        self.register_buffer("input_var", torch.ones(f))
+        self.register_buffer("input_count", torch.zeros((), dtype=torch.float64))
         n_in = len(cfg.static_features) if cfg.split else cfg.node_features
         self.proj = nn.Linear(n_in, cfg.proj_channels)
         widths = (cfg.proj_channels,) + tuple(cfg.channels)
@@ -192,6 +201,33 @@ class ActorCritic(nn.Module):
         nn.init.orthogonal_(self.actor[-1].weight, gain=0.01)
         nn.init.orthogonal_(self.critic[-1].weight, gain=1.0)
 
+    @torch.no_grad()
+    def update_input_stats(self, x) -> None:
+        """Fold node-feature rows x (..., F) into the running mean/variance (parallel Welford,
+        float64 accumulation)."""
+        if not self.cfg.normalize_inputs or x.numel() == 0:
+            return
+        x = x.detach().to(torch.float64).reshape(-1, x.shape[-1])
+        b_count = x.shape[0]
+        b_mean, b_var = x.mean(0), x.var(0, unbiased=False)
+        count = self.input_count.item()
+        mean, var = self.input_mean.double(), self.input_var.double()
+        if count == 0:
+            mean, var = b_mean, b_var
+        else:
+            tot = count + b_count
+            delta = b_mean - mean
+            mean = mean + delta * b_count / tot
+            var = (var * count + b_var * b_count + delta ** 2 * count * b_count / tot) / tot
+        self.input_mean.copy_(mean.to(self.input_mean.device, torch.float32))
+        self.input_var.copy_(var.to(self.input_var.device, torch.float32))
+        self.input_count.fill_(count + b_count)
+
+    def normalize(self, x):
+        if not self.cfg.normalize_inputs:
+            return x
+        return ((x - self.input_mean) / torch.sqrt(self.input_var + 1e-8)).clamp(-10.0, 10.0)
+
     def backbone(self, x, edge_index, edge_attr):
         """The GATv2 stack (over the static columns only when the model is split)."""
         if self.cfg.split:
@@ -219,6 +255,7 @@ class ActorCritic(nn.Module):
 
         Any batch of graphs (of any cities); see `forward_city` for the fast path of B states
         of one city."""
+        x = self.normalize(x)
         h = self.backbone(x, edge_index, edge_attr)
         if self.cfg.split:
             src, dst = edge_index
@@ -245,7 +282,10 @@ class ActorCritic(nn.Module):
             ei, ea, batch = graph.stacked(b)
             logits, values = self.forward(x, ei, ea, batch, b)
             return (logits if mask is None else logits.masked_fill(~mask, MASKED_LOGIT)), values
-        h1 = self.static_embedding(x[:n], graph) if static_embedding is None else static_embedding
+        if static_embedding is None:
+            static_embedding = self.static_embedding(x[:n], graph)
+        x = self.normalize(x)
+        h1 = static_embedding
         adj = graph.mean_adjacency()
         xb = x.view(b, n, -1)
         hb = h1.unsqueeze(0).expand(b, n, h1.shape[-1])
@@ -261,8 +301,8 @@ class ActorCritic(nn.Module):
         return logits, values
 
     def static_embedding(self, x_one, graph):
-        """The GATv2 stack over one state's static columns (split model only)."""
-        return self.backbone(x_one, graph.edge_index_dev, graph.edge_attr_dev)
+        """The GATv2 stack over one state's static columns (split model only; raw features)."""
+        return self.backbone(self.normalize(x_one), graph.edge_index_dev, graph.edge_attr_dev)
 
 
 def n_parameters(model: nn.Module) -> int:

@@ -300,6 +300,9 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     else:
         for slot in slots:
             slot.reset()
+        # input statistics start from the first states (then: every rollout, after its update,
+        # so a rollout and its update see the same normalisation)
+        model.update_input_stats(torch.from_numpy(np.stack([s.obs["x"] for s in slots])))
     _write_metrics(out / "metrics.csv", rows)
     writer = _tensorboard(out, update + 1) if tensorboard else None
 
@@ -322,7 +325,6 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             break
         # ----- 1. rollout: n_envs × steps_per_env transitions ---------------------------------
         model.eval()
-        ep_stats_this_update = 0
         static_emb = None  # the static GATv2 embedding: parameters are fixed during a rollout
         for t in range(T):
             x_np = np.stack([s.obs["x"] for s in slots])
@@ -358,7 +360,6 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                                    "psi": info["psi"], "omega": info["omega"],
                                    "sigma": info["sigma"], "tau": info["tau"]})
                     episodes_done += 1
-                    ep_stats_this_update += 1
                     slot.episode += 1
                     slot.reset()
             timings["env_step_s"] += time.perf_counter() - t0
@@ -425,6 +426,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                 stats["policy_loss"].append(pg_loss.item())
                 stats["value_loss"].append(v_loss.item())
                 stats["entropy"].append(ent.item())
+        model.update_input_stats(b_x)
         timings["update_s"] += time.perf_counter() - t0
         update += 1
 

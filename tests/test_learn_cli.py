@@ -66,3 +66,13 @@ def test_out_is_a_file(tmp_path, data_dir):
     f = tmp_path / "file"
     f.write_text("x")
     assert "is a file" in _one_error(runner.invoke(app, BASE + ["--out", str(f)]))
+
+
+def test_cuda_without_a_gpu_is_one_line(tmp_path, data_dir):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    line = _one_error(runner.invoke(app, BASE + ["--device", "cuda", "--out", str(tmp_path / "r")]))
+    assert "no CUDA device" in line
+    assert not (tmp_path / "r").exists()

@@ -385,6 +385,10 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
               seed: int = typer.Option(0, "--seed", help="training seed"),
               device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
               envs: int = typer.Option(8, "--envs", help="environments stepped together"),
+              update_epochs: int = typer.Option(8, "--update-epochs",
+                                                help="PPO epochs per update (paper: 8)"),
+              minibatch_size: int = typer.Option(16, "--minibatch-size",
+                                                 help="PPO minibatch size (paper: 16)"),
               out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
               resume: bool = typer.Option(False, "--resume",
                                           help="continue the run in --out from its last checkpoint")):
@@ -392,7 +396,8 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
     from transitnet.learn.train_command import train_command
 
     train_command(console, city=city, alpha=alpha, init=init, episodes=episodes, model=model,
-                  seed=seed, device=device, envs=envs, out=out, resume=resume)
+                  seed=seed, device=device, envs=envs, out=out, resume=resume,
+                  update_epochs=update_epochs, minibatch_size=minibatch_size)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -12,16 +12,22 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
 from transitnet.errors import TransitnetError
 
 
-def train_command_line(*, city, alpha, init, episodes, model, seed, device, envs, out) -> str:
+PAPER_EPOCHS, PAPER_MINIBATCH = 8, 16  # the paper's PPO settings (PPOConfig's defaults)
+
+
+def train_command_line(*, city, alpha, init, episodes, model, seed, device, envs, out,
+                       update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH) -> str:
     """The canonical command that reproduces a run (recorded in config.json and policy.pt)."""
     args = ["transitnet", "train", "--city", city, "--alpha", f"{alpha:g}", "--init", init,
             "--episodes", str(episodes), "--model", model, "--seed", str(seed), "--device",
-            device, "--envs", str(envs), "--out", out]
-    return shlex.join(args)
+            device, "--envs", str(envs)]
+    if (update_epochs, minibatch_size) != (PAPER_EPOCHS, PAPER_MINIBATCH):
+        args += ["--update-epochs", str(update_epochs), "--minibatch-size", str(minibatch_size)]
+    return shlex.join(args + ["--out", out])
 
 
 def train_command(console, *, city, alpha, init, episodes, model, seed, device, envs, out,
-                  resume) -> None:
+                  resume, update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH) -> None:
     from transitnet.cli_support import check_scenario_options, load_city_arg, require_demand
     from transitnet.learn.ppo import PPOConfig, train
 
@@ -39,9 +45,11 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
     rollout = 128 if 128 % envs == 0 else envs * max(1, round(128 / envs))
     cfg = PPOConfig(city=city, alpha=alpha, init=init, episodes=episodes, seed=seed, model=model,
-                    device=device, n_envs=envs, rollout_steps=rollout)
+                    device=device, n_envs=envs, rollout_steps=rollout,
+                    update_epochs=update_epochs, minibatch_size=minibatch_size)
     command = train_command_line(city=city, alpha=alpha, init=init, episodes=episodes,
-                                 model=model, seed=seed, device=device, envs=envs, out=out)
+                                 model=model, seed=seed, device=device, envs=envs, out=out,
+                                 update_epochs=update_epochs, minibatch_size=minibatch_size)
     progress = Progress(
         TextColumn("[bold]train[/]"), BarColumn(bar_width=20), MofNCompleteColumn(),
         TextColumn("episodes"),

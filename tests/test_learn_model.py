@@ -147,3 +147,25 @@ def test_dense_log_softmax_equals_segment_version():
     dense = masked_log_softmax_dense(logits, mask)
     assert torch.allclose(seg.exp(), dense.exp().reshape(-1), atol=1e-6)
     assert torch.allclose(seg[mask.reshape(-1)], dense[mask], atol=1e-5)
+
+
+def test_time_aware_critic_sees_progress_and_actor_does_not():
+    from dataclasses import replace
+
+    from transitnet.learn.model import episode_progress
+
+    torch.manual_seed(2)
+    cfg = replace(ModelConfig.named("default"), critic_progress=True)
+    m = ActorCritic(cfg).eval()
+    env = RouteDesignEnv(hand_city(3, 4), init="transit_center", alpha=1.0)
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+    assert episode_progress(env) == (0.0, 2 / 4)
+    g = CityGraph.from_env(env)
+    x = torch.from_numpy(obs["x"])
+    l0, v0 = g.forward(m, x, 1, progress=torch.tensor([[0.0, 0.5]]))
+    l1, v1 = g.forward(m, x, 1, progress=torch.tensor([[0.9, 0.5]]))
+    assert torch.equal(l0, l1) and not torch.allclose(v0, v1)
+    ei, ea, batch = g.stacked(1)
+    l2, v2 = m(x, ei, ea, batch, 1, progress=torch.tensor([[0.9, 0.5]]))
+    assert torch.allclose(v1, v2, atol=1e-5) and torch.allclose(l1, l2, atol=1e-5)

@@ -63,3 +63,14 @@ def test_resume_refuses_another_configuration(tmp_path):
         _run(tmp_path / "empty", resume=True)
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["run"]["ppo"]["seed"] == 7 and cfg["run"]["model"]["name"] == "default"
+
+
+def test_resume_of_a_run_from_before_a_new_setting(tmp_path):
+    """A config.json without a setting added later (its default) still resumes."""
+    _run(tmp_path / "r", stop_after_updates=3)
+    path = tmp_path / "r" / "config.json"
+    cfg = json.loads(path.read_text())
+    del cfg["run"]["model"]["critic_progress"]
+    path.write_text(json.dumps(cfg))
+    res = _run(tmp_path / "r", resume=True)
+    assert res.episodes >= CFG.episodes

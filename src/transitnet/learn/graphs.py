@@ -53,6 +53,8 @@ class CityGraph:
             self._cache[b] = (ei.to(self.device), ea.to(self.device), batch.to(self.device))
         return self._cache[b]
 
-    def forward(self, model, x: torch.Tensor, b: int, mask=None, static_embedding=None):
+    def forward(self, model, x: torch.Tensor, b: int, mask=None, static_embedding=None,
+                progress=None):
         """model on b states of this city -> (logits (b·n,), values (b,)) (`forward_city`)."""
-        return model.forward_city(x, self, b, mask=mask, static_embedding=static_embedding)
+        return model.forward_city(x, self, b, mask=mask, static_embedding=static_embedding,
+                                  progress=progress)

@@ -27,6 +27,7 @@ from torch_geometric.utils import scatter
 
 from transitnet.errors import TransitnetError
 
+N_PROGRESS = 2  # (routes done / K, nodes of the current route / L_max), see `episode_progress`
 MASKED_LOGIT = -1.0e9
 """Logit given to masked nodes: exp() underflows to exactly 0, yet stays finite (no NaN in the
 entropy's p·log p or its gradient, as −inf would give)."""
@@ -61,6 +62,9 @@ class ModelConfig:
     # std across states ~0.009 on Bloomington); without this the critic learned no value at all
     # (explained variance 0.00 after 3 epochs of value regression; 0.3 with it).
     normalize_inputs: bool = True
+    # Time-aware critic: the value also sees the episode's progress (routes done / K, nodes of
+    # the current route / L_max), which the node features do not hold; the actor does not.
+    critic_progress: bool = False
 
     def __post_init__(self):
         n = len(self.channels)
@@ -183,7 +187,8 @@ class ActorCritic(nn.Module):
             self.register_buffer("_dynamic_idx", torch.tensor(cfg.dynamic_features),
                                  persistent=False)
         self.actor = _mlp((d,) + tuple(cfg.actor_hidden) + (1,), act, cfg.head_dropout)
-        self.critic = _mlp((2 * d,) + tuple(cfg.critic_hidden) + (1,), act, cfg.head_dropout)
+        n_critic = 2 * d + (N_PROGRESS if cfg.critic_progress else 0)
+        self.critic = _mlp((n_critic,) + tuple(cfg.critic_hidden) + (1,), act, cfg.head_dropout)
         self._init_weights()
 
     def _init_weights(self) -> None:
@@ -244,13 +249,20 @@ class ActorCritic(nn.Module):
             z = z + self.dyn_act(lin(torch.cat([z, neighbour_mean(z)], dim=-1)))
         return z
 
-    def _heads(self, h, batch, num_graphs):
+    def _value(self, pooled, progress):
+        if self.cfg.critic_progress:
+            if progress is None:
+                progress = pooled.new_zeros((pooled.shape[0], N_PROGRESS))
+            pooled = torch.cat([pooled, progress.to(pooled.dtype)], dim=-1)
+        return self.critic(pooled).squeeze(-1)
+
+    def _heads(self, h, batch, num_graphs, progress=None):
         logits = self.actor(h).squeeze(-1)
         pooled = torch.cat([global_mean_pool(h, batch, num_graphs),
                             global_max_pool(h, batch, num_graphs)], dim=-1)
-        return logits, self.critic(pooled).squeeze(-1)
+        return logits, self._value(pooled, progress)
 
-    def forward(self, x, edge_index, edge_attr, batch, num_graphs: int):
+    def forward(self, x, edge_index, edge_attr, batch, num_graphs: int, progress=None):
         """Returns (node_logits (N_total,), values (num_graphs,)); logits are unmasked.
 
         Any batch of graphs (of any cities); see `forward_city` for the fast path of B states
@@ -267,9 +279,10 @@ class ActorCritic(nn.Module):
                 return s / deg.clamp_min(1.0).unsqueeze(-1)
 
             h = self._dynamic(x, h, neighbour_mean)
-        return self._heads(h, batch, num_graphs)
+        return self._heads(h, batch, num_graphs, progress)
 
-    def forward_city(self, x, graph, num_graphs: int, mask=None, static_embedding=None):
+    def forward_city(self, x, graph, num_graphs: int, mask=None, static_embedding=None,
+                     progress=None):
         """`forward` for `num_graphs` states of one city (`graph`: a `learn.graphs.CityGraph`),
         node rows stacked graph after graph. Same result; with the split model the GATv2 stack
         runs once (the static columns are the same in every state of a city; pass its output
@@ -280,7 +293,7 @@ class ActorCritic(nn.Module):
         b, n = num_graphs, graph.n_nodes
         if not self.cfg.split:
             ei, ea, batch = graph.stacked(b)
-            logits, values = self.forward(x, ei, ea, batch, b)
+            logits, values = self.forward(x, ei, ea, batch, b, progress)
             return (logits if mask is None else logits.masked_fill(~mask, MASKED_LOGIT)), values
         if static_embedding is None:
             static_embedding = self.static_embedding(x[:n], graph)
@@ -291,7 +304,7 @@ class ActorCritic(nn.Module):
         hb = h1.unsqueeze(0).expand(b, n, h1.shape[-1])
         z = self._dynamic(xb, hb, lambda z: torch.matmul(adj, z))  # (b, n, c)
         pooled = torch.cat([z.mean(dim=1), z.amax(dim=1)], dim=-1)
-        values = self.critic(pooled).squeeze(-1)
+        values = self._value(pooled, progress)
         z = z.reshape(b * n, -1)
         if mask is None:
             return self.actor(z).squeeze(-1), values
@@ -303,6 +316,12 @@ class ActorCritic(nn.Module):
     def static_embedding(self, x_one, graph):
         """The GATv2 stack over one state's static columns (split model only; raw features)."""
         return self.backbone(self.normalize(x_one), graph.edge_index_dev, graph.edge_attr_dev)
+
+
+def episode_progress(env) -> tuple[float, float]:
+    """The critic's progress input for a `RouteDesignEnv`: (routes done / K, nodes / L_max)."""
+    b = env.builder
+    return len(b.routes) / b.n_routes, len(b.current) / b.max_nodes
 
 
 def n_parameters(model: nn.Module) -> int:

@@ -30,7 +30,7 @@ import json
 import math
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,8 @@ from transitnet.env.design_env import RouteDesignEnv, resolve_city
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
 from transitnet.learn.graphs import CityGraph
-from transitnet.learn.model import MASKED_LOGIT, ActorCritic, ModelConfig
+from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, ModelConfig,
+                                    episode_progress)
 from transitnet.learn.policy_file import save_policy
 
 
@@ -52,7 +53,12 @@ class PPOConfig:
     """Every setting of a training run (saved as RUN_DIR/config.json).
 
     Defaults: the paper's PPO settings (appendix "Training and Hyperparameters"); `rollout_steps`
-    is the paper's "update frequency" (transitions of all envs together per update).
+    is the paper's "update frequency" (transitions of all envs together per update). Measured
+    on Bloomington (see the module docstring of benchmarks/bench_learn.py and BENCHMARKS.md):
+    with the paper's batch shape (128 transitions, 8 epochs of minibatch 16: 64 Adam steps per
+    128 samples) the approx. KL per update is 0.03-0.1 and the clip fraction 0.2-0.4; 4 epochs
+    of minibatch 32 or 1,024 transitions with 4 epochs of minibatch 256 are calmer and 3-4x
+    cheaper per episode (`PPO_PRESETS`).
     """
 
     city: str = "bloomington"
@@ -108,6 +114,21 @@ class PPOConfig:
     def from_dict(cls, d: dict) -> "PPOConfig":
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in names})
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "PPOConfig":
+        """A batch shape of `PPO_PRESETS` with any other fields given."""
+        if name not in PPO_PRESETS:
+            raise TransitnetError(f"unknown PPO preset {name!r}; choose one of "
+                                  f"{', '.join(PPO_PRESETS)}")
+        return cls(**{**PPO_PRESETS[name], **overrides})
+
+
+PPO_PRESETS = {
+    "paper": {"rollout_steps": 128, "minibatch_size": 16, "update_epochs": 8},  # the defaults
+    "fast": {"rollout_steps": 128, "minibatch_size": 32, "update_epochs": 4},
+    "large_batch": {"rollout_steps": 1024, "minibatch_size": 256, "update_epochs": 4},
+}
 
 
 class RunningMeanStd:
@@ -257,7 +278,13 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             old = json.loads(config_path.read_text())
         except (OSError, ValueError) as exc:
             raise TransitnetError(f"{config_path}: unreadable ({exc})") from None
-        diff = _config_diff(old.get("run", {}), config)
+        old_run = dict(old.get("run", {}))
+        try:  # settings added since the run was started take their defaults (= its behaviour)
+            old_run["model"] = ModelConfig.from_dict(old_run["model"]).to_dict()
+            old_run["ppo"] = PPOConfig.from_dict(old_run["ppo"]).to_dict()
+        except (KeyError, TypeError, TransitnetError):
+            pass
+        diff = _config_diff(old_run, config)
         if diff:
             raise TransitnetError(f"{out}: --resume with a different configuration ("
                                   f"{'; '.join(diff[:4])}{'; ...' if len(diff) > 4 else ''}); "
@@ -310,6 +337,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     T, B = steps_per_env, n_envs
     buf_x = torch.zeros((T, B, n, n_feat), dtype=torch.float32)
     buf_mask = torch.zeros((T, B, n), dtype=torch.bool)
+    buf_prog = torch.zeros((T, B, N_PROGRESS))  # the critic's progress input (if it uses it)
     buf_act = torch.zeros((T, B), dtype=torch.int64)
     buf_logp = torch.zeros((T, B))
     buf_val = torch.zeros((T, B))
@@ -330,19 +358,21 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             x_np = np.stack([s.obs["x"] for s in slots])
             m_np = np.stack([s.obs["action_mask"] for s in slots]).astype(bool)
             x, mask = torch.from_numpy(x_np), torch.from_numpy(m_np)
+            prog = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
             t0 = time.perf_counter()
             with torch.no_grad():
                 xd, md = x.view(B * n, n_feat).to(device), mask.to(device)
                 if model_cfg.split and static_emb is None:
                     static_emb = model.static_embedding(xd[:n], graph)
                 logits, value = graph.forward(model, xd, B, mask=md.view(B * n),
-                                              static_embedding=static_emb)
+                                              static_embedding=static_emb,
+                                              progress=prog.to(device))
                 logp_all = masked_log_softmax_dense(logits.view(B, n), md).cpu()
                 gumbel = -torch.log(-torch.log(torch.rand((B, n), generator=gen).clamp_min(1e-20)))
                 action = (logp_all + gumbel).argmax(dim=1)
             timings["rollout_forward_s"] += time.perf_counter() - t0
             assert bool(mask[torch.arange(B), action].all()), "sampled a masked action"
-            buf_x[t], buf_mask[t], buf_act[t] = x, mask, action
+            buf_x[t], buf_mask[t], buf_act[t], buf_prog[t] = x, mask, action, prog
             buf_logp[t] = logp_all.gather(1, action[:, None]).squeeze(1)
             buf_val[t] = value.cpu()
             t0 = time.perf_counter()
@@ -370,8 +400,10 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         # ----- 2. GAE advantages (bootstrapped from the value of the next observation) --------
         with torch.no_grad():
             x_next = torch.from_numpy(np.stack([s.obs["x"] for s in slots]))
+            prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
             _, next_value = graph.forward(model, x_next.view(B * n, n_feat).to(device), B,
-                                          static_embedding=static_emb)
+                                          static_embedding=static_emb,
+                                          progress=prog_next.to(device))
             next_value = next_value.cpu()
         advantages = torch.zeros((T, B))
         last_gae = torch.zeros(B)
@@ -387,7 +419,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         t0 = time.perf_counter()
         model.train()
         N = T * B
-        b_x, b_mask = buf_x.view(N, n, n_feat), buf_mask.view(N, n)
+        b_x, b_mask, b_prog = buf_x.view(N, n, n_feat), buf_mask.view(N, n), buf_prog.view(N, -1)
         b_act, b_logp = buf_act.view(N), buf_logp.view(N)
         b_adv, b_ret, b_val = advantages.view(N), returns.view(N), buf_val.view(N)
         stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
@@ -400,7 +432,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                 k = idx.numel()
                 mask_mb = b_mask[idx].to(device)
                 logits, new_value = graph.forward(model, b_x[idx].view(k * n, n_feat).to(device), k,
-                                                  mask=mask_mb.view(k * n))
+                                                  mask=mask_mb.view(k * n),
+                                                  progress=b_prog[idx].to(device))
                 logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
                 new_logp = logp_all.gather(1, b_act[idx].to(device)[:, None]).squeeze(1)
                 p_all = logp_all.exp()
@@ -593,6 +626,3 @@ def write_curve(path: Path, rows: list[dict], title: str = "") -> None:
     plt.close(fig)
 
 
-def paper_config(**overrides) -> PPOConfig:
-    """The paper's PPO settings with the paper's model (the `--model paper` preset)."""
-    return replace(PPOConfig(model="paper"), **overrides)

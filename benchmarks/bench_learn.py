@@ -3,10 +3,11 @@ route-end simulations, rollout forwards, PPO updates and the rest (env steps, ba
 default and the paper-size model; extrapolated to the paper's budget of 2,000 episodes.
 
     TRANSITNET_DATA=../shared/datasets OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_learn.py \
-        [--updates 30] [--paper-updates 2] [--models default,paper] [--epochs 8] [--json out.json]
+        [--updates 30] [--paper-updates 1] [--models default,paper] [--presets paper,fast] [--json out.json]
 
-Each model trains a fresh run (one process, one torch thread, 8 envs, the paper's PPO settings:
-128 transitions per update, 8 epochs, minibatch 16) for a fixed number of updates; the time per
+Each model trains a fresh run (one process, one torch thread, 8 envs; PPO batch shapes from
+`PPOConfig.preset`: paper = 128 transitions per update, 8 epochs of minibatch 16; fast = 4 epochs
+of minibatch 32) for a fixed number of updates; the time per
 transition is scaled to an episode by the mean episode length, measured on 10 random-policy
 episodes (random starts, α = 0.3). The paper needed 48 h for 2,000 episodes (i9-14900K + RTX 4090).
 """
@@ -43,7 +44,7 @@ def mean_episode_length(init: str = "random", alpha: float = 0.3, episodes: int 
     return float(np.mean(lengths))
 
 
-def run(model: str, updates: int, epochs: int, ep_len: float, init: str = "random",
+def run(model: str, updates: int, preset: str, ep_len: float, init: str = "random",
         alpha: float = 0.3, n_envs: int = 8) -> dict:
     import torch
 
@@ -52,18 +53,18 @@ def run(model: str, updates: int, epochs: int, ep_len: float, init: str = "rando
     torch.set_num_threads(1)
     out = Path(tempfile.mkdtemp(prefix=f"bench_learn_{model}_"))
     try:
-        cfg = PPOConfig(city="bloomington", alpha=alpha, init=init, episodes=10**6, model=model,
-                        update_epochs=epochs, n_envs=n_envs, seed=0)
+        cfg = PPOConfig.preset(preset, city="bloomington", alpha=alpha, init=init,
+                               episodes=10**6, model=model, n_envs=n_envs, seed=0)
         t0 = time.perf_counter()
         res = train(cfg, out / "run", tensorboard=False, stop_after_updates=updates)
         wall = time.perf_counter() - t0
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    per_ep = {k.replace("_s", ""): v / res.steps * ep_len for k, v in res.timings.items()}
+    per_ep = {k[:-2]: v / res.steps * ep_len for k, v in res.timings.items()}
     s_per_ep = wall / res.steps * ep_len
     per_ep["other"] = s_per_ep - sum(per_ep.values())
     total_2000 = s_per_ep * 2000
-    return {"model": model, "updates": res.updates, "steps": res.steps, "update_epochs": epochs,
+    return {"model": model, "preset": preset, "updates": res.updates, "steps": res.steps,
             "episode_length": ep_len, "wall_s": wall, "s_per_episode": s_per_ep,
             "per_episode_s": per_ep, "minutes_for_2000": total_2000 / 60,
             "ratio_to_paper_48h": PAPER_HOURS * 3600 / total_2000}
@@ -72,19 +73,23 @@ def run(model: str, updates: int, epochs: int, ep_len: float, init: str = "rando
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--updates", type=int, default=30, help="PPO updates for the default model")
-    ap.add_argument("--paper-updates", type=int, default=2, help="PPO updates for the paper model")
+    ap.add_argument("--paper-updates", type=int, default=1, help="PPO updates for the paper model")
     ap.add_argument("--models", default="default,paper")
-    ap.add_argument("--epochs", type=int, default=8, help="PPO epochs per update")
+    ap.add_argument("--presets", default="paper,fast",
+                    help="PPO batch shapes (PPOConfig.preset) for the default model; the paper "
+                         "model runs with the paper's")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     ep_len = mean_episode_length()
     print(f"mean episode length (random policy, random starts): {ep_len:.1f} steps")
     rows = []
-    for m in a.models.split(","):
-        r = run(m, a.paper_updates if m == "paper" else a.updates, a.epochs, ep_len)
+    jobs = [(m, p) for m in a.models.split(",") for p in
+            (["paper"] if m == "paper" else a.presets.split(","))]
+    for m, preset in jobs:
+        r = run(m, a.paper_updates if m == "paper" else a.updates, preset, ep_len)
         rows.append(r)
         p = r["per_episode_s"]
-        print(f"{m:8s} {r['updates']:3d} updates, {r['steps']:5d} steps: {r['s_per_episode']:.2f} "
+        print(f"{m:8s} ppo {preset:11s} {r['updates']:3d} updates, {r['steps']:5d} steps: {r['s_per_episode']:.2f} "
               f"s/episode (simulations {p['simulation']:.2f}, rollout forwards "
               f"{p['rollout_forward']:.2f}, PPO updates {p['update']:.2f}, env steps "
               f"{p['env_step']:.2f}, other {p['other']:.2f}) -> 2,000 episodes: "

@@ -74,3 +74,10 @@ def test_resume_of_a_run_from_before_a_new_setting(tmp_path):
     path.write_text(json.dumps(cfg))
     res = _run(tmp_path / "r", resume=True)
     assert res.episodes >= CFG.episodes
+
+
+def test_corrupt_checkpoint_is_one_message(tmp_path):
+    _run(tmp_path / "r", stop_after_updates=3)
+    (tmp_path / "r" / "checkpoint.pt").write_bytes(b"cut short")
+    with pytest.raises(TransitnetError, match="checkpoint.pt: unreadable checkpoint"):
+        _run(tmp_path / "r", resume=True)

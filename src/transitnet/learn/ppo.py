@@ -300,7 +300,10 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     torch.manual_seed(cfg.seed)
     model = ActorCritic(model_cfg).to(device)
     # fused Adam: one kernel for all parameters (measured 6x cheaper per step than the loop here)
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5, fused=True)
+    try:
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5, fused=True)
+    except (RuntimeError, TypeError):  # a torch without fused Adam on this device
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5)
     gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
     slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
                                     sim_seed=cfg.sim_seed, reward=reward), i, cfg.seed)
@@ -312,7 +315,11 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     update, global_step, episodes_done, wall_offset = 0, 0, 0, 0.0
     rows: list[dict] = []
     if resume and ckpt_path.exists():
-        ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        try:
+            ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is one message
+            raise TransitnetError(f"{ckpt_path}: unreadable checkpoint ({type(exc).__name__}); "
+                                  f"delete it to train this run from the start") from None
         model.load_state_dict(ck["model"])
         optimizer.load_state_dict(ck["optimizer"])
         gen.set_state(ck["generator"])

@@ -35,11 +35,18 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
+def _foreground_signals():
+    """Give the child the default SIGINT a program started from a terminal has: when the test
+    run itself was started in the background (`cmd &` in a script), SIGINT is inherited as
+    ignored and Python would never raise KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli_process(args, **kw):
     """`python -m transitnet.cli ARGS` as a real process."""
     return subprocess.Popen([sys.executable, "-m", "transitnet.cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ), **kw)
+                            env=dict(os.environ), preexec_fn=_foreground_signals, **kw)
 
 
 def _wait_for(predicate, timeout=120.0, what=""):

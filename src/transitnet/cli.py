@@ -321,11 +321,6 @@ def experiment_cmd(
     values is refused. So does the fleet budget: the designers optimise under it."""
     from transitnet.errors import TransitnetError
     from transitnet.experiments import ExperimentSettings, run_experiment
-    from transitnet.experiments.runner import LINK_TIMES_CLI
-
-    if link_times not in LINK_TIMES_CLI:
-        raise TransitnetError(f"--link-times must be one of {', '.join(LINK_TIMES_CLI)}, "
-                              f"got {link_times!r}")
     from transitnet.cli_support import parse_fleet_budget, sim_config_from_options
 
     sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,

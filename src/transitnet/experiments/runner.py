@@ -91,8 +91,6 @@ METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time
 DESIGN_HASH_COLUMN = "design_sha256"
 REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COLUMN,)
 LOCK_NAME = ".lock"
-LINK_TIMES_CLI = {"congested": "uxsim", "free": "free"}
-"""`--link-times` spelling → `SimConfig.link_times`."""
 EXISTING_BUDGET = "existing"
 """`--fleet-budget existing`: the real network's fleet at the row's α."""
 

@@ -191,12 +191,7 @@ def _bus_events_queued(out, fleet, road):
     def enter(x, nl, t, seq):
         """Bus x enters link nl at time t (at its tail); it heads for the stop at the link's
         end. The next vehicle can enter once x has moved on (one step later)."""
-        nxt_on[x] = -1
-        if tail[nl] < 0:
-            head[nl] = x
-        else:
-            nxt_on[tail[nl]] = x
-        tail[nl] = x
+        fifo_push(head, tail, nxt_on, nl, x)  # the buses on a link are a FIFO queue too
         occ[nl] += 1
         if t + step > blocked_until[nl]:
             blocked_until[nl] = t + step

@@ -395,6 +395,11 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
                   update_epochs=update_epochs, minibatch_size=minibatch_size)
 
 
+from transitnet.cli_outputs import register as _register_output_commands  # noqa: E402
+
+_register_output_commands(app)  # export gtfs, map (issue 11)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

@@ -63,9 +63,26 @@ def load_network_arg(c, routes: str, *, design_rules: bool, constraints=None):
             raise RouteError(f"city {c.name} has no existing routes (its folder has no "
                              f"existing_routes.json); give a routes file with --routes")
         return RouteNetwork.existing(c).validate(None)
+    from transitnet.outputs.gtfs import is_gtfs_source
+
+    if is_gtfs_source(routes):  # a GTFS feed: its trip patterns as stop sequences, like existing
+        return load_gtfs_arg(c, routes)
     if design_rules and constraints is None:
         constraints = c.constraints
     return load_routes_json(routes, c, constraints=constraints if design_rules else None)
+
+
+def load_gtfs_arg(c, routes: str):
+    """`--routes feed.zip` / `gtfs:PATH`: the feed's trip patterns as routes (stops matched to
+    the nearest road node; the distances are reported on stderr, so --json output stays
+    clean)."""
+    from rich.console import Console
+
+    from transitnet.outputs.gtfs import gtfs_path, read_gtfs_network
+
+    net, report = read_gtfs_network(gtfs_path(routes), c)
+    Console(stderr=True).print(report.line(c), highlight=False, soft_wrap=True)
+    return net
 
 
 def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python") -> None:

@@ -83,6 +83,11 @@ class City:
     source: str = ""
     source_files: list[str] = field(default_factory=list)
     """The files the city was read from (so that no command writes its output over them)."""
+    crs: str | None = None
+    """Coordinate reference system of `xy` (e.g. "EPSG:32616", UTM zone 16N), from the registry
+    or city.json's "crs"; None: plain x/y (maps without a basemap, GTFS needs `--crs`)."""
+    timezone: str | None = None
+    """IANA time zone of the city (GTFS agency_timezone), e.g. "America/Indiana/Indianapolis"."""
 
     def __post_init__(self):
         # the zero diagonal is a promise every module relies on (nobody travels to where they

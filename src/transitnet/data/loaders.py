@@ -177,7 +177,8 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     city = City(name=name or str(meta.get("name") or folder.name), node_ids=node_ids, xy=xy,
                 link_ends=ends, link_length=length, link_speed=speed, demand=demand,
                 link_names=link_names, transit_center=tc_index, constraints=constraints,
-                warnings=warnings, source=str(folder),
+                warnings=warnings, source=str(folder), crs=_meta_text(meta, "crs", meta_path),
+                timezone=_meta_text(meta, "timezone", meta_path),
                 source_files=[str(folder / f) for f in ("nodes.csv", "links.csv", "demand.csv")]
                 + ([str(meta_path)] if meta_path.exists() else []))
     rpath = folder / "existing_routes.json"
@@ -185,6 +186,17 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
         city.existing_routes = load_existing_routes(rpath, city)
         city.source_files.append(str(rpath))
     return city
+
+
+def _meta_text(meta: dict, key: str, meta_path: Path) -> str | None:
+    """An optional text field of city.json ("crs", "timezone"): a non-empty string or absent."""
+    v = meta.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, str) or not v.strip():
+        raise DataError(f"{key} must be a non-empty string, got {v!r}", file=str(meta_path),
+                        value=v)
+    return v.strip()
 
 
 def _read_metadata(meta_path: Path) -> dict:

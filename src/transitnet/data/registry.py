@@ -39,6 +39,9 @@ class Dataset:
     transit_center: str | None = None
     constraints: DesignConstraints = field(default_factory=DesignConstraints)
     description: str = ""
+    crs: str | None = None
+    """CRS of the node x/y (see City.crs); checked by transitnet.outputs.geo.check_crs_fits."""
+    timezone: str | None = None
 
 
 def _mumford_files(prefix: str, sums: dict[str, str]) -> dict[str, tuple[str, str]]:
@@ -60,7 +63,10 @@ DATASETS: dict[str, Dataset] = {
                                      "bdf396ef850de3573b44ce0e52db126cf4eab1c787cac34708ff3b3a9bf4e49d"),
         },
         transit_center="96", constraints=DesignConstraints(16, 2, 14),
-        description="Bloomington, Indiana (the paper's home city)"),
+        description="Bloomington, Indiana (the paper's home city)",
+        # x/y are UTM zone 16N metres (WGS 84): converted, the nodes fall on Bloomington,
+        # Indiana (39.17 N, 86.53 W; tests/test_gtfs.py::test_bloomington_crs_lands_in_bloomington)
+        crs="EPSG:32616", timezone="America/Indiana/Indianapolis"),
     "sioux_falls": Dataset(
         "sioux_falls", "sioux_falls", "city_folder",
         {
@@ -202,7 +208,10 @@ def load_city(name_or_path: str | Path, **kwargs) -> City:
             return load_mumford(folder, ds.instance, name=ds.name, **kwargs)
         kwargs.setdefault("constraints", ds.constraints)
         kwargs.setdefault("transit_center", ds.transit_center)
-        return load_city_folder(folder, name=ds.name, **kwargs)
+        city = load_city_folder(folder, name=ds.name, **kwargs)
+        city.crs = ds.crs or city.crs
+        city.timezone = ds.timezone or city.timezone
+        return city
     path = Path(name_or_path)
     if path.is_dir():
         return load_city_folder(path, **kwargs)

@@ -1,0 +1,246 @@
+"""The interactive map of a route network (folium / Leaflet): `transitnet map`.
+
+Each route is a coloured line (the tab20 colours of the PNG maps and the GTFS feed) with a
+popup: name, stops, length, frequency, vehicles and riders (boardings in a fast simulation of
+the network at the map's α and seed; `route_table`). Layers, each toggleable: the road
+network, the routes, the stops, the transit centre, the OD demand by origin (a circle per node,
+area ∝ trips/h starting there; hidden at first) and, with `compare`, a second network (dashed).
+
+Where the city has a CRS (`City.crs`, `transitnet.outputs.geo`) the map is in longitude /
+latitude on an OpenStreetMap basemap; otherwise it is plain x/y on Leaflet's simple CRS
+(no tiles), scaled so that the city spans 256 map units (one tile at zoom 0: Leaflet's simple
+CRS has no zoom below 0 without a tile layer, so the city must fit at zoom ≥ 0).
+
+**Offline**: folium pages load Leaflet from a CDN. `page_html` inlines Leaflet's script and
+style sheet from a local copy when there is one — `$TRANSITNET_LEAFLET_DIR`, else Debian's
+`libjs-leaflet` (/usr/share/javascript/leaflet) — and jQuery (folium's popups call `$`) from
+`$TRANSITNET_JQUERY_DIR` or Debian's `libjs-jquery`, so the page needs no network except for
+the basemap tiles (without them the vector layers are still drawn). Without a local copy the
+page keeps folium's CDN links. Only these two are used (circle markers, no icon fonts, no
+Bootstrap).
+"""
+
+from __future__ import annotations
+
+import html
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+LOCAL_JS = {  # folium's name → (environment variable, Debian folder, script, style sheet)
+    "leaflet": ("TRANSITNET_LEAFLET_DIR", "/usr/share/javascript/leaflet", "leaflet.js",
+                "leaflet.css"),
+    "jquery": ("TRANSITNET_JQUERY_DIR", "/usr/share/javascript/jquery", "jquery.min.js", None),
+}
+"""Where local copies of the two scripts a map needs are looked for (Debian: libjs-leaflet,
+libjs-jquery)."""
+
+
+@dataclass
+class RouteInfo:
+    """What a route's popup says."""
+
+    name: str
+    stops: int
+    nodes: int
+    length_km: float
+    one_way_min: float
+    frequency: float
+    vehicles: int
+    riders: int | None
+    first: str
+    last: str
+
+
+def route_table(city, network, *, alpha: float, service=None, seed: int = 0,
+                riders: bool = True, sim_config=None) -> list[RouteInfo]:
+    """Per route: stops, length, frequency and vehicles (the frequency rule with the fleet
+    budget of `service`) and, with `riders`, its boardings in one fast simulation (`sim_config`
+    or the default `SimConfig` with `service`'s budget)."""
+    from transitnet.network.frequencies import budget_frequencies
+    from transitnet.sim import SimConfig, evaluate
+
+    if sim_config is None:
+        budget = getattr(service, "fleet_budget", None)
+        sim_config = SimConfig(fleet_budget=budget)
+    service = sim_config
+    fr = budget_frequencies(city, network, alpha, service=service)
+    counts = None
+    if riders:
+        _, _, state = evaluate(city, network, alpha=alpha, mode="fast", seed=seed,
+                               config=sim_config, record=True, return_state=True)
+        counts = np.bincount(state.boardings()["route"].astype(np.int64),
+                             minlength=network.n_routes)
+    lengths = network.route_lengths_m()
+    times = network.route_times(service.dwell_s)
+    out = []
+    for k, r in enumerate(network.routes):
+        out.append(RouteInfo(name=r.name or f"route {k + 1}", stops=r.n_stops, nodes=len(r.nodes),
+                             length_km=float(lengths[k]) / 1000.0,
+                             one_way_min=float(times[k]) / 60.0, frequency=float(fr.freq[k]),
+                             vehicles=int(fr.vehicles[k]),
+                             riders=None if counts is None else int(counts[k]),
+                             first=city.node_ids[r.stop_nodes[0]],
+                             last=city.node_ids[r.stop_nodes[-1]]))
+    return out
+
+
+def map_coords(city, crs: str | None):
+    """(n, 2) [lat, lon] of every node with a CRS (checked), else scaled [y, x] for Leaflet's
+    simple CRS; and whether there is a basemap."""
+    if crs:
+        from transitnet.outputs.geo import check_crs_fits
+
+        ll = check_crs_fits(city, crs)
+        return ll[:, ::-1].copy(), True
+    xy = np.asarray(city.xy, dtype=float)
+    lo = xy.min(axis=0)
+    span = float(np.max(xy.max(axis=0) - lo)) or 1.0
+    p = (xy - lo) * (256.0 / span)
+    return p[:, ::-1].copy(), False
+
+
+def _popup_html(info: RouteInfo, label: str, alpha: float, seed: int) -> str:
+    rows = [("network", label), ("stops", f"{info.stops}" + (
+        f" (+{info.nodes - info.stops} driven through)" if info.nodes > info.stops else "")),
+            ("from – to", f"node {info.first} – node {info.last}"),
+            ("length", f"{info.length_km:.2f} km"), ("one-way time", f"{info.one_way_min:.1f} min"),
+            ("frequency", f"{info.frequency:g} buses/h per direction"),
+            ("vehicles", str(info.vehicles))]
+    if info.riders is not None:
+        rows.append(("riders", f"{info.riders:,} boardings (fast simulation, α = {alpha:g}, "
+                               f"seed {seed})"))
+    body = "".join(f"<tr><th style='text-align:left;padding-right:6px'>{html.escape(k)}</th>"
+                   f"<td>{html.escape(v)}</td></tr>" for k, v in rows)
+    return f"<b>{html.escape(info.name)}</b><table style='font-size:12px'>{body}</table>"
+
+
+def _add_network(fg, city, network, pts, infos, *, label, alpha, seed, dashed=False,
+                 colours=None):
+    import folium
+
+    from transitnet.outputs.gtfs import route_colours
+
+    colours = colours or ["#" + c for c, _ in route_colours(network.n_routes)]
+    for k, (r, info) in enumerate(zip(network.routes, infos)):
+        folium.PolyLine(pts[list(r.nodes)].tolist(), color=colours[k], weight=5 if not dashed else 4,
+                        opacity=0.85, dash_array="8 6" if dashed else None,
+                        tooltip=f"{label}: {info.name}",
+                        popup=folium.Popup(_popup_html(info, label, alpha, seed),
+                                           max_width=360)).add_to(fg)
+
+
+def build_map(city, network, *, alpha: float, crs: str | None = None, compare=None,
+              label: str = "routes", compare_label: str = "compare", seed: int = 0,
+              riders: bool = True, sim_config=None, title: str | None = None):
+    """The folium Map of `network` (and `compare`) on `city`; see the module doc."""
+    import folium
+
+    pts, basemap = map_coords(city, crs)
+    infos = route_table(city, network, alpha=alpha, seed=seed, riders=riders,
+                        sim_config=sim_config)
+    if basemap:
+        m = folium.Map(tiles="OpenStreetMap", control_scale=True, prefer_canvas=False)
+    else:
+        m = folium.Map(crs="Simple", tiles=None, zoom_start=1, control_scale=False)
+    # only Leaflet and jQuery: no Bootstrap or icon fonts (see the module doc: inlined offline)
+    m.default_js = [js for js in m.default_js if js[0] in LOCAL_JS]
+    m.default_css = [css for css in m.default_css if css[0] == "leaflet_css"]
+
+    roads = folium.FeatureGroup(name="road network", show=True)
+    segs = [pts[list(e)].tolist() for e in np.asarray(city.link_ends)]
+    folium.PolyLine(segs, color="#9a9a9a", weight=1.5, opacity=0.7).add_to(roads)
+    roads.add_to(m)
+
+    demand = folium.FeatureGroup(name="OD demand by origin (trips/h)", show=False)
+    tot = np.asarray(city.origin_totals, dtype=float)
+    top = float(tot.max()) if tot.size and tot.max() > 0 else 1.0
+    for v in np.flatnonzero(tot > 0):
+        folium.CircleMarker(pts[v].tolist(), radius=float(3 + 17 * np.sqrt(tot[v] / top)),
+                            color="#d62728", weight=1, fill=True, fill_opacity=0.35,
+                            tooltip=f"node {city.node_ids[v]}: {tot[v]:,.0f} trips/h start "
+                                    f"here").add_to(demand)
+    demand.add_to(m)
+
+    fg = folium.FeatureGroup(name=f"{label} ({network.n_routes} routes)", show=True)
+    _add_network(fg, city, network, pts, infos, label=label, alpha=alpha, seed=seed)
+    fg.add_to(m)
+    if compare is not None:
+        cinfos = route_table(city, compare, alpha=alpha, seed=seed, riders=riders,
+                             sim_config=sim_config)
+        cg = folium.FeatureGroup(name=f"{compare_label} ({compare.n_routes} routes, dashed)",
+                                 show=True)
+        _add_network(cg, city, compare, pts, cinfos, label=compare_label, alpha=alpha,
+                     seed=seed, dashed=True,
+                     colours=["#333333" if k % 2 else "#7f3fbf" for k in range(compare.n_routes)])
+        cg.add_to(m)
+
+    stops = folium.FeatureGroup(name="stops", show=True)
+    served: dict[int, list[str]] = {}
+    for info, r in zip(infos, network.routes):
+        for v in r.stop_nodes:
+            served.setdefault(int(v), []).append(info.name)
+    for v, names in sorted(served.items()):
+        folium.CircleMarker(pts[v].tolist(), radius=3, color="#222222", weight=1, fill=True,
+                            fill_color="#ffffff", fill_opacity=1.0,
+                            tooltip=f"stop {city.node_ids[v]}: {', '.join(names)}").add_to(stops)
+    stops.add_to(m)
+    if city.transit_center is not None:
+        tc = folium.FeatureGroup(name="transit centre", show=True)
+        v = int(city.transit_center)
+        folium.CircleMarker(pts[v].tolist(), radius=10, color="#000000", weight=3, fill=True,
+                            fill_color="#ffd700", fill_opacity=1.0,
+                            tooltip=f"transit centre (node {city.node_ids[v]})").add_to(tc)
+        tc.add_to(m)
+    folium.LayerControl(collapsed=False).add_to(m)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    m.fit_bounds([lo.tolist(), hi.tolist()])
+    head = title or f"{city.name}: {label}"
+    sub = (f"{network.n_routes} routes, α = {alpha:g}"
+           + (f"; compare: {compare_label}" if compare is not None else "")
+           + ("" if basemap else "; plain x/y (the city has no CRS)"))
+    m.get_root().html.add_child(folium.Element(
+        f"<div id='transitnet-title' style='position:fixed;top:10px;left:60px;z-index:1000;"
+        f"background:rgba(255,255,255,0.9);padding:4px 8px;border-radius:4px;"
+        f"font:13px sans-serif'><b>{html.escape(head)}</b><br>{html.escape(sub)}</div>"))
+    return m
+
+
+def local_script(name: str) -> tuple[str, str | None] | None:
+    """(script, style sheet or None) of a local copy of folium's `name` script, or None."""
+    var, debian, js, css = LOCAL_JS[name]
+    for d in (os.environ.get(var), debian):
+        if not d:
+            continue
+        d = Path(d)
+        if (d / js).is_file() and (css is None or (d / css).is_file()):
+            return ((d / js).read_text(encoding="utf-8"),
+                    None if css is None else (d / css).read_text(encoding="utf-8"))
+    return None
+
+
+def page_html(m) -> str:
+    """The map as one HTML page; Leaflet and jQuery inlined where local copies exist (module
+    doc), else loaded from folium's CDN addresses."""
+    text = m.get_root().render()
+    urls = dict(m.default_js)
+    css_urls = dict(m.default_css)
+    for name in LOCAL_JS:
+        local = local_script(name)
+        if local is None or name not in urls:
+            continue
+        js, css = local
+        text = text.replace(f'<script src="{urls[name]}"></script>',
+                            "<script>" + js.replace("</script", "<\\/script") + "</script>")
+        if css is not None and f"{name}_css" in css_urls:
+            text = text.replace(f'<link rel="stylesheet" href="{css_urls[name + "_css"]}"/>',
+                                f"<style>{css}</style>")
+    return text
+
+
+def write_map_html(m, path) -> None:
+    from transitnet.atomic import atomic_write_text
+
+    atomic_write_text(Path(path), page_html(m))

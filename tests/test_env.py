@@ -292,3 +292,61 @@ def test_reward_can_be_recomputed_from_the_simulate_json(bloomington):
     tau = min(j["boarded_travel_time_min"] * 60 / 3600.0, 1.0)
     got = RewardConfig().final(j["psi"], j["service_rate"] / 100, tau, j["omega"])
     assert got == pytest.approx(want, rel=1e-12)
+
+
+def test_fresh_first_by_hand():
+    """fresh_first on the 2x3 grid from the transit centre 1 (routes of ≤ 3 nodes): route 1 is
+    1-0-3; route 2 starts at 1 again, where 0 is served and 2, 4 are fresh: only 2 and 4 are
+    admissible. Then from 4 (neighbours 1 visited, 3 served, 5 fresh): only 5."""
+    env = RouteDesignEnv(hand_city(3, 3), init="transit_center", alpha=1.0, mask_rule="fresh_first")
+    obs, _ = env.reset(seed=0)
+    assert set(np.flatnonzero(obs["action_mask"])) == {0, 2, 4}  # nothing served yet
+    env.step(0)
+    obs, _, _, _, info = env.step(3)
+    assert info["route"] == [1, 0, 3]
+    assert set(np.flatnonzero(obs["action_mask"])) == {2, 4}
+    obs, *_ = env.step(4)
+    assert set(np.flatnonzero(obs["action_mask"])) == {5}
+    with pytest.raises(InvalidActionError):
+        env.step(3)  # served: outside the mask
+
+
+def test_fresh_first_falls_back_when_no_fresh_neighbour():
+    """Every neighbour of the frontier served: all unvisited neighbours are admissible again, so a
+    route never dead-ends earlier than under the paper's mask."""
+    env = RouteDesignEnv(hand_city(3, 3), init="transit_center", alpha=1.0, mask_rule="fresh_first")
+    env.reset(seed=0)
+    for a in (0, 3, 2, 5, 4):  # routes 1-0-3, 1-2-5, then route 3 starts at 1 (0, 2, 4 ...)
+        obs, _, _, _, info = env.step(a)
+    assert env.routes[:2] == [(1, 0, 3), (1, 2, 5)]
+    assert env.current_route == [1, 4]
+    assert set(np.flatnonzero(obs["action_mask"])) == {3, 5}  # both served, both admissible
+
+
+def test_unknown_mask_rule_is_refused():
+    with pytest.raises(TransitnetError, match="mask rule"):
+        RouteDesignEnv(hand_city(), mask_rule="greedy")
+
+
+@settings(max_examples=40, deadline=None)
+@given(init=st.sampled_from(["transit_center", "random"]), seed=st.integers(0, 10_000),
+       picks=st.lists(st.integers(0, 10_000), min_size=1, max_size=40),
+       k=st.integers(1, 4), lmax=st.integers(2, 6))
+def test_fresh_first_mask_property(init, seed, picks, k, lmax):
+    """Property: under fresh_first the mask is the fresh unvisited neighbours of the frontier when
+    there are any, else all unvisited neighbours; routes end exactly where the paper's would."""
+    env = RouteDesignEnv(hand_city(k, lmax), init=init, alpha=1.0, mask_rule="fresh_first")
+    obs, _ = env.reset(seed=seed)
+    for p in picks:
+        cur = env.current_route
+        served = {v for r in env.routes for v in r}
+        unvisited = _neighbours(cur[-1]) - set(cur)
+        want = (unvisited - served) or unvisited
+        assert set(np.flatnonzero(obs["action_mask"])) == want
+        good = sorted(want)
+        obs, _, term, _, info = env.step(good[p % len(good)])
+        if info["route_ended"]:
+            r = info["route"]
+            assert len(r) == lmax or not (_neighbours(r[-1]) - set(r))
+        if term:
+            break

@@ -70,7 +70,7 @@ def test_resume_of_a_run_from_before_a_new_setting(tmp_path):
     _run(tmp_path / "r", stop_after_updates=3)
     path = tmp_path / "r" / "config.json"
     cfg = json.loads(path.read_text())
-    del cfg["run"]["model"]["critic_progress"]
+    del cfg["run"]["ppo"]["mask_rule"]  # added after runs existed; default "paper"
     path.write_text(json.dumps(cfg))
     res = _run(tmp_path / "r", resume=True)
     assert res.episodes >= CFG.episodes

@@ -384,6 +384,13 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
                                                 help="PPO epochs per update (paper: 8)"),
               minibatch_size: int = typer.Option(16, "--minibatch-size",
                                                  help="PPO minibatch size (paper: 16)"),
+              rollout_steps: int = typer.Option(None, "--rollout-steps",
+                                                help="transitions of all envs per update "
+                                                     "(paper: 128)"),
+              gamma: float = typer.Option(0.99, "--gamma", help="discount γ (paper: 0.99)"),
+              gae_lambda: float = typer.Option(0.95, "--gae-lambda", help="GAE λ (paper: 0.95)"),
+              mask_rule: str = typer.Option("paper", "--mask-rule",
+                                            help="paper | fresh_first (docs/model.md §15.5)"),
               out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
               resume: bool = typer.Option(False, "--resume",
                                           help="continue the run in --out from its last checkpoint")):
@@ -392,7 +399,9 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
 
     train_command(console, city=city, alpha=alpha, init=init, episodes=episodes, model=model,
                   seed=seed, device=device, envs=envs, out=out, resume=resume,
-                  update_epochs=update_epochs, minibatch_size=minibatch_size)
+                  update_epochs=update_epochs, minibatch_size=minibatch_size,
+                  mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda,
+                  rollout_steps=rollout_steps)
 
 
 from transitnet.cli_outputs import register as _register_output_commands  # noqa: E402

@@ -25,6 +25,16 @@ policy's own random draws differ) and raises a clear `TransitnetError` when `max
 consecutive attempts all dead-end short (e.g. a deterministic greedy rule from the transit
 centre). With L_min = 2 nothing changes: a route always reaches 2 nodes.
 
+Mask rules (`mask_rule`). `"paper"` (the default) is the paper's mask: every unvisited
+neighbour of the frontier. `"fresh_first"` narrows it, softly: while the frontier has unvisited
+neighbours that lie on no finished route, only those are admissible; when it has none, every
+unvisited neighbour is (so a route never ends earlier than under `"paper"`, and routes still meet
+where they must, e.g. around a transit centre). It encodes one piece of domain knowledge — a new
+route should first reach demand no route serves yet (what Ψ rewards and ω punishes) — that PPO
+finds only slowly at 16 routes x 14 nodes (docs/model.md §15.5). It changes the design space the
+policy searches, not the rules a network is judged by: every network it builds is a valid network
+under the paper's rules.
+
 `RouteBuilder` is shared by the Gymnasium environment and the heuristic designers, so both run
 under exactly the same constraints.
 """
@@ -37,6 +47,7 @@ from transitnet.data.city import City
 from transitnet.errors import TransitnetError
 
 INITS = ("transit_center", "random")
+MASK_RULES = ("paper", "fresh_first")
 
 
 class InvalidActionError(TransitnetError, ValueError):
@@ -51,9 +62,13 @@ class RouteBuilder:
     """
 
     def __init__(self, city: City, *, n_routes: int | None = None, max_nodes: int | None = None,
-                 init: str = "transit_center", min_nodes: int | None = None):
+                 init: str = "transit_center", min_nodes: int | None = None,
+                 mask_rule: str = "paper"):
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
+        if mask_rule not in MASK_RULES:
+            raise TransitnetError(f"unknown mask rule {mask_rule!r}; choose one of "
+                                  f"{', '.join(MASK_RULES)}")
         n_routes = city.constraints.n_routes if n_routes is None else int(n_routes)
         max_nodes = city.constraints.max_nodes if max_nodes is None else int(max_nodes)
         if n_routes < 1:
@@ -69,6 +84,7 @@ class RouteBuilder:
         self.max_nodes = int(max_nodes)
         self.min_nodes = max(2, int(min_nodes))
         self.init = init
+        self.mask_rule = mask_rule
         self._neighbors = city.neighbors
         self._start_pool = np.flatnonzero(np.asarray(city.degree) > 0)
         if self._start_pool.size == 0:
@@ -82,6 +98,7 @@ class RouteBuilder:
                     f"{city.name}: transit centre {city.node_ids[tc]} has no road link, so a "
                     f"route starting there would have 1 node (dead start); use init='random'")
         self._visited = np.zeros(city.n_nodes, dtype=bool)
+        self._served = np.zeros(city.n_nodes, dtype=bool)  # on a finished route
         self.routes: list[tuple[int, ...]] = []
         self.current: list[int] = []
         self.done = True
@@ -92,6 +109,7 @@ class RouteBuilder:
         """Start a new network; returns the first route's start node."""
         self._rng = rng
         self.routes = []
+        self._served[:] = False
         self.done = False
         return self._start_route()
 
@@ -117,6 +135,9 @@ class RouteBuilder:
         if not self.routes:
             raise TransitnetError("redo_route: no finished route to build again")
         self.routes.pop()
+        self._served[:] = False
+        for r in self.routes:
+            self._served[list(r)] = True
         self.done = False
         return self._start_route()
 
@@ -129,7 +150,12 @@ class RouteBuilder:
         if self.done or not self.current:
             return np.zeros(0, dtype=np.int64)
         nb = self._neighbors[self.current[-1]]
-        return nb[~self._visited[nb]]
+        nb = nb[~self._visited[nb]]
+        if self.mask_rule == "fresh_first":
+            fresh = nb[~self._served[nb]]
+            if fresh.size:
+                return fresh
+        return nb
 
     def mask(self) -> np.ndarray:
         """(n,) bool action mask m_t."""
@@ -160,6 +186,7 @@ class RouteBuilder:
             return False, None, None
         finished = tuple(self.current)
         self.routes.append(finished)
+        self._served[list(finished)] = True
         if len(self.routes) >= self.n_routes:
             self.done = True
             self.current = []

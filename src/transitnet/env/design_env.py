@@ -84,7 +84,8 @@ class RouteDesignEnv(gym.Env):
     L_min is only reported, see the module docstring), `init` ("transit_center" | "random"), `alpha` (modal
     split of the simulations), `sim_mode` ("fast" | "uxsim"), `sim_seed` (the simulations' seed,
     fixed so a network always earns the same reward), `sim_config` (a `transitnet.sim.SimConfig`),
-    `reward` (RewardConfig), `invalid_action` ("raise" | "ignore").
+    `reward` (RewardConfig), `invalid_action` ("raise" | "ignore"), `mask_rule` ("paper" |
+    "fresh_first", see `construction`).
     """
 
     metadata = {"render_modes": []}
@@ -93,7 +94,8 @@ class RouteDesignEnv(gym.Env):
                  max_nodes: int | None = None, min_nodes: int | None = None,
                  init: str = "transit_center", alpha: float = 0.3, sim_mode: str = "fast",
                  sim_seed: int = 0, sim_config=None, reward: RewardConfig | None = None,
-                 invalid_action: str = "raise", render_mode: str | None = None):
+                 invalid_action: str = "raise", render_mode: str | None = None,
+                 mask_rule: str = "paper"):
         super().__init__()
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
@@ -106,7 +108,8 @@ class RouteDesignEnv(gym.Env):
             raise TransitnetError("RouteDesignEnv has no render modes")
         self.city = resolve_city(city)
         self.builder = RouteBuilder(self.city, n_routes=n_routes, max_nodes=max_nodes, init=init,
-                                    min_nodes=min_nodes)
+                                    min_nodes=min_nodes, mask_rule=mask_rule)
+        self.mask_rule = self.builder.mask_rule
         self.n_routes = self.builder.n_routes
         budget = getattr(sim_config, "fleet_budget", None)
         if budget is not None and budget < self.n_routes:  # the last routes could never run

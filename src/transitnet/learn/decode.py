@@ -73,16 +73,21 @@ def _run_episodes(model, envs, seeds, graph: CityGraph, greedy: bool, gen, devic
 
 
 def design_with_policy(policy, city, *, alpha, init, seed=0, samples=1, sim_config=None,
-                       reward_config=None, sim_seed: int = 0, device="cpu"):
+                       reward_config=None, sim_seed: int = 0, device="cpu", mask_rule=None):
     """(RouteNetwork, info): the policy's greedy network, or the best of `samples` sampled ones.
 
     `policy` is a `LoadedPolicy` or an `ActorCritic`. info: sample (index chosen), r_final,
     psi, omega, sigma, tau, episode_return, short_routes (routes below L_min), samples,
-    fast_simulations (all samples together), greedy, env_seed, r_finals (every sample's).
+    fast_simulations (all samples together), greedy, env_seed, r_finals (every sample's),
+    mask_rule. `mask_rule` None: the rule the policy was trained with (its file's PPO settings;
+    "paper" for a bare ActorCritic).
     """
     model = policy.model if hasattr(policy, "model_config") else policy
     if not isinstance(model, ActorCritic):
         raise TransitnetError(f"policy must be a LoadedPolicy or ActorCritic, got {type(policy).__name__}")
+    if mask_rule is None:
+        meta = getattr(policy, "meta", None) or {}
+        mask_rule = (meta.get("ppo") or {}).get("mask_rule", "paper")
     samples = int(samples)
     if samples < 1:
         raise TransitnetError(f"samples must be at least 1, got {samples}")
@@ -102,7 +107,8 @@ def design_with_policy(policy, city, *, alpha, init, seed=0, samples=1, sim_conf
         for start in range(0, samples, CHUNK):
             chunk = seeds[start:start + CHUNK]
             envs = [RouteDesignEnv(city, init=init, alpha=alpha, sim_mode="fast", sim_seed=sim_seed,
-                                   sim_config=sim_config, reward=reward_config) for _ in chunk]
+                                   sim_config=sim_config, reward=reward_config, mask_rule=mask_rule)
+                    for _ in chunk]
             if graph is None:
                 graph = CityGraph.from_env(envs[0], dev)
             last, returns, short = _run_episodes(model, envs, chunk, graph, greedy, gen, dev)
@@ -124,5 +130,5 @@ def design_with_policy(policy, city, *, alpha, init, seed=0, samples=1, sim_conf
         "omega": float(info["omega"]), "sigma": float(info["sigma"]), "tau": float(info["tau"]),
         "episode_return": ret, "short_routes": n_short, "samples": samples,
         "fast_simulations": fast_sims, "greedy": greedy, "env_seed": seeds[idx],
-        "r_finals": r_finals,
+        "r_finals": r_finals, "mask_rule": mask_rule,
     }

@@ -27,7 +27,7 @@ from torch_geometric.utils import scatter
 
 from transitnet.errors import TransitnetError
 
-N_PROGRESS = 2  # (routes done / K, nodes of the current route / L_max), see `episode_progress`
+N_PROGRESS = 4  # (routes done / K, nodes of the current route / L_max, Ψ, ω): `episode_progress`
 MASKED_LOGIT = -1.0e9
 """Logit given to masked nodes: exp() underflows to exactly 0, yet stays finite (no NaN in the
 entropy's p·log p or its gradient, as −inf would give)."""
@@ -63,7 +63,10 @@ class ModelConfig:
     # (explained variance 0.00 after 3 epochs of value regression; 0.3 with it).
     normalize_inputs: bool = True
     # Time-aware critic: the value also sees the episode's progress (routes done / K, nodes of
-    # the current route / L_max), which the node features do not hold; the actor does not.
+    # the current route / L_max) and the network's Ψ and ω so far, which the node features do
+    # not hold; the actor does not. The return-to-go is mostly (steps left) x (40Ψ − 20ω), so
+    # without them the critic explained none of it (explained variance ≈ 0 over 120 episodes
+    # on Bloomington, docs/model.md §15.5).
     critic_progress: bool = False
 
     def __post_init__(self):
@@ -125,7 +128,7 @@ NAMED_MODELS = {
     # CPU cost per graph grows with edges x sum(heads x channels): 96 here vs 2,560 for `paper`
     # (../shared/docs/learner-costs.md); and the GATv2 stack runs over the five static columns
     # (x, y, degree, d_out, d_in) once per batch. Chosen by measurement, see BENCHMARKS.md.
-    "default": ModelConfig(static_features=(0, 1, 2, 3, 4)),
+    "default": ModelConfig(static_features=(0, 1, 2, 3, 4), critic_progress=True),
 }
 
 
@@ -318,10 +321,11 @@ class ActorCritic(nn.Module):
         return self.backbone(self.normalize(x_one), graph.edge_index_dev, graph.edge_attr_dev)
 
 
-def episode_progress(env) -> tuple[float, float]:
-    """The critic's progress input for a `RouteDesignEnv`: (routes done / K, nodes / L_max)."""
+def episode_progress(env) -> tuple[float, float, float, float]:
+    """The critic's progress input for a `RouteDesignEnv`: (routes done / K, nodes / L_max, Ψ, ω)."""
     b = env.builder
-    return len(b.routes) / b.n_routes, len(b.current) / b.max_nodes
+    return (len(b.routes) / b.n_routes, len(b.current) / b.max_nodes,
+            float(env._coverage.value), float(env._overlap.value))
 
 
 def n_parameters(model: nn.Module) -> int:

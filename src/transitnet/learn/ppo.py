@@ -38,7 +38,7 @@ import torch
 from torch import nn
 
 from transitnet.atomic import atomic_path, atomic_write_text
-from transitnet.env.construction import INITS
+from transitnet.env.construction import INITS, MASK_RULES
 from transitnet.env.design_env import RouteDesignEnv, resolve_city
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
@@ -84,10 +84,14 @@ class PPOConfig:
     sim_seed: int = 0
     checkpoint_every: int = 20  # updates
     metrics_window: int = 20  # episodes averaged in each metrics row
+    mask_rule: str = "paper"  # env.construction.MASK_RULES; the designs use the policy's rule
 
     def __post_init__(self):
         if self.init not in INITS:
             raise TransitnetError(f"unknown init {self.init!r}; choose one of {', '.join(INITS)}")
+        if self.mask_rule not in MASK_RULES:
+            raise TransitnetError(f"unknown mask rule {self.mask_rule!r}; choose one of "
+                                  f"{', '.join(MASK_RULES)}")
         for name in ("episodes", "n_envs", "update_epochs", "minibatch_size", "rollout_steps",
                      "checkpoint_every", "metrics_window"):
             if int(getattr(self, name)) < 1:
@@ -306,7 +310,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5)
     gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
     slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
-                                    sim_seed=cfg.sim_seed, reward=reward), i, cfg.seed)
+                                    sim_seed=cfg.sim_seed, reward=reward,
+                                    mask_rule=cfg.mask_rule), i, cfg.seed)
              for i in range(cfg.n_envs)]
     graph = CityGraph.from_env(slots[0].env, device)
     n, n_feat, n_envs = graph.n_nodes, slots[0].env.observation_space["x"].shape[1], cfg.n_envs

@@ -13,21 +13,32 @@ from transitnet.errors import TransitnetError
 
 
 PAPER_EPOCHS, PAPER_MINIBATCH = 8, 16  # the paper's PPO settings (PPOConfig's defaults)
+PAPER_GAMMA, PAPER_LAMBDA = 0.99, 0.95
 
 
 def train_command_line(*, city, alpha, init, episodes, model, seed, device, envs, out,
-                       update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH) -> str:
+                       update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH,
+                       mask_rule="paper", gamma=PAPER_GAMMA, gae_lambda=PAPER_LAMBDA,
+                       rollout_steps=None) -> str:
     """The canonical command that reproduces a run (recorded in config.json and policy.pt)."""
     args = ["transitnet", "train", "--city", city, "--alpha", f"{alpha:g}", "--init", init,
             "--episodes", str(episodes), "--model", model, "--seed", str(seed), "--device",
             device, "--envs", str(envs)]
     if (update_epochs, minibatch_size) != (PAPER_EPOCHS, PAPER_MINIBATCH):
         args += ["--update-epochs", str(update_epochs), "--minibatch-size", str(minibatch_size)]
+    if rollout_steps is not None:
+        args += ["--rollout-steps", str(rollout_steps)]
+    if (gamma, gae_lambda) != (PAPER_GAMMA, PAPER_LAMBDA):
+        args += ["--gamma", f"{gamma:g}", "--gae-lambda", f"{gae_lambda:g}"]
+    if mask_rule != "paper":
+        args += ["--mask-rule", mask_rule]
     return shlex.join(args + ["--out", out])
 
 
 def train_command(console, *, city, alpha, init, episodes, model, seed, device, envs, out,
-                  resume, update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH) -> None:
+                  resume, update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH,
+                  mask_rule="paper", gamma=PAPER_GAMMA, gae_lambda=PAPER_LAMBDA,
+                  rollout_steps=None) -> None:
     from transitnet.cli_support import check_scenario_options, load_city_arg, require_demand
     from transitnet.learn.ppo import PPOConfig, train
 
@@ -43,13 +54,19 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
     out_path = Path(out)
     if out_path.exists() and not out_path.is_dir():
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
-    rollout = 128 if 128 % envs == 0 else envs * max(1, round(128 / envs))
+    if rollout_steps is None:  # the paper's update frequency, rounded to a multiple of --envs
+        rollout = 128 if 128 % envs == 0 else envs * max(1, round(128 / envs))
+    else:
+        rollout = rollout_steps
     cfg = PPOConfig(city=city, alpha=alpha, init=init, episodes=episodes, seed=seed, model=model,
                     device=device, n_envs=envs, rollout_steps=rollout,
-                    update_epochs=update_epochs, minibatch_size=minibatch_size)
+                    update_epochs=update_epochs, minibatch_size=minibatch_size,
+                    mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda)
     command = train_command_line(city=city, alpha=alpha, init=init, episodes=episodes,
                                  model=model, seed=seed, device=device, envs=envs, out=out,
-                                 update_epochs=update_epochs, minibatch_size=minibatch_size)
+                                 update_epochs=update_epochs, minibatch_size=minibatch_size,
+                                 mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda,
+                                 rollout_steps=rollout_steps)
     progress = Progress(
         TextColumn("[bold]train[/]"), BarColumn(bar_width=20), MofNCompleteColumn(),
         TextColumn("episodes"),

@@ -42,6 +42,7 @@ from transitnet.env.construction import INITS, MASK_RULES
 from transitnet.env.design_env import RouteDesignEnv, resolve_city
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
+from transitnet.learn.curves import write_curve
 from transitnet.learn.graphs import CityGraph
 from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, ModelConfig,
                                     episode_progress)
@@ -600,41 +601,3 @@ def _read_metrics(path: Path, up_to_update: int) -> list[dict]:
             if row["update"] <= up_to_update:
                 rows.append(row)
     return rows
-
-
-def smooth(values, window: int) -> np.ndarray:
-    """Trailing moving average (NaNs skipped), the same length as `values`."""
-    v = np.asarray(values, dtype=float)
-    out = np.full(v.shape, np.nan)
-    for i in range(v.size):
-        seg = v[max(0, i - window + 1):i + 1]
-        seg = seg[np.isfinite(seg)]
-        if seg.size:
-            out[i] = seg.mean()
-    return out
-
-
-def write_curve(path: Path, rows: list[dict], title: str = "") -> None:
-    """Mean episode return and R_final against episodes, smoothed (the paper's training curves)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    eps = [r["episodes"] for r in rows]
-    window = max(1, len(rows) // 50)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for ax, key, label in ((axes[0], "return", "episode return"), (axes[1], "r_final", "R_final")):
-        vals = [r[key] for r in rows]
-        ax.plot(eps, vals, color="0.8", lw=0.8)
-        ax.plot(eps, smooth(vals, window), color="C0", lw=1.6)
-        ax.set_xlabel("episodes")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
-
-

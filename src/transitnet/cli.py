@@ -210,16 +210,26 @@ def simulate_cmd(city: str = typer.Option(..., "--city", help="registry name or 
                      "(default 0: not costed)"),
                  cost_per_vehicle_km: float = typer.Option(
                      0.0, "--cost-per-vehicle-km", help="operating cost of a vehicle-km "
-                     "(default 0: not costed)")):
+                     "(default 0: not costed)"),
+                 report: Optional[str] = typer.Option(
+                     None, "--report", help="also write this self-contained HTML page "
+                     "(metrics, routes, figures, interactive map)")):
     """Simulate a route network: the seven metrics, demand served, Ψ, ω, fleet and operating
     cost (docs/model.md §8–§13)."""
     from transitnet.cli_support import simulate_command
 
-    simulate_command(console, city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,
-                     json_out=json_out, engine=engine, link_times=link_times,
-                     bus_queueing=bus_queueing, uxsim_steps=uxsim_steps,
-                     fleet_budget=fleet_budget, cost_per_vehicle_hour=cost_per_vehicle_hour,
-                     cost_per_vehicle_km=cost_per_vehicle_km)
+    settings = dict(city=city, routes=routes, alpha=alpha, mode=mode, seed=seed,
+                    engine=engine, link_times=link_times, bus_queueing=bus_queueing,
+                    uxsim_steps=uxsim_steps, fleet_budget=fleet_budget,
+                    cost_per_vehicle_hour=cost_per_vehicle_hour,
+                    cost_per_vehicle_km=cost_per_vehicle_km)
+    if report:  # issue 11: checked before the run, written after it
+        from transitnet.cli_outputs import check_report_path, simulation_report
+
+        check_report_path(report, routes, json_out)
+    result = simulate_command(console, json_out=json_out, **settings)
+    if report:
+        simulation_report(console, report, result, **settings)
 
 
 @app.command("design")

@@ -146,6 +146,40 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
                   + ")", highlight=False)
 
 
+def check_report_path(report: str, routes: str, json_out: str | None = None) -> None:
+    """`simulate --report`: a file in an existing folder, neither the routes nor --json."""
+    from transitnet.cli_support import check_output_file
+    from transitnet.errors import TransitnetError
+
+    check_output_file(report, option="--report", inputs=_inputs(_NoCity, routes))
+    if json_out and os.path.abspath(json_out) == os.path.abspath(report):
+        raise TransitnetError(f"--report {report}: is the --json file too; choose another")
+
+
+class _NoCity:  # `_inputs` before the city is loaded: the routes only
+    name = ""
+    source_files: list = []
+
+
+def simulation_report(console, report: str, result: dict, *, city, routes, alpha, mode, seed,
+                      engine, link_times, bus_queueing, uxsim_steps, fleet_budget,
+                      cost_per_vehicle_hour, cost_per_vehicle_km) -> None:
+    """Write `simulate --report`'s page (riders per route: a fast simulation with the same
+    settings and seed)."""
+    from transitnet.cli_support import load_city_arg, load_network_arg, sim_config_from_options
+    from transitnet.outputs.html_report import write_simulation_report
+
+    sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
+                                  uxsim_steps=uxsim_steps, fleet_budget=fleet_budget,
+                                  cost_per_vehicle_hour=cost_per_vehicle_hour,
+                                  cost_per_vehicle_km=cost_per_vehicle_km)
+    c = load_city_arg(city)
+    net = load_network_arg(c, routes, design_rules=False)
+    write_simulation_report(report, c, net, result, label=routes_label(routes), alpha=alpha,
+                            mode=mode, seed=seed, sim_config=sim)
+    console.print(f"wrote {report}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     """Add `export gtfs` and `map` to the main app."""
     app.add_typer(export_app, name="export")

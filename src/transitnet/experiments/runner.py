@@ -934,6 +934,9 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
         say(f"{len(rows) - len(mine)} row(s) of results.csv lie outside this run's plan: "
             f"kept, not summarised", highlight=False)
     write_reports(out, mine, settings, elapsed_s=elapsed)
+    from transitnet.outputs.html_report import write_experiment_report  # issue 11: report.html
+
+    write_experiment_report(out, mine, settings, city)
     return mine
 
 
@@ -1024,4 +1027,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     write_rows(out / "frontier.csv", all_rows)
     write_text(out / "frontier.md", frontier_markdown(all_rows, settings, budgets))
     plot_frontier(all_rows, out / "frontier.png", city=settings.city)
+    from transitnet.outputs.html_report import write_frontier_report  # issue 11: report.html
+
+    write_frontier_report(out, [b for b, _ in runs])
     return all_rows

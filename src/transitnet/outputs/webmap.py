@@ -134,7 +134,8 @@ def _add_network(fg, city, network, pts, infos, *, label, alpha, seed, dashed=Fa
 
 def build_map(city, network, *, alpha: float, crs: str | None = None, compare=None,
               label: str = "routes", compare_label: str = "compare", seed: int = 0,
-              riders: bool = True, sim_config=None, title: str | None = None):
+              riders: bool = True, sim_config=None, title: str | None = None,
+              collapsed_layers: bool = False):
     """The folium Map of `network` (and `compare`) on `city`; see the module doc."""
     import folium
 
@@ -194,7 +195,7 @@ def build_map(city, network, *, alpha: float, crs: str | None = None, compare=No
                             fill_color="#ffd700", fill_opacity=1.0,
                             tooltip=f"transit centre (node {city.node_ids[v]})").add_to(tc)
         tc.add_to(m)
-    folium.LayerControl(collapsed=False).add_to(m)
+    folium.LayerControl(collapsed=collapsed_layers).add_to(m)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     m.fit_bounds([lo.tolist(), hi.tolist()])
     head = title or f"{city.name}: {label}"
@@ -221,6 +222,33 @@ def local_script(name: str) -> tuple[str, str | None] | None:
     return None
 
 
+def local_dir(name: str) -> Path | None:
+    var, debian, js, _ = LOCAL_JS[name]
+    for d in (os.environ.get(var), debian):
+        if d and (Path(d) / js).is_file():
+            return Path(d)
+    return None
+
+
+def _inline_images(css: str, folder: Path | None) -> str:
+    """Leaflet's style sheet names its images (the layer-control icon, markers) relative to
+    itself: inline them as data URIs so that the page stays self-contained."""
+    import base64
+    import re
+
+    if folder is None:
+        return css
+
+    def data_uri(m):
+        p = folder / m.group(1)
+        if not p.is_file():
+            return m.group(0)
+        mime = "image/svg+xml" if p.suffix == ".svg" else f"image/{p.suffix[1:]}"
+        return f"url(data:{mime};base64,{base64.b64encode(p.read_bytes()).decode()})"
+
+    return re.sub(r"url\((images/[A-Za-z0-9_.-]+)\)", data_uri, css)
+
+
 def page_html(m) -> str:
     """The map as one HTML page; Leaflet and jQuery inlined where local copies exist (module
     doc), else loaded from folium's CDN addresses."""
@@ -235,6 +263,7 @@ def page_html(m) -> str:
         text = text.replace(f'<script src="{urls[name]}"></script>',
                             "<script>" + js.replace("</script", "<\\/script") + "</script>")
         if css is not None and f"{name}_css" in css_urls:
+            css = _inline_images(css, local_dir(name))
             text = text.replace(f'<link rel="stylesheet" href="{css_urls[name + "_css"]}"/>',
                                 f"<style>{css}</style>")
     return text

@@ -1,0 +1,322 @@
+"""report.html: one self-contained page of a simulation (`transitnet simulate --report`) or an
+experiment (`transitnet experiment`, written at the end of every run).
+
+Self-contained: the figures are PNGs embedded as base64 data, the interactive maps are
+folium pages embedded as `<iframe srcdoc>` (Leaflet inlined where a local copy exists, see
+`transitnet.outputs.webmap`), the tables are HTML. The page can be mailed or opened from disk;
+only a map's basemap tiles need the network.
+
+An experiment's page holds: the summary tables (summary.md, rendered with python-markdown),
+the bar charts (bars.png, bars_<init>.png), the learning curves of the policies it used where
+their training run has a `curve.png`, the cost–service frontier where there is one
+(`write_frontier_report`), and the interactive maps of the best design (highest R_final) of
+every designer beside the real network. Every page ends with the command that produced it.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import os
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from transitnet.atomic import atomic_write_text
+
+CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;
+max-width:1280px;padding:0 16px;color:#222;line-height:1.4}
+h1{font-size:1.6em;margin-bottom:4px}h2{margin-top:32px;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;margin:8px 0 16px;font-size:13px}
+th,td{border:1px solid #ccc;padding:3px 8px}th{background:#f3f3f3}
+td{text-align:right}td:first-child,th:first-child{text-align:left}
+img.figure{max-width:100%;border:1px solid #eee;margin:8px 0}
+.maps{display:grid;grid-template-columns:repeat(auto-fill,minmax(560px,1fr));gap:16px}
+.maps figure{margin:0}.maps figcaption{font-size:13px;margin:4px 0}
+iframe.map{width:100%;height:460px;border:1px solid #ccc}
+pre.command{background:#f6f6f6;padding:8px;white-space:pre-wrap;word-break:break-all}
+.muted{color:#666;font-size:13px}
+"""
+
+
+# ----------------------------------------------------------------------------------------------
+# building blocks
+# ----------------------------------------------------------------------------------------------
+def invocation(argv=None) -> str:
+    """The command line of this process as the user typed it (`transitnet …`); from Python (a
+    test, a notebook) the program and its arguments as they are."""
+    argv = list(sys.argv if argv is None else argv)
+    prog = os.path.basename(argv[0]) if argv else "python"
+    if prog in ("transitnet", "__main__.py", "cli.py"):
+        prog = "transitnet"
+    return shlex.join([prog, *argv[1:]])
+
+
+def png_tag(source, alt: str) -> str:
+    """An <img> with the PNG embedded (`source`: a path or the bytes)."""
+    data = Path(source).read_bytes() if not isinstance(source, (bytes, bytearray)) else source
+    return (f'<img class="figure" alt="{html.escape(alt)}" '
+            f'src="data:image/png;base64,{base64.b64encode(data).decode()}">')
+
+
+def fig_png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, bbox_inches="tight", format="png")
+    return buf.getvalue()
+
+
+def map_iframe(folium_map, caption: str) -> str:
+    """A folium map as a self-contained <iframe srcdoc> with a caption."""
+    from transitnet.outputs.webmap import page_html
+
+    doc = html.escape(page_html(folium_map), quote=True)
+    return (f'<figure><figcaption>{html.escape(caption)}</figcaption>'
+            f'<iframe class="map" title="{html.escape(caption)}" srcdoc="{doc}"></iframe>'
+            f'</figure>')
+
+
+def table_html(header, rows) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def markdown_html(text: str) -> str:
+    """A summary.md / frontier.md as HTML (python-markdown with its tables extension)."""
+    import markdown
+
+    return markdown.markdown(text, extensions=["tables"])
+
+
+def page(title: str, sections: list[str], command: str) -> str:
+    from transitnet import __version__
+
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+            f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>"
+            f"<h1>{html.escape(title)}</h1>" + "\n".join(sections)
+            + "<h2>Command</h2><p class='muted'>This page was produced by:</p>"
+            f"<pre class='command' id='command'>{html.escape(command)}</pre>"
+            f"<p class='muted'>transitnet {html.escape(__version__)}</p></body></html>\n")
+
+
+def write_page(path, title: str, sections: list[str], command: str) -> None:
+    atomic_write_text(Path(path), page(title, sections, command))
+
+
+# ----------------------------------------------------------------------------------------------
+# a simulation
+# ----------------------------------------------------------------------------------------------
+SIM_ROWS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
+            "route_efficiency", "fleet_size", "bus_utilization", "demand_served", "psi", "omega",
+            "vehicle_hours_per_h", "vehicle_km_per_h", "operating_cost_per_h",
+            "wait_pax_hours_per_h", "in_vehicle_pax_hours_per_h")
+
+
+def route_figure(infos, title: str) -> bytes:
+    """Riders and vehicles per route, two bar panels."""
+    from transitnet.experiments.report import _mpl
+
+    plt = _mpl()
+    names = [i.name for i in infos]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6))
+    x = np.arange(len(infos))
+    cmap = plt.get_cmap("tab20")
+    colours = [cmap(k % 20) for k in range(len(infos))]
+    axes[0].bar(x, [i.riders or 0 for i in infos], color=colours)
+    axes[0].set_title("riders per route (boardings in the simulation)", fontsize=10)
+    axes[1].bar(x, [i.vehicles for i in infos], color=colours)
+    axes[1].set_title("vehicles per route", fontsize=10)
+    for ax in axes:
+        ax.set_xticks(x)
+        ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    data = fig_png(fig)
+    plt.close(fig)
+    return data
+
+
+def simulation_sections(city, network, result: dict, *, label: str, alpha: float, mode: str,
+                        seed: int, sim_config) -> list[str]:
+    """Metrics, per-route table and figure, the map (and the real network's beside it)."""
+    from transitnet.network.routes import RouteNetwork
+    from transitnet.outputs.webmap import build_map, route_table
+    from transitnet.sim.metrics import METRIC_LABELS
+
+    crs = getattr(city, "crs", None)
+    rows = []
+    for k in SIM_ROWS:
+        m = METRIC_LABELS[k]
+        v = result.get(k)
+        rows.append((f"{m.title} {m.better}", "–" if v is None else m.fmt.format(v)))
+    p = result.get("passengers", {})
+    rows.append(("Passengers generated / completed / boarded",
+                 f"{p.get('generated', 0):,} / {p.get('completed', 0):,} / "
+                 f"{p.get('boarded', 0):,}"))
+    secs = [f"<p>{html.escape(city.name)}: {network.n_routes} routes from "
+            f"<b>{html.escape(label)}</b>, α = {alpha:g}, {html.escape(mode)} mode, seed {seed}"
+            + (f", fleet budget {sim_config.fleet_budget}" if sim_config.fleet_budget else "")
+            + "</p>", "<h2>Metrics</h2>", table_html(("metric", "value"), rows)]
+    infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config, collapsed_layers=True)
+    secs += ["<h2>Routes</h2>",
+             table_html(("route", "stops", "length (km)", "one-way (min)",
+                         "buses/h per direction", "vehicles", "riders (fast simulation)"),
+                        [(i.name, i.stops, f"{i.length_km:.2f}", f"{i.one_way_min:.1f}",
+                          f"{i.frequency:g}", i.vehicles, f"{i.riders:,}") for i in infos]),
+             png_tag(route_figure(infos, f"{label}: riders and vehicles per route"),
+                     "riders and vehicles per route")]
+    maps = [map_iframe(build_map(city, network, alpha=alpha, crs=crs, label=label, seed=seed,
+                                 sim_config=sim_config, collapsed_layers=True), f"{label} (α = {alpha:g})")]
+    if label != "existing" and city.existing_routes:
+        real = RouteNetwork.existing(city)
+        maps.append(map_iframe(build_map(city, real, alpha=alpha, crs=crs, label="existing",
+                                         seed=seed, sim_config=sim_config, collapsed_layers=True),
+                               f"the real network (α = {alpha:g})"))
+    secs += ["<h2>Map</h2><p class='muted'>Click a route for its popup; the layer list "
+             "toggles roads, stops, the transit centre and the OD demand by origin.</p>",
+             f"<div class='maps'>{''.join(maps)}</div>"]
+    return secs
+
+
+def write_simulation_report(path, city, network, result: dict, *, label: str, alpha: float,
+                            mode: str, seed: int, sim_config, command: str | None = None) -> None:
+    secs = simulation_sections(city, network, result, label=label, alpha=alpha, mode=mode,
+                               seed=seed, sim_config=sim_config, collapsed_layers=True)
+    write_page(path, f"transitnet simulation: {city.name}, {label}", secs,
+               command or invocation())
+
+
+# ----------------------------------------------------------------------------------------------
+# an experiment
+# ----------------------------------------------------------------------------------------------
+def _f(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def best_designs(rows: list[dict]) -> list[dict]:
+    """The row of the highest R_final of every designer, in the report's designer order."""
+    from transitnet.experiments.report import _order
+
+    best: dict[str, dict] = {}
+    for r in rows:
+        v = _f(r.get("reward"))
+        if v == v and (r["designer"] not in best or v > _f(best[r["designer"]]["reward"])):
+            best[r["designer"]] = r
+    return [best[d] for d in _order(best)]
+
+
+def learning_curves(settings) -> list[Path]:
+    """curve.png of every training run behind the experiment's learned designers."""
+    out = []
+    for _, _, path in getattr(settings, "learned_policy_files", ()) or ():
+        p = Path(path)
+        curve = (p if p.is_dir() else p.parent) / "curve.png"
+        if curve.is_file() and curve not in out:
+            out.append(curve)
+    return out
+
+
+def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str]:
+    from transitnet.experiments.report import DESIGNER_LABELS, INIT_LABELS
+    from transitnet.experiments.runner import _design_name
+    from transitnet.network.routes import RouteNetwork, load_routes_json
+    from transitnet.outputs.webmap import build_map
+
+    out = Path(out)
+    secs = []
+    summary = out / "summary.md"
+    if summary.is_file():
+        text = summary.read_text(encoding="utf-8")
+        secs += ["<h2>Summary</h2>", markdown_html(text.split("\n", 1)[1] if
+                                                    text.startswith("# ") else text)]
+    figs = [(out / "bars.png", "bar charts of the seven metrics")]
+    figs += [(p, f"bar charts, {INIT_LABELS.get(p.stem[5:], p.stem[5:])}")
+             for p in sorted(out.glob("bars_*.png"))]
+    seen: set[bytes] = set()  # bars.png is one of the bars_<init>.png: show it once
+    figs = [(p, alt) for p, alt in figs
+            if p.is_file() and not (p.read_bytes() in seen or seen.add(p.read_bytes()))]
+    if figs:
+        secs.append("<h2>Figures</h2>")
+        secs += [f"<h3>{html.escape(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
+    curves = learning_curves(settings)
+    if curves:
+        secs.append("<h2>Learning curves</h2>")
+        secs += [f"<h3>{html.escape(p.parent.name)}</h3>{png_tag(p, 'learning curve')}"
+                 for p in curves]
+    crs = getattr(city, "crs", None)
+    maps = []
+    sim_for = settings.sim_at
+    if not getattr(settings, "maps", True):  # --no-maps: no maps here either
+        return secs
+    if city.existing_routes:
+        a = float(settings.alphas[0])
+        maps.append(map_iframe(build_map(city, RouteNetwork.existing(city), alpha=a, crs=crs,
+                                         label="existing", sim_config=sim_for(city, a), collapsed_layers=True),
+                               f"the real network (α = {a:g})"))
+    for r in best_designs(rows):
+        if r["designer"] == "real_world":
+            continue
+        a = float(r["alpha"])
+        path = out / "designs" / f"{_design_name((r['designer'], r['alpha'], r['init'], r['seed']))}.json"
+        if not path.is_file():
+            continue
+        net = load_routes_json(path, city, check=False)
+        label = DESIGNER_LABELS.get(r["designer"], r["designer"])
+        cap = (f"best {label}: {INIT_LABELS.get(r['init'], r['init'])}, α = {a:g}, seed "
+               f"{r['seed']}, R_final {_f(r['reward']):.2f}")
+        maps.append(map_iframe(build_map(city, net, alpha=a, crs=crs, label=label,
+                                         sim_config=sim_for(city, a), collapsed_layers=True), cap))
+    if maps:
+        secs += ["<h2>Maps: the best design of every designer beside the real network</h2>"
+                 "<p class='muted'>Best = highest R_final of the designer's rows; riders from a "
+                 "fast simulation (seed 0) at the design's α. Click a route for its popup.</p>",
+                 f"<div class='maps'>{''.join(maps)}</div>"]
+    return secs
+
+
+def write_experiment_report(out, rows: list[dict], settings, city, *,
+                            command: str | None = None) -> Path:
+    """DIR/report.html of an experiment (called by the runner at the end of a run)."""
+    path = Path(out) / "report.html"
+    write_page(path, f"transitnet experiment: {settings.city}",
+               experiment_sections(Path(out), rows, settings, city), command or invocation())
+    return path
+
+
+def write_frontier_report(out, budgets, command: str | None = None) -> Path:
+    """DIR/report.html of a frontier run: frontier.md, frontier.png and links to the budget
+    experiments' own reports."""
+    from transitnet.experiments.runner import budget_folder
+
+    out = Path(out)
+    secs = []
+    md = out / "frontier.md"
+    if md.is_file():
+        text = md.read_text(encoding="utf-8")
+        secs += ["<h2>Summary</h2>", markdown_html(text.split("\n", 1)[1] if
+                                                    text.startswith("# ") else text)]
+    if (out / "frontier.png").is_file():
+        secs += ["<h2>Cost–service frontier</h2>",
+                 png_tag(out / "frontier.png", "cost–service frontier")]
+    links = []
+    for b in budgets:
+        rep = budget_folder(out, b) / "report.html"
+        if rep.is_file():
+            rel = rep.relative_to(out).as_posix()
+            links.append(f"<li><a href='{html.escape(rel)}'>fleet budget {html.escape(str(b))}"
+                         f"</a></li>")
+    if links:
+        secs += ["<h2>The experiment of every budget</h2><ul>" + "".join(links) + "</ul>"]
+    path = out / "report.html"
+    write_page(path, "transitnet cost–service frontier", secs, command or invocation())
+    return path

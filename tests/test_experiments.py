@@ -237,3 +237,14 @@ def test_summary_states_the_ga_budget():
     assert "genetic budget: 40 simulations per design" in s
     s = summary_markdown([], ExperimentSettings(ga_seconds=30, ga_evaluations=None))
     assert "genetic budget: 30 s per design" in s
+
+
+def test_summary_names_only_the_designers_it_ran():
+    """No real-world or genetic line in the header of an experiment without those designers."""
+    from transitnet.experiments.report import summary_markdown
+    from transitnet.experiments.runner import ExperimentSettings
+
+    s = summary_markdown([], ExperimentSettings(designers=("random_walk", "learned")))
+    assert "genetic budget" not in s and "real-world: the existing routes" not in s
+    s = summary_markdown([], ExperimentSettings(designers=("real_world", "genetic")))
+    assert "genetic budget" in s and "real-world: the existing routes" in s

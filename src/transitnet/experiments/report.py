@@ -183,16 +183,19 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
     n_designs = settings.n_designs
     total_s = sum(_f(r.get("design_s")) for r in rows if math.isfinite(_f(r.get("design_s"))))
     total_e = sum(_f(r.get("eval_s")) for r in rows if math.isfinite(_f(r.get("eval_s"))))
+    designers = set(settings.designers)
     lines += [
         f"- evaluation: `{settings.eval_mode}` mode, simulation seed(s) "
         f"{', '.join(str(s) for s in settings.sim_seeds)} (the same for every design)",
-        f"- {n_designs} design(s) per designer and configuration (seeds 0..{n_designs - 1}); "
-        f"real-world: the existing routes, once per α",
-        "- genetic budget: "
-        + " or ".join(([f"{settings.ga_seconds:g} s"] if math.isfinite(settings.ga_seconds) else [])
-                      + ([f"{settings.ga_evaluations} simulations"] if settings.ga_evaluations
-                         else []))
-        + " per design (objective: R_final on the fast evaluator, its own simulation seed)",
+        f"- {n_designs} design(s) per designer and configuration (seeds 0..{n_designs - 1})"
+        + ("; real-world: the existing routes, once per α" if "real_world" in designers else ""),
+        *(["- genetic budget: "
+           + " or ".join(([f"{settings.ga_seconds:g} s"] if math.isfinite(settings.ga_seconds)
+                          else [])
+                         + ([f"{settings.ga_evaluations} simulations"] if settings.ga_evaluations
+                            else []))
+           + " per design (objective: R_final on the fast evaluator, its own simulation seed)"]
+          if "genetic" in designers else []),
         _sim_line(settings),
         *_learned_lines(settings),
         f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"

@@ -133,6 +133,10 @@ PPO_PRESETS = {
     "paper": {"rollout_steps": 128, "minibatch_size": 16, "update_epochs": 8},  # the defaults
     "fast": {"rollout_steps": 128, "minibatch_size": 32, "update_epochs": 4},
     "large_batch": {"rollout_steps": 1024, "minibatch_size": 256, "update_epochs": 4},
+    # the shipped policies' shape: 128 steps per env before each update, so GAE sees most of an
+    # episode (~200 steps) instead of bootstrapping from the critic every 16 steps (paper shape,
+    # 8 envs), where the critic explained ~0 % of the return and the policy did not improve
+    "long_rollout": {"rollout_steps": 1024, "minibatch_size": 64, "update_epochs": 4},
 }
 
 

@@ -418,6 +418,10 @@ from transitnet.cli_outputs import register as _register_output_commands  # noqa
 
 _register_output_commands(app)  # export gtfs, map (issue 11)
 
+from transitnet.cli_benchmark import register as _register_benchmark  # noqa: E402
+
+_register_benchmark(app)  # benchmark: Mandl/Mumford scoreboard (issue 12)
+
 
 def main() -> None:  # pragma: no cover - console entry point
     app()

@@ -92,7 +92,7 @@ def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name 
     console.print(t)
     console.print(f"wrote {out}: {s.routes} routes, {s.stops} stops, {s.trips} template trips, "
                   f"service {s.service_window[0]}–{s.service_window[1]}, fleet {s.fleet_size}; "
-                  f"CRS {crs}", highlight=False)
+                  f"CRS {crs}", highlight=False, soft_wrap=True)
     if len(s.errors):
         from transitnet.errors import TransitnetError
 
@@ -101,7 +101,7 @@ def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name 
                               f"first: {first['message']} ({first['table']})")
     console.print(f"gtfs-kit validate: no errors, {len(s.warnings)} warning(s)"
                   + "".join(f"\n  warning: {w['message']} ({w['table']})"
-                            for _, w in s.warnings.iterrows()), highlight=False)
+                            for _, w in s.warnings.iterrows()), highlight=False, soft_wrap=True)
 
 
 @user_errors
@@ -143,7 +143,7 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
     write_map_html(m, out)
     console.print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB; "
                   + ("basemap in " + use_crs if use_crs else "plain x/y: the city has no CRS")
-                  + ")", highlight=False)
+                  + ")", highlight=False, soft_wrap=True)
 
 
 def check_report_path(report: str, routes: str, json_out: str | None = None) -> None:
@@ -177,7 +177,7 @@ def simulation_report(console, report: str, result: dict, *, city, routes, alpha
     net = load_network_arg(c, routes, design_rules=False)
     write_simulation_report(report, c, net, result, label=routes_label(routes), alpha=alpha,
                             mode=mode, seed=seed, sim_config=sim)
-    console.print(f"wrote {report}", highlight=False)
+    console.print(f"wrote {report}", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -49,11 +49,10 @@ pre.command{background:#f6f6f6;padding:8px;white-space:pre-wrap;word-break:break
 def invocation(argv=None) -> str:
     """The command line of this process as the user typed it (`transitnet …`); from Python (a
     test, a notebook) the program and its arguments as they are."""
-    argv = list(sys.argv if argv is None else argv)
-    prog = os.path.basename(argv[0]) if argv else "python"
-    if prog in ("transitnet", "__main__.py", "cli.py"):
-        prog = "transitnet"
-    return shlex.join([prog, *argv[1:]])
+    argv = list(sys.argv if argv is None else argv) or ["python"]
+    if os.path.basename(argv[0]) == "transitnet":
+        return shlex.join(["transitnet", *argv[1:]])
+    return shlex.join(["python", *argv])
 
 
 def png_tag(source, alt: str) -> str:
@@ -164,7 +163,7 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
             f"<b>{html.escape(label)}</b>, α = {alpha:g}, {html.escape(mode)} mode, seed {seed}"
             + (f", fleet budget {sim_config.fleet_budget}" if sim_config.fleet_budget else "")
             + "</p>", "<h2>Metrics</h2>", table_html(("metric", "value"), rows)]
-    infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config, collapsed_layers=True)
+    infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config)
     secs += ["<h2>Routes</h2>",
              table_html(("route", "stops", "length (km)", "one-way (min)",
                          "buses/h per direction", "vehicles", "riders (fast simulation)"),
@@ -173,7 +172,8 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
              png_tag(route_figure(infos, f"{label}: riders and vehicles per route"),
                      "riders and vehicles per route")]
     maps = [map_iframe(build_map(city, network, alpha=alpha, crs=crs, label=label, seed=seed,
-                                 sim_config=sim_config, collapsed_layers=True), f"{label} (α = {alpha:g})")]
+                                 sim_config=sim_config, collapsed_layers=True),
+                       f"{label} (α = {alpha:g})")]
     if label != "existing" and city.existing_routes:
         real = RouteNetwork.existing(city)
         maps.append(map_iframe(build_map(city, real, alpha=alpha, crs=crs, label="existing",
@@ -188,7 +188,7 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
 def write_simulation_report(path, city, network, result: dict, *, label: str, alpha: float,
                             mode: str, seed: int, sim_config, command: str | None = None) -> None:
     secs = simulation_sections(city, network, result, label=label, alpha=alpha, mode=mode,
-                               seed=seed, sim_config=sim_config, collapsed_layers=True)
+                               seed=seed, sim_config=sim_config)
     write_page(path, f"transitnet simulation: {city.name}, {label}", secs,
                command or invocation())
 
@@ -261,7 +261,8 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
     if city.existing_routes:
         a = float(settings.alphas[0])
         maps.append(map_iframe(build_map(city, RouteNetwork.existing(city), alpha=a, crs=crs,
-                                         label="existing", sim_config=sim_for(city, a), collapsed_layers=True),
+                                         label="existing", sim_config=sim_for(city, a),
+                                         collapsed_layers=True),
                                f"the real network (α = {a:g})"))
     for r in best_designs(rows):
         if r["designer"] == "real_world":
@@ -275,7 +276,8 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
         cap = (f"best {label}: {INIT_LABELS.get(r['init'], r['init'])}, α = {a:g}, seed "
                f"{r['seed']}, R_final {_f(r['reward']):.2f}")
         maps.append(map_iframe(build_map(city, net, alpha=a, crs=crs, label=label,
-                                         sim_config=sim_for(city, a), collapsed_layers=True), cap))
+                                         sim_config=sim_for(city, a), collapsed_layers=True),
+                               cap))
     if maps:
         secs += ["<h2>Maps: the best design of every designer beside the real network</h2>"
                  "<p class='muted'>Best = highest R_final of the designer's rows; riders from a "

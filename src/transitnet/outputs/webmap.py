@@ -203,7 +203,7 @@ def build_map(city, network, *, alpha: float, crs: str | None = None, compare=No
            + (f"; compare: {compare_label}" if compare is not None else "")
            + ("" if basemap else "; plain x/y (the city has no CRS)"))
     m.get_root().html.add_child(folium.Element(
-        f"<div id='transitnet-title' style='position:fixed;top:10px;left:60px;z-index:1000;"
+        f"<div id='transitnet-title' style='position:fixed;bottom:44px;left:10px;z-index:1000;"
         f"background:rgba(255,255,255,0.9);padding:4px 8px;border-radius:4px;"
         f"font:13px sans-serif'><b>{html.escape(head)}</b><br>{html.escape(sub)}</div>"))
     return m

@@ -45,7 +45,8 @@ class RoutePool:
     (free-flow time) when it has L_min..L_max nodes; when it is shorter, that path extended at
     an end by the shortest path to a random further node (the new part must not touch the
     route, so it stays simple; cut at L_max) until it reaches L_min, given up after a few tries
-    (no route below L_min is ever emitted). Seeded.
+    (no route below L_min is ever emitted); and one such extension of it to a random length up
+    to L_max. Seeded.
 
     `demand` is the demand a path serves without a transfer (Σ over its node pairs, both ways);
     `time_s` its one-way time. These weight the sampling (`weights(w)`).
@@ -54,42 +55,30 @@ class RoutePool:
     def __init__(self, city: City, constraints: DesignConstraints, seed: int = 0,
                  extend_tries: int = 40):
         n = city.n_nodes
+        self.n = n
         lo, hi = constraints.min_nodes, constraints.max_nodes
-        rng = np.random.default_rng(seed)
-        pred = city._shortest[1]
-
-        def sp(i, j):  # the shortest path i .. j (inclusive); [] if none
-            if i == j:
-                return [i]
-            if pred[i, j] < 0:
-                return []
-            out = [j]
-            while out[-1] != i:
-                out.append(int(pred[i, out[-1]]))
-            return out[::-1]
-
+        self.lo, self.hi = lo, hi
+        self.rng = np.random.default_rng(seed)
+        self.pred = city._shortest[1]
+        self.extend_tries = extend_tries
         paths = []
         seen = set()
+
+        def add(p):
+            if p is not None and lo <= len(p) <= hi:
+                q = canon(p)
+                if q not in seen:
+                    seen.add(q)
+                    paths.append(q)
+
         for a in range(n):
             for b in range(a + 1, n):
-                p = sp(a, b)
+                p = self.sp(a, b)
                 if len(p) > hi or len(p) < 2:
                     continue
-                tries = 0
-                while len(p) < lo and tries < extend_tries:
-                    tries += 1
-                    front = rng.random() < 0.5
-                    e = p[0] if front else p[-1]
-                    seg = sp(e, int(rng.integers(n)))[1:]
-                    if not seg or any(v in p for v in seg):
-                        continue
-                    seg = seg[:hi - len(p)]
-                    p = seg[::-1] + p if front else p + seg
-                if lo <= len(p) <= hi:
-                    q = canon(p)
-                    if q not in seen:
-                        seen.add(q)
-                        paths.append(q)
+                add(self.extended(p, lo) if len(p) < lo else p)
+                if len(p) < hi:  # and one longer variant: long routes serve more directly
+                    add(self.extended(p, int(self.rng.integers(max(len(p), lo) + 1, hi + 1))))
         if not paths:
             raise TransitnetError(f"{city.name}: no route of {lo}..{hi} nodes could be built "
                                   f"from shortest road paths; check the constraints")
@@ -110,6 +99,34 @@ class RoutePool:
 
     def __len__(self) -> int:
         return len(self.paths)
+
+    def sp(self, i: int, j: int) -> list[int]:
+        """The road shortest path i .. j (inclusive); [] if none."""
+        if i == j:
+            return [i]
+        if self.pred[i, j] < 0:
+            return []
+        out = [j]
+        while out[-1] != i:
+            out.append(int(self.pred[i, out[-1]]))
+        return out[::-1]
+
+    def extended(self, p, target: int, rng=None) -> list[int] | None:
+        """`p` extended at its ends by shortest paths to random nodes (each new part must not
+        touch the route: it stays simple; cut at L_max) until it has `target` nodes; None when
+        `extend_tries` tries do not get it to L_min (a route is never left short)."""
+        rng = rng or self.rng
+        p = list(p)
+        for _ in range(self.extend_tries):
+            if len(p) >= target:
+                break
+            front = rng.random() < 0.5
+            seg = self.sp(p[0] if front else p[-1], int(rng.integers(self.n)))[1:]
+            if not seg or any(v in p for v in seg):
+                continue
+            seg = seg[:min(self.hi, target) - len(p)]
+            p = seg[::-1] + p if front else p + seg
+        return p if self.lo <= len(p) <= self.hi else None
 
     def weights(self, w: float) -> np.ndarray:
         """Sampling weights: w·(share of direct demand) + (1 − w)·(share of 1/time²)."""
@@ -293,10 +310,14 @@ class StaticSpace:
             if len(out) >= m:
                 break
             u = rng.random()
-            if u < 0.3:
+            if u < 0.25:
                 c = self.terminal_step(r)
                 if c is not None and rng.random() < 0.4:
                     c = self.terminal_step(c)
+            elif u < 0.35 and len(r) < self.hi:  # extend by a shortest path to a random node
+                t = int(rng.integers(len(r) + 1, self.hi + 1))
+                c = self.pool.extended(r, t, rng)
+                c = canon(c) if c is not None else None
             elif u < 0.5 and len(share):
                 c = self.pool_route(share, biased=rng.random() < 0.5)
             elif u < 0.85:
@@ -330,6 +351,10 @@ class StaticSearchConfig:
     forced_steps: int = 1
     """The first this many of them must change the route (the best candidate even if worse):
     without them a child of an elite climbs back to its parent and the population stalls."""
+    stall_generations: int = 30
+    """After this many generations without a better set, restart round the best: the best
+    kept, half the population copies of it with K/4 random route replacements (kicks), half
+    fresh sets (iterated local search's escape from a local optimum)."""
 
     def __post_init__(self):
         if self.time_budget_s is None and self.max_evaluations is None:
@@ -434,9 +459,26 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
         idx = rng.choice(len(pop), size=min(cfg.tournament, len(pop)), replace=False)
         return pop[min(idx, key=lambda i: pop[i][1])]
 
+    stall = 0
     while not budget.exhausted():
         pop.sort(key=lambda t: t[1])
+        if stall >= cfg.stall_generations:  # restart round the best: kicked copies + fresh sets
+            stall = 0
+            pop = [best]
+            while len(pop) < cfg.population and not budget.exhausted():
+                if len(pop) % 2:
+                    s = list(best[0])
+                    for _ in range(max(1, len(s) // 4)):
+                        s = improve_route(space, ev, objective, s, math.inf, best[2], 1,
+                                          forced=True)[0]
+                else:
+                    s = space.random_set()
+                    if s is None:
+                        continue
+                c = ev.evaluate(s)
+                pop.append((s, objective(c), c))
         nxt = pop[:cfg.elites]
+        stall += 1
         while len(nxt) < cfg.population and not budget.exhausted():
             a = pick()
             if rng.random() < cfg.crossover_rate:
@@ -451,8 +493,9 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
                 child = improve_route(space, ev, objective, list(child[0]), child[1], child[2],
                                       cfg.candidates, forced=step < cfg.forced_steps)
             nxt.append(child)
-            if child[1] < best[1]:
+            if child[1] < best[1] - 1e-12:
                 best = child
+                stall = 0
                 history.append((budget.elapsed_s, budget.evaluations, best[1]))
                 if on_progress:
                     on_progress(budget, best)

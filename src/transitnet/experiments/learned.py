@@ -132,9 +132,12 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
             raise TransitnetError(f"training ended without writing {path}")
 
 
-TRAIN_DEFAULTS = {"model": "default", "seed": 0, "device": "cpu", "envs": 8}
-"""The `transitnet train` options of the trainings an experiment runs (the command's defaults,
-seed 0): each one is exactly `transitnet train --city C --alpha A --init I --episodes N ...`."""
+TRAIN_DEFAULTS = {"model": "default", "seed": 0, "device": "cpu", "envs": 8,
+                  "update_epochs": 4, "minibatch_size": 64, "rollout_steps": 1024}
+"""The `transitnet train` options of the trainings an experiment runs (seed 0 and the shipped
+policies' PPO batch shape, `PPO_PRESETS["long_rollout"]`, which learns where the paper's shape
+does not, docs/model.md §15.5): each one is exactly `transitnet train --city C --alpha A --init I
+--episodes N --update-epochs 4 --minibatch-size 64 --rollout-steps 1024 ...`."""
 
 
 def train_policy(city, settings, alpha: float, init: str, run_dir: Path, console=None) -> None:

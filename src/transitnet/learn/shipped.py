@@ -69,7 +69,7 @@ def _shipped_list() -> str:
 def how_to_train(city: str, alpha, init: str) -> str:
     """The command that trains the missing policy (for error messages)."""
     return (f"transitnet train --city {city} --alpha {format_alpha(alpha)} --init {init} "
-            f"--out RUN_DIR")
+            f"--update-epochs 4 --minibatch-size 64 --rollout-steps 1024 --out RUN_DIR")
 
 
 def resolve_policy(name_or_path, *, option: str = "--policy") -> Path:

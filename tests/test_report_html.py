@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from browser_helpers import check_map_drawn, chromium, javascript_errors, open_page
 from transitnet.cli import app
 from transitnet.experiments import ExperimentSettings, run_experiment
+from transitnet.outputs.html_report import invocation
 from transitnet.outputs.webmap import local_script
 
 runner = CliRunner()
@@ -108,6 +109,7 @@ def test_frontier_report(data_dir, tmp_path):
         assert (tmp_path / "fr" / f"budget_{b}" / "report.html").is_file()
 
 
+@pytest.mark.slow  # an experiment and a simulation first, then two pages (~15 s)
 def test_reports_in_chromium(data_dir, tmp_path):
     """Both pages in headless Chromium: no JavaScript error, every figure decoded, every map
     drawn (SVG paths inside its iframe, a screenshot that is not blank)."""
@@ -136,5 +138,5 @@ def test_reports_in_chromium(data_dir, tmp_path):
                                     tmp_path / f"{name}_map{k}.png", min_paths=18)
                 finally:
                     d.switch_to.default_content()
-            assert "transitnet" in d.find_element("id", "command").text
+            assert d.find_element("id", "command").text == invocation()  # this process
             d.save_screenshot(str(tmp_path / f"{name}_page.png"))

@@ -97,6 +97,8 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     import sys
 
     sys.stdout.write((Path(out) / "summary.md").read_text())
+    console.print(f"the whole experiment on one page (open it in a browser): "
+                  f"{(Path(out) / 'report.html').resolve()}", highlight=False, soft_wrap=True)
 
 
 def learned_design_step(console: Console, city, existing: dict) -> bool:

@@ -95,10 +95,19 @@ def markdown_html(text: str) -> str:
 def page(title: str, sections: list[str], command: str) -> str:
     from transitnet import __version__
 
+    import re
+
+    heads = re.findall(r"<h2>(.*?)</h2>", "".join(sections))
+    ids = [f"s{k}" for k in range(len(heads))]
+    k = iter(ids)
+    sections = [re.sub(r"<h2>", lambda _: f"<h2 id='{next(k)}'>", sec) for sec in sections]
+    nav = " · ".join(f"<a href='#{i}'>{h.split(':')[0]}</a>" for i, h in zip(ids, heads))
     return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
             f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
             f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1>" + "\n".join(sections)
+            f"<h1>{html.escape(title)}</h1>"
+            + (f"<p class='muted'>{nav} · <a href='#command'>Command</a></p>" if heads else "")
+            + "\n".join(sections)
             + "<h2>Command</h2><p class='muted'>This page was produced by:</p>"
             f"<pre class='command' id='command'>{html.escape(command)}</pre>"
             f"<p class='muted'>transitnet {html.escape(__version__)}</p></body></html>\n")

@@ -213,3 +213,31 @@ def test_gtfs_feed_as_routes_in_simulate_and_network_check(data_dir, tmp_path):
     r = runner.invoke(app, ["simulate", "--city", "bloomington", "--routes",
                             str(tmp_path / "junk.zip"), "--alpha", "0.3"])
     assert r.exit_code == 2 and "junk.zip: not a readable GTFS feed" in r.output
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 10_000), alpha=st.sampled_from([0.3, 1.0]))
+def test_round_trip_and_trip_times_hold_for_any_design(bloomington, tmp_path, seed, alpha):
+    """For any random-walk design: read back, the feed is the same network; every trip's
+    times never go back, and its duration is the route's one-way time (link times + dwell)."""
+    from transitnet.designers import DesignConfig, design
+
+    net = design("random_walk", bloomington, DesignConfig(init="random"), seed)
+    t = feed_tables(bloomington, net, alpha=alpha, start_date="20260105")
+    path = tmp_path / f"p{seed}.zip"
+    write_feed_zip(t, path)
+    back, _ = read_gtfs_network(path, bloomington)
+    assert [r.nodes for r in back.routes] == [r.nodes for r in net.routes]
+    secs = lambda s: sum(int(x) * m for x, m in zip(s.split(":"), (3600, 60, 1)))  # noqa: E731
+    times = net.route_times(60.0)
+    for k in range(net.n_routes):
+        for d in (0, 1):
+            st_ = t["stop_times"][t["stop_times"].trip_id == f"route_{k + 1}_{d}"]
+            arr = [secs(x) for x in st_.arrival_time]
+            dep = [secs(x) for x in st_.departure_time]
+            flat = [v for pair in zip(arr, dep) for v in pair]
+            assert flat == sorted(flat)
+            assert abs((dep[-1] - dep[0]) - times[k]) <= 1  # whole seconds

@@ -140,3 +140,35 @@ def test_reports_in_chromium(data_dir, tmp_path):
                     d.switch_to.default_content()
             assert d.find_element("id", "command").text == invocation()  # this process
             d.save_screenshot(str(tmp_path / f"{name}_page.png"))
+
+
+def test_learning_curves_of_the_policies_used(data_dir, tmp_path):
+    """A learned designer's training run with a curve.png puts it on the page; a policy file
+    without one (a shipped policy) adds nothing."""
+    from dataclasses import replace
+
+    from transitnet.data import load_city
+    from transitnet.outputs.html_report import experiment_sections, learning_curves
+
+    run = tmp_path / "runs" / "bloomington-a0.3-random"
+    run.mkdir(parents=True)
+    (run / "policy.pt").write_bytes(b"")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([1, 2, 3])
+    fig.savefig(run / "curve.png")
+    plt.close(fig)
+    bare = tmp_path / "shipped" / "policy.pt"
+    bare.parent.mkdir()
+    bare.write_bytes(b"")
+    settings = replace(ExperimentSettings(city="bloomington", maps=False),
+                       learned_policy_files=((0.3, "random", str(run / "policy.pt")),
+                                             (1.0, "random", str(bare)),
+                                             (1.0, "transit_center", str(run))))
+    assert learning_curves(settings) == [run / "curve.png"]
+    secs = "".join(experiment_sections(tmp_path / "empty", [], settings, load_city("bloomington")))
+    assert "<h2>Learning curves</h2>" in secs and secs.count('<img class="figure"') == 1

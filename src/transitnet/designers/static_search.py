@@ -46,14 +46,16 @@ class RoutePool:
     an end by the shortest path to a random further node (the new part must not touch the
     route, so it stays simple; cut at L_max) until it reaches L_min, given up after a few tries
     (no route below L_min is ever emitted); and one such extension of it to a random length up
-    to L_max. Seeded.
+    to L_max. When L_min > 2, also a few *cheap walks* of exactly L_min nodes from every node
+    (each step to an unvisited neighbour ∝ 1/link time²; a walk that hits a dead end is
+    dropped, not emitted short): the material of low-C_o sets. Seeded.
 
     `demand` is the demand a path serves without a transfer (Σ over its node pairs, both ways);
     `time_s` its one-way time. These weight the sampling (`weights(w)`).
     """
 
     def __init__(self, city: City, constraints: DesignConstraints, seed: int = 0,
-                 extend_tries: int = 40):
+                 extend_tries: int = 40, cheap_walks: int = 3):
         n = city.n_nodes
         self.n = n
         lo, hi = constraints.min_nodes, constraints.max_nodes
@@ -61,6 +63,7 @@ class RoutePool:
         self.rng = np.random.default_rng(seed)
         self.pred = city._shortest[1]
         self.extend_tries = extend_tries
+        self.neighbors = city.neighbors
         paths = []
         seen = set()
 
@@ -79,6 +82,12 @@ class RoutePool:
                 add(self.extended(p, lo) if len(p) < lo else p)
                 if len(p) < hi:  # and one longer variant: long routes serve more directly
                     add(self.extended(p, int(self.rng.integers(max(len(p), lo) + 1, hi + 1))))
+        if lo > 2:  # cheap walks: what an operator-minded set is made of when L_min is large
+            lt = city.link_time
+            lid = city.link_id_matrix
+            for a in range(n):
+                for _ in range(cheap_walks):
+                    add(self.cheap_walk(a, lo, lt, lid))
         if not paths:
             raise TransitnetError(f"{city.name}: no route of {lo}..{hi} nodes could be built "
                                   f"from shortest road paths; check the constraints")
@@ -110,6 +119,21 @@ class RoutePool:
         while out[-1] != i:
             out.append(int(self.pred[i, out[-1]]))
         return out[::-1]
+
+    def cheap_walk(self, start: int, length: int, lt, lid) -> list[int] | None:
+        """A simple walk of `length` nodes from `start`, each step to an unvisited neighbour
+        drawn ∝ 1/link time² (mostly the cheapest); None at a dead end (never emitted short)."""
+        p = [start]
+        on = {start}
+        while len(p) < length:
+            nb = [int(v) for v in self.neighbors[p[-1]] if int(v) not in on]
+            if not nb:
+                return None
+            w = 1.0 / np.array([lt[lid[p[-1], v]] for v in nb]) ** 2
+            v = nb[int(self.rng.choice(len(nb), p=w / w.sum()))]
+            p.append(v)
+            on.add(v)
+        return p
 
     def extended(self, p, target: int, rng=None) -> list[int] | None:
         """`p` extended at its ends by shortest paths to random nodes (each new part must not

@@ -61,6 +61,20 @@ PUBLISHED_OPERATOR = {  # best C_o (min), source
     "mumford2": (1330, "Ahmed, Mumford & Kheiri 2019 (SS-GD)"),
     "mumford3": (1663, "Holliday, El-Geneidy & Dudek 2025 (NEA)"),
 }
+PUBLISHED_POINTS = {  # (C_p, C_o, label) with both values known (RESULTS.md §3, §4)
+    "mandl": [(10.18, 212, "Ahmed 2019"), (14.28, 63, "Ahmed 2019"),
+              (10.192, 217, "John 2016"), (13.48, 63, "John 2016")],
+    "mumford0": [(14.09, 722, "Ahmed 2019"), (26.32, 94, "Ahmed 2019"),
+                 (14.96, 668, "John 2016"), (30.33, 94, "John 2016")],
+    "mumford1": [(21.69, 1956, "Ahmed 2019"), (39.45, 408, "Ahmed 2019"),
+                 (23.04, 1897, "John 2016"), (47.53, 445, "John 2016")],
+    "mumford2": [(25.19, 5257, "Ahmed 2019"), (46.86, 1330, "Ahmed 2019"),
+                 (26.20, 5360, "John 2016"), (39.14, 1699, "John 2016"),
+                 (24.92, 5655, "Holliday 2025")],
+    "mumford3": [(28.05, 6119, "Ahmed 2019"), (46.05, 1746, "Ahmed 2019"),
+                 (28.79, 6519, "John 2016"), (47.38, 1879, "John 2016"),
+                 (27.60, 6896, "Holliday 2025")],
+}
 METRICS = ("att_min", "route_time_min", "d0", "d1", "d2", "d_un")
 LABEL = {"att_min": "C_p (min)", "route_time_min": "C_o (min)", "d0": "d0 (%)", "d1": "d1 (%)",
          "d2": "d2 (%)", "d_un": "d_un (%)"}
@@ -419,6 +433,11 @@ def front_figure(out: Path, instance: str, records: list[dict]) -> None:
     m = mumford_pareto(instance)
     if m is not None:
         ax.plot(m[:, 0], m[:, 1], "x", color="grey", ms=4, label="Mumford 2013 (SEAMO2) Pareto")
+    markers = {"Ahmed 2019": "s", "John 2016": "^", "Holliday 2025": "D"}
+    for lab, mk in markers.items():
+        pts = [(a, b) for a, b, x in PUBLISHED_POINTS.get(instance, []) if x == lab]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], mk, mfc="none", ms=6, label=lab)
     cp, _ = PUBLISHED_PASSENGER[instance]
     co, _ = PUBLISHED_OPERATOR[instance]
     ax.axvline(cp, color="tab:red", ls="--", lw=0.8, label=f"best published C_p {cp:g}")

@@ -1,0 +1,48 @@
+"""The four Bloomington policies shipped in the package (issue 9): each name resolves, the file
+says what trained it (city, α, init, 2,000 episodes, seed 0, the PPO settings and the exact
+command), and it designs a valid Bloomington network greedily — the same network twice."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from transitnet.learn.policy_file import load_policy
+from transitnet.learn.shipped import SHIPPED_DIR, resolve_policy, shipped_names
+
+NAMES = [f"bloomington-a{a}-{i}" for a in ("0.3", "1.0") for i in ("transit_center", "random")]
+
+
+def test_the_four_policies_are_shipped():
+    assert set(NAMES) <= set(shipped_names())
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_policy_records_how_it_was_trained(name):
+    folder = SHIPPED_DIR / name
+    pol = load_policy(resolve_policy(name))
+    alpha, init = float(name.split("-a")[1].split("-")[0]), name.split("-", 2)[2]
+    assert pol.meta["city"] == "bloomington" and pol.meta["alpha"] == alpha
+    assert pol.meta["init"] == init and pol.meta["episodes"] >= 2000 and pol.meta["seed"] == 0
+    command = (folder / "command.txt").read_text().strip()
+    assert command == pol.meta["command"] == json.loads((folder / "config.json").read_text())["command"]
+    for part in ("transitnet train", "--city bloomington", f"--alpha {alpha:g}", f"--init {init}",
+                 "--episodes 2000", "--seed 0", "--rollout-steps 1024"):
+        assert part in command
+    ppo = pol.meta["ppo"]
+    assert (ppo["rollout_steps"], ppo["update_epochs"], ppo["minibatch_size"]) == (1024, 4, 64)
+    assert ppo["mask_rule"] == "paper"
+    assert (folder / "policy.pt").stat().st_size < 2_000_000  # a few hundred kB, not MB
+
+
+def test_a_shipped_policy_designs_a_valid_network_the_same_twice(bloomington):
+    from transitnet.learn.decode import design_with_policy
+
+    pol = load_policy(resolve_policy("bloomington-a0.3-random"))
+    nets = [design_with_policy(pol, bloomington, alpha=0.3, init="random", seed=1)[0]
+            for _ in range(2)]
+    assert [r.nodes for r in nets[0].routes] == [r.nodes for r in nets[1].routes]
+    assert len(nets[0].routes) == 16
+    assert all(2 <= len(r.nodes) <= 14 for r in nets[0].routes)
+    nets[0].validate(bloomington.constraints)

@@ -1,6 +1,7 @@
 """`transitnet benchmark` end to end on the real instances (issue 12): the tables, the route
 files in both formats, resume, refusal of changed settings, a damaged run recomputed, Pareto
-fronts — and every reported route set re-evaluates to its numbers with `transitnet static-eval`."""
+fronts — and every reported route set re-evaluates to its numbers with
+`transitnet static-eval`."""
 
 from __future__ import annotations
 

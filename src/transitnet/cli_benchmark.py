@@ -23,8 +23,9 @@ def benchmark_cmd(
         objective: str = typer.Option("passenger", "--objective",
                                       help="passenger (w = 1) | operator (w = 0) | pareto"),
         seeds: int = typer.Option(5, "--seeds", help="runs per instance, seeds 0..N-1"),
-        budget_s: Optional[float] = typer.Option(None, "--budget-s",
-                                                 help="search time per instance and seed (s)"),
+        budget_s: Optional[float] = typer.Option(
+            None, "--budget-s",
+            help="search time per instance and seed (s); 60 when no budget is given"),
         budget_evals: Optional[int] = typer.Option(None, "--budget-evals",
                                                    help="route sets scored per instance and seed"),
         population: Optional[int] = typer.Option(None, "--population",

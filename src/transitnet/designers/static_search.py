@@ -2,10 +2,11 @@
 
 Route construction that cannot strand a route below L_min: every route a search here builds is
 a road **shortest path between two chosen terminals, extended by further shortest paths** until
-it has L_min nodes (the `RoutePool`, computed once per run), or such a route changed by one
-terminal step that keeps the count in bounds (extend by a neighbour not on the route while <
-L_max, trim an end while > L_min). So a route is never grown node by node into a dead end: its
-length is known before it is chosen. Coverage and connectivity are restored by `StaticSpace.repair` (replace the route
+it has L_min nodes, plus longer variants and, when L_min > 2, cheap walks of L_min nodes (the
+`RoutePool`, computed once per run), or such a route changed by one terminal step that keeps the
+count in bounds (extend by a neighbour not on the route while < L_max, trim an end while >
+L_min). So a route is never grown node by node into a dead end: its length is known before it
+is chosen. Coverage and connectivity are restored by `StaticSpace.repair` (replace the route
 that covers least on its own by a pool path through an uncovered node that touches the main
 network), and every candidate is scored by `StaticEvaluator`, whose `connected` flag rejects a
 set that leaves a node unreachable. A route set that breaks a constraint is never returned.
@@ -168,7 +169,8 @@ class StaticSpace:
                  rng: np.random.Generator, pool: RoutePool | None = None):
         self.city = city
         self.cons = constraints
-        self.K, self.lo, self.hi = constraints.n_routes, constraints.min_nodes, constraints.max_nodes
+        self.K = constraints.n_routes
+        self.lo, self.hi = constraints.min_nodes, constraints.max_nodes
         self.n = city.n_nodes
         self.rng = rng
         self.pool = pool or RoutePool(city, constraints, seed=int(rng.integers(2**31)))
@@ -358,7 +360,8 @@ class StaticSearchConfig:
     """Budget and settings of the static-objective searches (`static_genetic`, `nsga`)."""
 
     weight: float = 1.0
-    """w of w·C_p/C_p,ref + (1 − w)·C_o/C_o,ref (1 passenger, 0 operator; NSGA-II ignores it)."""
+    """w of w·C_p/C_p,ref + (1 − w)·C_o/C_o,ref (1 passenger, 0 operator; NSGA-II ignores
+    it)."""
     time_budget_s: float | None = 60.0
     """Stop after this many seconds (None: evaluations only)."""
     max_evaluations: int | None = None
@@ -388,9 +391,8 @@ class StaticSearchConfig:
                                                    and math.isfinite(self.time_budget_s)):
             raise TransitnetError(f"time budget must be a finite number of seconds > 0, got "
                                   f"{self.time_budget_s!r}")
-        if self.max_evaluations is not None and (isinstance(self.max_evaluations, bool)
-                                                 or int(self.max_evaluations) != self.max_evaluations
-                                                 or self.max_evaluations < 1):
+        me = self.max_evaluations
+        if me is not None and (isinstance(me, bool) or int(me) != me or me < 1):
             raise TransitnetError(f"evaluation budget must be a whole number >= 1, got "
                                   f"{self.max_evaluations!r}")
         if not 0.0 <= self.weight <= 1.0:

@@ -254,7 +254,10 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
         best_o = min(res.front, key=lambda p: (p.cost.route_time_min, p.cost.att_min))
         files = {}
         for persp, p in (("passenger", best_p), ("operator", best_o)):
-            assert not constraint_violations(city, p.routes, city.constraints)
+            probs = constraint_violations(city, p.routes, city.constraints)
+            if probs:  # cannot happen (nsga_front filters); never report such a set
+                raise TransitnetError(f"{key}: internal error, a constraint is broken: "
+                                      f"{probs[0]}")
             files[persp] = write_route_files(out, f"{key}__{persp}", city, instance, p.routes,
                                              persp, f"{key} (NSGA-II front, best {persp})")
             files[persp]["cost"] = reevaluate(city, p.routes)

@@ -107,7 +107,7 @@ def learned_design_step(console: Console, city, existing: dict) -> bool:
     has a shipped policy (then the experiment includes the learned designer)."""
     from transitnet.designers import DesignConfig
     from transitnet.designers.learned import learned_design
-    from transitnet.learn.shipped import policy_name, shipped_policy
+    from transitnet.learn.shipped import how_to_train, policy_name, shipped_policy
     from transitnet.sim import evaluate
 
     configs = [(a, i) for a in (0.3, 1.0) for i in ("transit_center", "random")]
@@ -117,9 +117,8 @@ def learned_design_step(console: Console, city, existing: dict) -> bool:
     path = have[(alpha, init)] or next((p for p in have.values() if p is not None), None)
     if path is None:
         console.print(f"no shipped policy for {city.name} in this installation; train one with "
-                      f"`transitnet train --city {city.name} --alpha 0.3 --init random --out "
-                      f"RUN_DIR` and design with `transitnet design --policy RUN_DIR ...`",
-                      highlight=False)
+                      f"`{how_to_train(city.name, 0.3, 'random')}` and design with "
+                      f"`transitnet design --policy RUN_DIR ...`", highlight=False)
         return False
     alpha, init = next(c for c, p in have.items() if p == path)
     net, info = learned_design(city, DesignConfig(init=init, alpha=alpha, progress=False), 0,

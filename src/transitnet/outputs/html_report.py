@@ -235,6 +235,15 @@ def learning_curves(settings) -> list[Path]:
     return out
 
 
+def summary_section(md: Path) -> list[str]:
+    """A summary .md as the page's Summary section (its own top heading dropped); [] if absent."""
+    if not md.is_file():
+        return []
+    text = md.read_text(encoding="utf-8")
+    return ["<h2>Summary</h2>",
+            markdown_html(text.split("\n", 1)[1] if text.startswith("# ") else text)]
+
+
 def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str]:
     from transitnet.experiments.report import DESIGNER_LABELS, INIT_LABELS
     from transitnet.experiments.runner import _design_name
@@ -243,17 +252,18 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
 
     out = Path(out)
     secs = []
-    summary = out / "summary.md"
-    if summary.is_file():
-        text = summary.read_text(encoding="utf-8")
-        secs += ["<h2>Summary</h2>", markdown_html(text.split("\n", 1)[1] if
-                                                    text.startswith("# ") else text)]
+    secs += summary_section(out / "summary.md")
     figs = [(out / "bars.png", "bar charts of the seven metrics")]
     figs += [(p, f"bar charts, {INIT_LABELS.get(p.stem[5:], p.stem[5:])}")
              for p in sorted(out.glob("bars_*.png"))]
     seen: set[bytes] = set()  # bars.png is one of the bars_<init>.png: show it once
-    figs = [(p, alt) for p, alt in figs
-            if p.is_file() and not (p.read_bytes() in seen or seen.add(p.read_bytes()))]
+    unique = []
+    for p, alt in figs:
+        data = p.read_bytes() if p.is_file() else None
+        if data is not None and data not in seen:
+            seen.add(data)
+            unique.append((p, alt))
+    figs = unique
     if figs:
         secs.append("<h2>Figures</h2>")
         secs += [f"<h3>{html.escape(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
@@ -311,11 +321,7 @@ def write_frontier_report(out, budgets, command: str | None = None) -> Path:
 
     out = Path(out)
     secs = []
-    md = out / "frontier.md"
-    if md.is_file():
-        text = md.read_text(encoding="utf-8")
-        secs += ["<h2>Summary</h2>", markdown_html(text.split("\n", 1)[1] if
-                                                    text.startswith("# ") else text)]
+    secs += summary_section(out / "frontier.md")
     if (out / "frontier.png").is_file():
         secs += ["<h2>Cost–service frontier</h2>",
                  png_tag(out / "frontier.png", "cost–service frontier")]

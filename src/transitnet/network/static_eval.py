@@ -19,6 +19,7 @@ from numba import njit
 
 from transitnet.data.city import City, DesignConstraints
 from transitnet.errors import TransitnetError
+from transitnet.network.coverage import transit_components
 from transitnet.network.paths import plan_paths
 from transitnet.network.routes import RouteNetwork
 from transitnet.network.service import ServiceSettings
@@ -338,15 +339,7 @@ def constraint_violations(city: City, routes, constraints: DesignConstraints) ->
     if len(routes) != constraints.n_routes:
         out.append(f"{len(routes)} routes; {city.name} requires {constraints.n_routes}")
     link = city.link_id_matrix
-    parent = list(range(n))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    covered = np.zeros(n, dtype=bool)
+    in_range = []  # the routes whose nodes exist: they make the network's components
     for k, r in enumerate(routes):
         r = [int(v) for v in r]
         if any(not 0 <= v < n for v in r):
@@ -361,13 +354,13 @@ def constraint_violations(city: City, routes, constraints: DesignConstraints) ->
             if link[a, b] < 0:
                 out.append(f"route {k + 1}: {ids[a]} and {ids[b]} share no road link")
                 break
-        covered[r] = True
-        for v in r[1:]:
-            parent[find(v)] = find(r[0])
+        in_range.append(r)
+    label = transit_components(city, in_range)
+    covered = label >= 0
     if not covered.all():
         miss = np.flatnonzero(~covered)
         out.append(f"{len(miss)} node(s) on no route, e.g. {ids[int(miss[0])]}")
-    roots = {find(int(v)) for v in np.flatnonzero(covered)}
-    if len(roots) > 1:
-        out.append(f"route network falls into {len(roots)} disconnected parts")
+    parts = len(np.unique(label[covered]))
+    if parts > 1:
+        out.append(f"route network falls into {parts} disconnected parts")
     return out

@@ -10,37 +10,36 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from transitnet.errors import TransitnetError
+from transitnet.learn.ppo import PPOConfig
 
 
-PAPER_EPOCHS, PAPER_MINIBATCH = 8, 16  # the paper's PPO settings (PPOConfig's defaults)
-PAPER_GAMMA, PAPER_LAMBDA = 0.99, 0.95
-
-
-def train_command_line(*, city, alpha, init, episodes, model, seed, device, envs, out,
-                       update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH,
-                       mask_rule="paper", gamma=PAPER_GAMMA, gae_lambda=PAPER_LAMBDA,
-                       rollout_steps=None) -> str:
-    """The canonical command that reproduces a run (recorded in config.json and policy.pt)."""
-    args = ["transitnet", "train", "--city", city, "--alpha", f"{alpha:g}", "--init", init,
-            "--episodes", str(episodes), "--model", model, "--seed", str(seed), "--device",
-            device, "--envs", str(envs)]
-    if (update_epochs, minibatch_size) != (PAPER_EPOCHS, PAPER_MINIBATCH):
-        args += ["--update-epochs", str(update_epochs), "--minibatch-size", str(minibatch_size)]
+def train_command_line(cfg, out, *, rollout_steps=None) -> str:
+    """The canonical command that reproduces a run (recorded in config.json and policy.pt):
+    the options of `cfg` (a PPOConfig) that differ from the paper's defaults, and
+    --rollout-steps when it was given."""
+    paper = PPOConfig()
+    args = ["transitnet", "train", "--city", cfg.city, "--alpha", f"{cfg.alpha:g}", "--init",
+            cfg.init, "--episodes", str(cfg.episodes), "--model", cfg.model, "--seed",
+            str(cfg.seed), "--device", cfg.device, "--envs", str(cfg.n_envs)]
+    if (cfg.update_epochs, cfg.minibatch_size) != (paper.update_epochs, paper.minibatch_size):
+        args += ["--update-epochs", str(cfg.update_epochs),
+                 "--minibatch-size", str(cfg.minibatch_size)]
     if rollout_steps is not None:
         args += ["--rollout-steps", str(rollout_steps)]
-    if (gamma, gae_lambda) != (PAPER_GAMMA, PAPER_LAMBDA):
-        args += ["--gamma", f"{gamma:g}", "--gae-lambda", f"{gae_lambda:g}"]
-    if mask_rule != "paper":
-        args += ["--mask-rule", mask_rule]
+    if (cfg.gamma, cfg.gae_lambda) != (paper.gamma, paper.gae_lambda):
+        args += ["--gamma", f"{cfg.gamma:g}", "--gae-lambda", f"{cfg.gae_lambda:g}"]
+    if cfg.mask_rule != paper.mask_rule:
+        args += ["--mask-rule", cfg.mask_rule]
     return shlex.join(args + ["--out", out])
 
 
 def train_command(console, *, city, alpha, init, episodes, model, seed, device, envs, out,
-                  resume, update_epochs=PAPER_EPOCHS, minibatch_size=PAPER_MINIBATCH,
-                  mask_rule="paper", gamma=PAPER_GAMMA, gae_lambda=PAPER_LAMBDA,
+                  resume, update_epochs=PPOConfig.update_epochs,
+                  minibatch_size=PPOConfig.minibatch_size, mask_rule=PPOConfig.mask_rule,
+                  gamma=PPOConfig.gamma, gae_lambda=PPOConfig.gae_lambda,
                   rollout_steps=None) -> None:
     from transitnet.cli_support import check_scenario_options, load_city_arg, require_demand
-    from transitnet.learn.ppo import PPOConfig, train
+    from transitnet.learn.ppo import train
 
     check_scenario_options(alpha=alpha, seed=seed)
     if envs < 1:
@@ -62,11 +61,7 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
                     device=device, n_envs=envs, rollout_steps=rollout,
                     update_epochs=update_epochs, minibatch_size=minibatch_size,
                     mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda)
-    command = train_command_line(city=city, alpha=alpha, init=init, episodes=episodes,
-                                 model=model, seed=seed, device=device, envs=envs, out=out,
-                                 update_epochs=update_epochs, minibatch_size=minibatch_size,
-                                 mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda,
-                                 rollout_steps=rollout_steps)
+    command = train_command_line(cfg, out, rollout_steps=rollout_steps)
     progress = Progress(
         TextColumn("[bold]train[/]"), BarColumn(bar_width=20), MofNCompleteColumn(),
         TextColumn("episodes"),

@@ -166,7 +166,8 @@ class StaticSpace:
     """Feasible route sets of one instance: sampling, repair, crossover and route variants."""
 
     def __init__(self, city: City, constraints: DesignConstraints, weight: float,
-                 rng: np.random.Generator, pool: RoutePool | None = None):
+                 rng: np.random.Generator, pool: RoutePool | None = None,
+                 rich_moves: bool = True):
         self.city = city
         self.cons = constraints
         self.K = constraints.n_routes
@@ -176,6 +177,7 @@ class StaticSpace:
         self.pool = pool or RoutePool(city, constraints, seed=int(rng.integers(2**31)))
         self.p_bias = self.pool.weights(weight)
         self.neighbors = city.neighbors
+        self.rich_moves = rich_moves
 
     # ----- sampling ---------------------------------------------------------------------------
     def pool_route(self, among=None, biased: bool = True) -> Route:
@@ -323,6 +325,84 @@ class StaticSpace:
             r = r[1:] if end == 0 else r[:-1]
         return canon(r)
 
+    def _path_ok(self, p) -> Route | None:
+        """`p` as a route if it is a simple path with L_min..L_max nodes, else None."""
+        if self.lo <= len(p) <= self.hi and len(set(p)) == len(p):
+            return canon(p)
+        return None
+
+    def detour(self, r: Route) -> Route | None:
+        """The part of the route between two of its nodes r[i], r[j] replaced by the shortest
+        paths r[i] → w → r[j] through a node w off the route (the new part must not touch the
+        rest of the route): lengthens a route in its middle, where terminal steps cannot."""
+        rng = self.rng
+        r = list(r)
+        if len(r) < 2:
+            return None
+        off = np.setdiff1d(np.arange(self.n), r)
+        if not len(off):
+            return None
+        i = int(rng.integers(len(r) - 1))
+        j = int(rng.integers(i + 1, min(i + 4, len(r))))
+        w = int(off[rng.integers(len(off))])
+        a, b = self.pool.sp(r[i], w), self.pool.sp(w, r[j])
+        if not a or not b:
+            return None
+        return self._path_ok(r[:i] + a + b[1:] + r[j + 1:])
+
+    def shortcut(self, r: Route) -> Route | None:
+        """The part between r[i] and r[j] (j ≥ i + 2) replaced by the shortest path r[i] → r[j]
+        when that has fewer nodes (a node removal when r[i], r[j] are adjacent)."""
+        rng = self.rng
+        r = list(r)
+        if len(r) < 3 or len(r) <= self.lo:
+            return None
+        i = int(rng.integers(len(r) - 2))
+        j = int(rng.integers(i + 2, min(i + 5, len(r))))
+        seg = self.pool.sp(r[i], r[j])
+        if not seg or len(seg) >= j - i + 1:
+            return None
+        return self._path_ok(r[:i] + seg + r[j + 1:])
+
+    def cut_and_extend(self, r: Route) -> Route | None:
+        """Keep one end part of the route (≥ 2 nodes), extend it by shortest paths to random
+        nodes to a random length in bounds (`RoutePool.extended`): re-aims a route's far end."""
+        rng = self.rng
+        r = list(r)
+        if len(r) < 3:
+            return None
+        cut = int(rng.integers(2, len(r)))
+        part = r[:cut] if rng.random() < 0.5 else r[-cut:]
+        t = int(rng.integers(max(self.lo, len(part) + 1), self.hi + 1)) \
+            if len(part) < self.hi else self.hi
+        c = self.pool.extended(part, t, rng)
+        return canon(c) if c is not None else None
+
+    def tail_exchange(self, routes) -> tuple[int, int, Route, Route] | None:
+        """Two routes that share a node v swap the parts after v (a₁ v a₂, b₁ v b₂ → a₁ v b₂,
+        b₁ v a₂), both kept simple and in bounds: a two-route move none of the one-route moves
+        can make. Returns (k_a, k_b, new a, new b), or None when a few draws find none."""
+        rng = self.rng
+        K = len(routes)
+        for _ in range(8):
+            ka, kb = (int(x) for x in rng.choice(K, size=2, replace=False))
+            a, b = list(routes[ka]), list(routes[kb])
+            shared = list(set(a) & set(b))
+            if not shared:
+                continue
+            v = shared[int(rng.integers(len(shared)))]
+            if rng.random() < 0.5:
+                b = b[::-1]
+            i, j = a.index(v), b.index(v)
+            na, nb = self._path_ok(a[:i] + b[j:]), self._path_ok(b[:j] + a[i:])
+            if na is None or nb is None or {na, nb} == {canon(a), canon(b)}:
+                continue
+            others = set(routes) - {routes[ka], routes[kb]}
+            if na == nb or na in others or nb in others:
+                continue
+            return ka, kb, na, nb
+        return None
+
     def replacement_candidates(self, routes, k: int, m: int) -> list[Route]:
         """m distinct candidate routes for slot k: terminal steps of route k (one or two),
         pool paths sharing a terminal with it, pool paths by the objective's bias, uniform."""
@@ -336,15 +416,21 @@ class StaticSpace:
             if len(out) >= m:
                 break
             u = rng.random()
-            if u < 0.25:
+            if u < 0.2:
                 c = self.terminal_step(r)
                 if c is not None and rng.random() < 0.4:
                     c = self.terminal_step(c)
-            elif u < 0.35 and len(r) < self.hi:  # extend by a shortest path to a random node
+            elif u < 0.3 and self.rich_moves:
+                c = self.detour(r)
+            elif u < 0.35 and self.rich_moves:
+                c = self.shortcut(r)
+            elif u < 0.42 and self.rich_moves:
+                c = self.cut_and_extend(r)
+            elif u < 0.5 and len(r) < self.hi:  # extend by a shortest path to a random node
                 t = int(rng.integers(len(r) + 1, self.hi + 1))
                 c = self.pool.extended(r, t, rng)
                 c = canon(c) if c is not None else None
-            elif u < 0.5 and len(share):
+            elif u < 0.6 and len(share):
                 c = self.pool_route(share, biased=rng.random() < 0.5)
             elif u < 0.85:
                 c = self.pool_route(biased=True)
@@ -378,6 +464,12 @@ class StaticSearchConfig:
     forced_steps: int = 1
     """The first this many of them must change the route (the best candidate even if worse):
     without them a child of an elite climbs back to its parent and the population stalls."""
+    exchange_rate: float = 0.3
+    """Share of children that also try one tail exchange between two routes that share a node
+    (`StaticSpace.tail_exchange`, fully re-evaluated; kept when it is better)."""
+    rich_moves: bool = True
+    """Route candidates include detours, shortcuts and cut-and-extend moves and children try
+    tail exchanges (False: terminal steps and pool paths only, the GA before these moves)."""
     stall_generations: int = 30
     """After this many generations without a better set, restart round the best: the best
     kept, half the population copies of it with K/4 random route replacements (kicks), half
@@ -400,6 +492,8 @@ class StaticSearchConfig:
         for f in ("population", "candidates", "mutation_steps", "tournament"):
             if getattr(self, f) < 1:
                 raise TransitnetError(f"StaticSearchConfig.{f} must be >= 1")
+        if not 0.0 <= self.exchange_rate <= 1.0:
+            raise TransitnetError("StaticSearchConfig.exchange_rate must be in [0, 1]")
         if not 0 <= self.elites < self.population:
             raise TransitnetError("StaticSearchConfig.elites must be in 0..population-1")
 
@@ -457,6 +551,20 @@ def improve_route(space: StaticSpace, ev: StaticEvaluator, objective: StaticObje
     return best
 
 
+def try_tail_exchange(space: StaticSpace, ev: StaticEvaluator, objective: StaticObjective,
+                      current: tuple) -> tuple:
+    """One tail exchange between two routes of `current` (routes, f, cost), kept if better."""
+    routes = list(current[0])
+    move = space.tail_exchange(routes)
+    if move is None:
+        return current
+    ka, kb, na, nb = move
+    routes[ka], routes[kb] = na, nb
+    c = ev.evaluate(routes)
+    f = objective(c)
+    return (routes, f, c) if f < current[1] else current
+
+
 def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearchConfig,
                    seed: int, *, evaluator: StaticEvaluator | None = None,
                    pool: RoutePool | None = None, on_progress=None) -> StaticResult:
@@ -464,7 +572,7 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
     rng = np.random.default_rng(seed)
     ev = evaluator or StaticEvaluator(city)
     objective = StaticObjective.for_city(city, cfg.weight)
-    space = StaticSpace(city, constraints, cfg.weight, rng, pool)
+    space = StaticSpace(city, constraints, cfg.weight, rng, pool, rich_moves=cfg.rich_moves)
     budget = Budget(cfg, ev)
     pop: list[tuple[list[Route], float, StaticCost]] = []
     for _ in range(50 * cfg.population):
@@ -518,6 +626,8 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
             for step in range(cfg.mutation_steps):
                 child = improve_route(space, ev, objective, list(child[0]), child[1], child[2],
                                       cfg.candidates, forced=step < cfg.forced_steps)
+            if cfg.rich_moves and rng.random() < cfg.exchange_rate:
+                child = try_tail_exchange(space, ev, objective, child)
             nxt.append(child)
             if child[1] < best[1] - 1e-12:
                 best = child

@@ -13,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from transitnet.cli import app
-from transitnet.experiments.benchmark import gap_pct, hypervolume
+from transitnet.experiments.benchmark import META_NAME, gap_pct, hypervolume
 from transitnet.network.mumford_routes import parse_mumford_routes
 
 runner = CliRunner()
@@ -129,9 +129,28 @@ def test_pareto_front_files_and_figure(tmp_path):
     check_every_row(out)
 
 
+def test_learned_designers_tables_and_files(tmp_path):
+    out = tmp_path / "l"
+    res = bench(out, "--instances", "mandl", "--seeds", "1", "--designers",
+                "learned,learned_genetic", "--budget-evals", "400")
+    assert res.exit_code == 0, res.output
+    rs = rows(out)
+    assert sorted((r["designer"], r["set"]) for r in rs) == [
+        ("learned", "greedy"), ("learned", "passenger"), ("learned_genetic", "passenger")]
+    summary = (out / "summary.md").read_text()
+    for label in ("learned", "learned greedy", "learned_genetic"):
+        assert f"| mandl | {label} | 1 |" in summary
+    rec = json.loads((out / "runs" / "mandl__learned__passenger__s0.json").read_text())
+    assert rec["train_episodes"] >= 200 and len(rec["curve"]) >= 25
+    assert json.loads((out / META_NAME).read_text())["learned"]["batch_episodes"] == 8
+    check_every_row(out)
+
+
 @pytest.mark.parametrize("args, message", [
     (["--instances", "mandl,nowhere"], "unknown instance 'nowhere'"),
-    (["--instances", "mandl", "--designers", "learned"], "unknown designer 'learned'"),
+    (["--instances", "mandl", "--designers", "genetic,ppo"], "unknown designer 'ppo'"),
+    (["--instances", "mandl", "--designers", "learned", "--objective", "pareto"],
+     "the learned designers optimise one weighted objective"),
     (["--instances", "mandl", "--objective", "both"], "--objective must be one of"),
     (["--instances", "mandl", "--budget-s", "5", "--budget-evals", "10"], "exactly one budget"),
     (["--instances", "mandl", "--budget-s", "inf"], "--budget-s must be a finite"),

@@ -19,7 +19,9 @@ def benchmark_cmd(
                                       help="comma-separated: mandl, mumford0 … mumford3"),
         designers: str = typer.Option("genetic", "--designers",
                                       help="comma-separated; genetic (GA on the static "
-                                           "objective; NSGA-II with --objective pareto)"),
+                                           "objective; NSGA-II with --objective pareto), "
+                                           "learned (GATv2 route chooser trained on the "
+                                           "instance within the budget; greedy + best-of-N)"),
         objective: str = typer.Option("passenger", "--objective",
                                       help="passenger (w = 1) | operator (w = 0) | pareto"),
         seeds: int = typer.Option(5, "--seeds", help="runs per instance, seeds 0..N-1"),

@@ -333,8 +333,9 @@ class StaticSpace:
 
     def detour(self, r: Route) -> Route | None:
         """The part of the route between two of its nodes r[i], r[j] replaced by the shortest
-        paths r[i] → w → r[j] through a node w off the route (the new part must not touch the
-        rest of the route): lengthens a route in its middle, where terminal steps cannot."""
+        paths r[i] → w → r[j] through a node w off the route (half the time a neighbour of r[i]
+        or r[j]; the new part must not touch the rest of the route): lengthens a route in its
+        middle, where terminal steps cannot."""
         rng = self.rng
         r = list(r)
         if len(r) < 2:
@@ -344,7 +345,11 @@ class StaticSpace:
             return None
         i = int(rng.integers(len(r) - 1))
         j = int(rng.integers(i + 1, min(i + 4, len(r))))
-        w = int(off[rng.integers(len(off))])
+        near = [int(v) for u in (r[i], r[j]) for v in self.neighbors[u] if int(v) not in r]
+        if near and rng.random() < 0.5:  # half the time a neighbour: a short detour
+            w = near[int(rng.integers(len(near)))]
+        else:
+            w = int(off[rng.integers(len(off))])
         a, b = self.pool.sp(r[i], w), self.pool.sp(w, r[j])
         if not a or not b:
             return None
@@ -532,7 +537,7 @@ class Budget:
 
 def improve_route(space: StaticSpace, ev: StaticEvaluator, objective: StaticObjective,
                   routes: list[Route], f: float, cost: StaticCost, m: int,
-                  k: int | None = None, forced: bool = False
+                  k: int | None = None, forced: bool = False, proposer=None
                   ) -> tuple[list[Route], float, StaticCost]:
     """Best-of-m replacement of one route (k random if None): the other K − 1 routes' journeys
     are computed once and each candidate added incrementally. The current route competes too
@@ -541,7 +546,13 @@ def improve_route(space: StaticSpace, ev: StaticEvaluator, objective: StaticObje
         k = int(space.rng.integers(len(routes)))
     base = ev.base_without(routes, k)
     best = (routes, math.inf if forced else f, cost)
-    for c in space.replacement_candidates(routes, k, m):
+    cands = []
+    if proposer is not None:  # a learned operator: half the candidates from the policy
+        others = set(routes)
+        cands = [c for c in (canon(r) for r in proposer(routes, k, max(1, m // 2)))
+                 if c not in others]
+    cands += space.replacement_candidates(routes, k, m - len(cands))
+    for c in cands:
         cc = ev.with_route(base, c)
         fc = objective(cc)
         if fc < best[1]:
@@ -567,14 +578,23 @@ def try_tail_exchange(space: StaticSpace, ev: StaticEvaluator, objective: Static
 
 def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearchConfig,
                    seed: int, *, evaluator: StaticEvaluator | None = None,
-                   pool: RoutePool | None = None, on_progress=None) -> StaticResult:
-    """The genetic designer on the static objective (memetic GA; see the module docstring)."""
+                   pool: RoutePool | None = None, on_progress=None, initial=(),
+                   proposer=None, proposal_share: float = 0.0) -> StaticResult:
+    """The genetic designer on the static objective (memetic GA; see the module docstring).
+    `initial`: route sets put in the first population (repaired if need be). `proposer(routes,
+    k, m)`: a source of replacement routes for slot k (the learned operator of
+    `designers.static_learned`), used for `proposal_share` of the route replacements."""
     rng = np.random.default_rng(seed)
     ev = evaluator or StaticEvaluator(city)
     objective = StaticObjective.for_city(city, cfg.weight)
     space = StaticSpace(city, constraints, cfg.weight, rng, pool, rich_moves=cfg.rich_moves)
     budget = Budget(cfg, ev)
     pop: list[tuple[list[Route], float, StaticCost]] = []
+    for s in initial:
+        s = space.repair(list(s))
+        if s is not None and len(pop) < cfg.population:
+            c = ev.evaluate(s)
+            pop.append((s, objective(c), c))
     for _ in range(50 * cfg.population):
         if len(pop) >= cfg.population or (pop and budget.exhausted()):
             break
@@ -624,8 +644,11 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
             else:
                 child = a
             for step in range(cfg.mutation_steps):
+                prop = proposer if proposer is not None and rng.random() < proposal_share \
+                    else None
                 child = improve_route(space, ev, objective, list(child[0]), child[1], child[2],
-                                      cfg.candidates, forced=step < cfg.forced_steps)
+                                      cfg.candidates, forced=step < cfg.forced_steps,
+                                      proposer=prop)
             if cfg.rich_moves and rng.random() < cfg.exchange_rate:
                 child = try_tail_exchange(space, ev, objective, child)
             nxt.append(child)

@@ -42,9 +42,11 @@ from transitnet.experiments.runner import (_json_safe, city_fingerprint, fingerp
 
 INSTANCES = ("mandl", "mumford0", "mumford1", "mumford2", "mumford3")
 OBJECTIVES = {"passenger": 1.0, "operator": 0.0, "pareto": None}
-BENCH_DESIGNERS = ("genetic",)
+BENCH_DESIGNERS = ("genetic", "learned", "learned_genetic")
 """`genetic` is `static_search.static_genetic` for passenger/operator and NSGA-II
-(`nsga.nsga_front`) for pareto."""
+(`nsga.nsga_front`) for pareto; `learned` is `designers.static_learned.learned_static` (a GATv2 route
+chooser trained with REINFORCE on the instance within the budget, then its greedy set and the
+best of its sampled sets; passenger/operator only)."""
 
 # Best published values (docs/published_results.md has the sources and the older bests).
 PUBLISHED_PASSENGER = {  # best C_p (min), source
@@ -101,8 +103,12 @@ class BenchmarkSettings:
         badd = [d for d in self.designers if d not in BENCH_DESIGNERS]
         if badd or not self.designers:
             raise TransitnetError(f"--designers: unknown designer {badd[0] if badd else '(none)'!r}"
-                                  f"; the benchmark runs {', '.join(BENCH_DESIGNERS)} (the learned "
-                                  f"designer on the static objective is not built yet)")
+                                  f"; the benchmark runs {', '.join(BENCH_DESIGNERS)}")
+        learned = [d for d in self.designers if d.startswith("learned")]
+        if learned and self.objective == "pareto":
+            raise TransitnetError(f"--designers {learned[0]}: the learned designers optimise one "
+                                  "weighted objective; use --objective passenger or operator "
+                                  "(pareto runs genetic = NSGA-II)")
         if self.objective not in OBJECTIVES:
             raise TransitnetError(f"--objective must be one of {', '.join(OBJECTIVES)}, got "
                                   f"{self.objective!r}")
@@ -146,10 +152,15 @@ def _load(name: str):
 
 
 def fingerprint(settings: BenchmarkSettings, cities: dict) -> dict:
-    return {"kind": "transitnet benchmark", "version": __version__,
-            "settings": _json_safe(asdict(settings)),
-            "search": _json_safe(asdict(settings.search_config(settings.objective))),
-            "data": {n: city_fingerprint(c, n) for n, c in cities.items()}}
+    fp = {"kind": "transitnet benchmark", "version": __version__,
+          "settings": _json_safe(asdict(settings)),
+          "search": _json_safe(asdict(settings.search_config(settings.objective))),
+          "data": {n: city_fingerprint(c, n) for n, c in cities.items()}}
+    if any(d.startswith("learned") for d in settings.designers):
+        from transitnet.learn.static_policy import StaticPolicyConfig
+
+        fp["learned"] = _json_safe(asdict(StaticPolicyConfig()))
+    return fp
 
 
 def check_fingerprint(meta: Path, fp: dict, out: Path) -> None:
@@ -273,8 +284,36 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
             w.writerow([f"{c['att_min']:.6f}", f"{c['route_time_min']:.6g}",
                         *(f"{c[k]:.4f}" for k in ("d0", "d1", "d2", "d_un"))])
         atomic_write_text(fdir / f"{key}.csv", buf.getvalue())
+    elif designer == "learned":
+        from transitnet.designers.static_learned import learned_static
+
+        res = learned_static(city, city.constraints, cfg, seed, pool=pool)
+        sets = {}
+        for name, routes, f in ((settings.objective, res.routes, res.objective),
+                                ("greedy", res.greedy_routes, res.greedy_objective)):
+            if routes is None:  # greedy set that repair could not make feasible: not reported
+                continue
+            probs = constraint_violations(city, routes, city.constraints)
+            if probs:
+                raise TransitnetError(f"{key}: internal error, a constraint is broken: "
+                                      f"{probs[0]}")
+            stem = key if name == settings.objective else f"{key}__greedy"
+            note = key if name == settings.objective else f"{key} (greedy)"
+            sets[name] = {**write_route_files(out, stem, city, instance, routes,
+                                              settings.objective, note),
+                          "cost": reevaluate(city, routes), "objective_value": f}
+        rec.update(sets=sets, objective_value=res.objective, evaluations=res.evaluations,
+                   search_s=res.wall_s, train_episodes=res.train_episodes,
+                   samples=res.samples,
+                   history=[[round(t, 3), e, f] for t, e, f in res.history],
+                   curve=[[e, round(f, 6)] for e, f in res.curve])
     else:
-        res = static_genetic(city, city.constraints, cfg, seed, pool=pool)
+        if designer == "learned_genetic":
+            from transitnet.designers.static_learned import learned_genetic
+
+            res = learned_genetic(city, city.constraints, cfg, seed, pool=pool)
+        else:
+            res = static_genetic(city, city.constraints, cfg, seed, pool=pool)
         probs = constraint_violations(city, res.routes, city.constraints)
         if probs:
             raise TransitnetError(f"{key}: internal error, a constraint is broken: {probs[0]}")
@@ -346,8 +385,13 @@ def summary_markdown(settings: BenchmarkSettings, records: list[dict]) -> str:
              f"these numbers with `transitnet static-eval --city INSTANCE --routes "
              f"DIR/routes/<key>.json`. `genetic` is the memetic GA of "
              f"`designers.static_search` (passenger, operator) or NSGA-II via pymoo on the same "
-             f"route operators (pareto); evaluations = route sets scored (full or incremental); "
-             f"wall s includes building the route pool.", ""]
+             f"route operators (pareto); `learned` is a GATv2 route chooser trained with "
+             f"REINFORCE on the instance for 60 % of the budget, then the best of its sampled "
+             f"sets (training episodes included) and, as `learned greedy`, its argmax set; "
+             f"evaluations = route sets scored (full or incremental; one per learned episode); "
+             f"wall s includes building the route pool and, for the learned designers, "
+             f"training. `learned_genetic` is the GA with the chooser (trained for 25 % of the "
+             f"budget) as a mutation operator for 30 % of its route replacements.", ""]
     persps = ["passenger", "operator"] if settings.objective == "pareto" else [settings.objective]
     for persp in persps:
         pub = PUBLISHED_PASSENGER if persp == "passenger" else PUBLISHED_OPERATOR
@@ -360,19 +404,23 @@ def summary_markdown(settings: BenchmarkSettings, records: list[dict]) -> str:
             f"{LABEL[other]} mean ± std | d_un mean ± std | published best {LABEL[main]} | "
             f"gap (%) | evaluations (mean) | wall s (mean) |",
             "|" + "---|" * (len(METRICS) + 10)]
+        rows = [(d, d, persp) for d in settings.designers]
+        if "learned" in settings.designers:  # its greedy set as a row of its own
+            rows.insert(settings.designers.index("learned") + 1, ("learned", "learned greedy",
+                                                                  "greedy"))
         for inst in settings.instances:
-            for d in settings.designers:
+            for d, label, setkey in rows:
                 rs = [r for r in records if r["instance"] == inst and r["designer"] == d
-                      and persp in r["sets"]]
+                      and setkey in r["sets"]]
                 if not rs:
                     continue
-                cs = [r["sets"][persp]["cost"] for r in rs]
+                cs = [r["sets"][setkey]["cost"] for r in rs]
                 best = min(cs, key=lambda c: (c[main], c[other]))
                 pb = pub[inst][0]
                 fmt = {k: (f"{best[k]:.0f}" if k == "route_time_min" else f"{best[k]:.2f}")
                        for k in METRICS}
                 lines.append(
-                    f"| {inst} | {d} | {len(rs)} | " + " | ".join(fmt[k] for k in METRICS)
+                    f"| {inst} | {label} | {len(rs)} | " + " | ".join(fmt[k] for k in METRICS)
                     + f" | {_mean_std([c[main] for c in cs])} | "
                       f"{_mean_std([c[other] for c in cs])} | {_mean_std([c['d_un'] for c in cs])}"
                       f" | {pb:g} | {gap_pct(best[main], pb):+.2f} | "

@@ -1,0 +1,109 @@
+"""The static search's richer moves (detour, shortcut, cut-and-extend, tail exchange) keep every
+route a simple road path within L_min..L_max, and a tail exchange keeps the nodes the two routes
+cover (property tests on the real instances)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from transitnet.designers.static_search import StaticSpace, canon
+
+_SPACES: dict = {}
+
+
+def space(name, seed=0):
+    if name not in _SPACES:
+        from transitnet.data import load_city
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            c = load_city(name)
+        _SPACES[name] = StaticSpace(c, c.constraints, 1.0, np.random.default_rng(seed))
+    sp = _SPACES[name]
+    sp.rng = np.random.default_rng(seed)
+    return sp
+
+
+def is_route(sp, r) -> bool:
+    c = sp.city
+    return (sp.lo <= len(r) <= sp.hi and len(set(r)) == len(r)
+            and all(c.are_adjacent(a, b) for a, b in zip(r, r[1:])) and tuple(r) == canon(r))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(["mandl", "mumford0", "mumford1"]), seed=st.integers(0, 10_000))
+def test_one_route_moves_give_routes_in_bounds(name, seed):
+    sp = space(name, seed)
+    long = [p for p in sp.pool.paths if len(p) >= 4]
+    r = long[seed % len(long)]
+    changed = 0
+    for _ in range(30):
+        for move in (sp.detour, sp.shortcut, sp.cut_and_extend):
+            c = move(r)
+            if c is not None:
+                assert is_route(sp, c), (move.__name__, r, c)
+                changed += c != r
+                r = c
+    assert changed > 0
+
+
+def test_shortcut_removes_a_node_between_adjacent_neighbours():
+    sp = space("mandl")
+    c = sp.city
+    # a route a-b-d where a, d are adjacent and b is a detour: the shortcut must drop b
+    for a in range(c.n_nodes):
+        for d in c.neighbors[a]:
+            for b in set(map(int, c.neighbors[a])) & set(map(int, c.neighbors[int(d)])):
+                if c.shortest_path(a, int(d)) == [a, int(d)]:
+                    route = (a, b, int(d))
+                    sp.lo = 2
+                    outs = {sp.shortcut(route) for _ in range(20)}
+                    sp.lo = c.constraints.min_nodes
+                    assert canon((a, int(d))) in outs
+                    return
+    pytest.skip("no triangle in Mandl")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(["mumford0", "mumford1"]), seed=st.integers(0, 10_000))
+def test_tail_exchange_keeps_the_covered_nodes_and_bounds(name, seed):
+    sp = space(name, seed)
+    routes = sp.random_set()
+    assert routes is not None
+    move = sp.tail_exchange(routes)
+    if move is None:
+        return
+    ka, kb, na, nb = move
+    assert ka != kb and is_route(sp, na) and is_route(sp, nb)
+    assert set(na) | set(nb) == set(routes[ka]) | set(routes[kb])
+    assert {na, nb} != {routes[ka], routes[kb]}
+    rest = [r for k, r in enumerate(routes) if k not in (ka, kb)]
+    assert na not in rest and nb not in rest and na != nb
+
+
+def test_hand_made_tail_exchange():
+    sp = space("mandl")
+    c = sp.city
+    # two routes crossing at a node v: a1 v a2 and b1 v b2 swap to a1 v b2 / b1 v a2
+    for v in range(c.n_nodes):
+        nb = [int(x) for x in c.neighbors[v]]
+        if len(nb) >= 4:
+            a, b = (nb[0], v, nb[1]), (nb[2], v, nb[3])
+            sp.rng = np.random.default_rng(0)
+            got = None
+            for _ in range(50):
+                m = sp.tail_exchange([canon(a), canon(b)])
+                if m is not None:
+                    got = {m[2], m[3]}
+                    break
+            assert got is not None
+            options = [{canon((nb[0], v, nb[3])), canon((nb[2], v, nb[1]))},
+                       {canon((nb[0], v, nb[2])), canon((nb[3], v, nb[1]))}]
+            assert got in options
+            return
+    pytest.skip("no node of degree 4 in Mandl")

@@ -143,6 +143,7 @@ def test_learned_designers_tables_and_files(tmp_path):
     rec = json.loads((out / "runs" / "mandl__learned__passenger__s0.json").read_text())
     assert rec["train_episodes"] >= 200 and len(rec["curve"]) >= 25
     assert json.loads((out / META_NAME).read_text())["learned"]["batch_episodes"] == 8
+    assert (out / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     check_every_row(out)
 
 

@@ -18,7 +18,9 @@ Layout of DIR:
   and best-C_o sets as `<key>__passenger.*` / `<key>__operator.*`;
 - `results.csv` (one row per run), `summary.md` (per-instance tables beside the published bests);
 - Pareto: `fronts/<key>.csv` and `fronts/<instance>.png` (our fronts, Mumford's 2013 Pareto
-  points, the published best points).
+  points, the published best points);
+- learned designers: `learning_curves.png` (each run's training curve; the numbers are in its
+  run record's `curve`).
 """
 
 from __future__ import annotations
@@ -507,6 +509,36 @@ def front_figure(out: Path, instance: str, records: list[dict]) -> None:
     plt.close(fig)
 
 
+def learning_curve_figure(out: Path, records: list[dict]) -> None:
+    """`DIR/learning_curves.png`: the learned designers' training curves (mean objective of
+    each update's batch of episodes against episodes), one line per instance and seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rs = [r for r in records if r.get("curve")]
+    if not rs:
+        return
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for r in rs:
+        e = [p[0] for p in r["curve"]]
+        f = np.asarray([p[1] for p in r["curve"]])
+        k = max(1, len(f) // 40)  # a running mean over ≈ 2.5 % of the updates
+        sm = np.convolve(f, np.ones(k) / k, mode="valid")
+        ax.plot(e[k - 1:], sm, lw=1, label=f"{r['instance']} {r['designer']} s{r['seed']}")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("objective (w·C_p/C_p,ref + (1−w)·C_o/C_o,ref), batch mean")
+    ax.set_title("learned route chooser: REINFORCE on the instance")
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    from transitnet.atomic import atomic_path
+
+    with atomic_path(out / "learning_curves.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+
+
 def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) -> None:
     rows = result_rows(records)
     buf = io.StringIO()
@@ -521,6 +553,7 @@ def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) ->
             rs = [r for r in records if r["instance"] == inst]
             if rs:
                 front_figure(out, inst, rs)
+    learning_curve_figure(out, records)
 
 
 # ----------------------------------------------------------------------------------------------

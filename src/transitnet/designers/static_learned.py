@@ -44,6 +44,46 @@ class LearnedStaticResult:
     curve: list
 
 
+class _LearnedRun:
+    """One learned run: the instance's chooser and the budget it spends (seconds or
+    evaluations; every episode, training or sampling, is one evaluation)."""
+
+    def __init__(self, city, constraints, search_cfg, seed, policy_cfg, pool):
+        self.t0 = time.perf_counter()
+        self.pool = pool or RoutePool(city, constraints, seed=seed)
+        self.space = StaticSpace(city, constraints, search_cfg.weight,
+                                 np.random.default_rng(seed), self.pool)
+        self.tr = ChooserTrainer(city, constraints, search_cfg.weight, seed, policy_cfg,
+                                 self.pool, self.space)
+        self.cfg = search_cfg
+        self.evals = 0
+        self.best = (None, None, math.inf)  # (routes, cost, objective)
+        self.history: list[tuple[float, int, float]] = []
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def spent(self, share: float) -> bool:
+        tb, eb = self.cfg.time_budget_s, self.cfg.max_evaluations
+        return ((tb is not None and self.elapsed_s >= share * tb)
+                or (eb is not None and self.evals >= share * eb))
+
+    def consider(self, res, on_progress=None) -> None:
+        self.evals += 1
+        if res[0] is not None and res[2] < self.best[2]:
+            self.best = res
+            self.history.append((self.elapsed_s, self.evals, res[2]))
+            if on_progress:
+                on_progress(self.evals, res[2])
+
+    def train(self, share: float, on_progress=None) -> None:
+        """REINFORCE updates until `share` of the budget is spent."""
+        while not self.spent(share):
+            for res in self.tr.update():
+                self.consider(res, on_progress)
+
+
 def learned_static(city: City, constraints: DesignConstraints, search_cfg, seed: int, *,
                    policy_cfg: StaticPolicyConfig = StaticPolicyConfig(), pool=None,
                    on_progress=None) -> LearnedStaticResult:
@@ -52,41 +92,16 @@ def learned_static(city: City, constraints: DesignConstraints, search_cfg, seed:
     (training episodes count as samples: each is a set of the policy as it was then).
     `search_cfg` is a `StaticSearchConfig` (weight and budget: seconds or evaluations; every
     episode, training or sampling, is one evaluation)."""
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    pool = pool or RoutePool(city, constraints, seed=seed)
-    space = StaticSpace(city, constraints, search_cfg.weight, rng, pool)
-    tr = ChooserTrainer(city, constraints, search_cfg.weight, seed, policy_cfg, pool, space)
-    tb, eb = search_cfg.time_budget_s, search_cfg.max_evaluations
-    evals = 0
-    best = (None, None, math.inf)
-    history = []
-
-    def spent(share: float) -> bool:
-        return ((tb is not None and time.perf_counter() - t0 >= share * tb)
-                or (eb is not None and evals >= share * eb))
-
-    def consider(res):
-        nonlocal best
-        if res[0] is not None and res[2] < best[2]:
-            best = res
-            history.append((time.perf_counter() - t0, evals, res[2]))
-            if on_progress:
-                on_progress(evals, res[2])
-
-    while not spent(policy_cfg.train_share):
-        for res in tr.update():
-            evals += 1
-            consider(res)
-    greedy = tr.design(greedy=True)
-    evals += 1
+    run = _LearnedRun(city, constraints, search_cfg, seed, policy_cfg, pool)
+    run.train(policy_cfg.train_share, on_progress)
+    greedy = run.tr.design(greedy=True)
+    run.consider(greedy, on_progress)
     samples = 0
-    while not spent(1.0) or samples == 0:
-        res = tr.design(greedy=False, temperature=policy_cfg.temperature)
-        evals += 1
+    while not run.spent(1.0) or samples == 0:
+        run.consider(run.tr.design(greedy=False, temperature=policy_cfg.temperature),
+                     on_progress)
         samples += 1
-        consider(res)
-    consider(greedy)
+    best = run.best
     if best[0] is None:
         raise TransitnetError(f"{city.name}: the learned constructor found no feasible set")
     for rs in (best[0], greedy[0]):
@@ -95,9 +110,9 @@ def learned_static(city: City, constraints: DesignConstraints, search_cfg, seed:
     return LearnedStaticResult(
         routes=list(best[0]), cost=best[1], objective=best[2],
         greedy_routes=list(greedy[0]) if greedy[0] is not None else None,
-        greedy_cost=greedy[1], greedy_objective=greedy[2], evaluations=evals,
-        wall_s=time.perf_counter() - t0, train_episodes=tr.episodes, samples=samples,
-        history=history, curve=tr.curve)
+        greedy_cost=greedy[1], greedy_objective=greedy[2], evaluations=run.evals,
+        wall_s=run.elapsed_s, train_episodes=run.tr.episodes, samples=samples,
+        history=run.history, curve=run.tr.curve)
 
 
 def learned_genetic(city: City, constraints: DesignConstraints, search_cfg: StaticSearchConfig,
@@ -106,33 +121,17 @@ def learned_genetic(city: City, constraints: DesignConstraints, search_cfg: Stat
                     on_progress=None) -> StaticResult:
     """Train the chooser for `train_share` of the budget, then run `static_genetic` for the
     rest with the chooser as a mutation operator for `proposal_share` of the replacements."""
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    pool = pool or RoutePool(city, constraints, seed=seed)
-    space = StaticSpace(city, constraints, search_cfg.weight, rng, pool)
-    tr = ChooserTrainer(city, constraints, search_cfg.weight, seed, policy_cfg, pool, space)
+    run = _LearnedRun(city, constraints, search_cfg, seed, policy_cfg, pool)
+    run.train(train_share)
+    greedy = run.tr.design(greedy=True)
+    run.consider(greedy)
+    initial = [r[0] for r in (greedy, run.best) if r[0] is not None]
     tb, eb = search_cfg.time_budget_s, search_cfg.max_evaluations
-    evals = 0
-    best = (None, None, math.inf)
-
-    def spent() -> bool:
-        return ((tb is not None and time.perf_counter() - t0 >= train_share * tb)
-                or (eb is not None and evals >= train_share * eb))
-
-    while not spent():
-        for res in tr.update():
-            evals += 1
-            if res[0] is not None and res[2] < best[2]:
-                best = res
-    greedy = tr.design(greedy=True)
-    evals += 1
-    initial = [r[0] for r in (greedy, best) if r[0] is not None]
     rest = dataclasses.replace(
-        search_cfg,
-        time_budget_s=None if tb is None else max(tb - (time.perf_counter() - t0), 1e-3),
-        max_evaluations=None if eb is None else max(eb - evals, 1))
-    res = static_genetic(city, constraints, rest, seed, pool=pool, initial=initial,
-                         proposer=tr.propose, proposal_share=proposal_share,
+        search_cfg, time_budget_s=None if tb is None else max(tb - run.elapsed_s, 1e-3),
+        max_evaluations=None if eb is None else max(eb - run.evals, 1))
+    res = static_genetic(city, constraints, rest, seed, pool=run.pool, initial=initial,
+                         proposer=run.tr.propose, proposal_share=proposal_share,
                          on_progress=on_progress)
-    return StaticResult(res.routes, res.cost, res.objective, res.evaluations + evals,
-                        time.perf_counter() - t0, res.history)
+    return StaticResult(res.routes, res.cost, res.objective, res.evaluations + run.evals,
+                        run.elapsed_s, res.history)

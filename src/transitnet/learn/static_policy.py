@@ -256,6 +256,7 @@ class ChooserTrainer:
 
     def __init__(self, city: City, constraints: DesignConstraints, weight: float, seed: int,
                  policy_cfg: StaticPolicyConfig, pool, space):
+        torch.set_num_threads(1)  # small ops: one thread per process (BENCHMARKS.md)
         torch.manual_seed(seed)
         self.cfg = policy_cfg
         self.gen = torch.Generator().manual_seed(seed)

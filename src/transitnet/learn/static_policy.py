@@ -12,7 +12,7 @@ The terminal reward is −objective (w·C_p/C_p,ref + (1 − w)·C_o/C_o,ref) of
 The network: a GATv2 encoder (PyG `GATv2Conv`, the same blocks as `learn.model`) over the road
 graph with static node features (demand from / to the node, position, degree, mean link time)
 and the link time as edge feature. Its output does not change during an episode, so it runs
-once per update. A candidate route is scored by an MLP of (the mean embedding of its nodes, its
+once per episode (once per set of weights when designing), not once per step. A candidate route is scored by an MLP of (the mean embedding of its nodes, its
 static numbers: direct demand, time, length) plus the *state*: the share of demand it would newly
 serve without a transfer, the uncovered nodes it would cover, how many chosen routes already
 pass its nodes, and the progress k/K. Softmax over the candidates that are allowed.
@@ -109,7 +109,7 @@ class RouteChooser(nn.Module):
         return z
 
     def candidate_base(self, z, path_mean, cand_static):
-        """The state-independent part of every candidate's first layer (once per update)."""
+        """The state-independent part of every candidate's first layer (once per episode)."""
         return self.cand(torch.cat([path_mean @ z, cand_static], dim=1))
 
     def logits(self, base, state):

@@ -12,10 +12,11 @@ The terminal reward is −objective (w·C_p/C_p,ref + (1 − w)·C_o/C_o,ref) of
 The network: a GATv2 encoder (PyG `GATv2Conv`, the same blocks as `learn.model`) over the road
 graph with static node features (demand from / to the node, position, degree, mean link time)
 and the link time as edge feature. Its output does not change during an episode, so it runs
-once per episode (once per set of weights when designing), not once per step. A candidate route is scored by an MLP of (the mean embedding of its nodes, its
-static numbers: direct demand, time, length) plus the *state*: the share of demand it would newly
-serve without a transfer, the uncovered nodes it would cover, how many chosen routes already
-pass its nodes, and the progress k/K. Softmax over the candidates that are allowed.
+once per episode (once per set of weights when designing), not once per step. A candidate
+route is scored by an MLP of (the mean embedding of its nodes, its static numbers: direct
+demand, time, length) plus the *state*: the share of demand it would newly serve without a
+transfer, the uncovered nodes it would cover, how many chosen routes already pass its nodes,
+and the progress k/K. Softmax over the candidates that are allowed.
 
 Training is REINFORCE with the batch-mean baseline (the reward is terminal only and an episode
 is K ≤ 60 steps; a critic would add cost and no information the batch mean lacks), an entropy

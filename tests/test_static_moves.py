@@ -107,3 +107,24 @@ def test_hand_made_tail_exchange():
             assert got in options
             return
     pytest.skip("no node of degree 4 in Mandl")
+
+
+@pytest.mark.parametrize("name, lb", [("mandl", 63.0), ("mumford0", 94.0)])
+def test_tree_set_runs_the_minimum_spanning_tree(name, lb):
+    """The operator lower bound of Mandl and Mumford0 (RESULTS.md: 63, 94) is the minimum
+    spanning tree's time; the tree split into K paths reaches it and is feasible."""
+    from transitnet.network.static_eval import StaticEvaluator, constraint_violations
+
+    sp = space(name, 3)
+    ev = StaticEvaluator(sp.city)
+    for _ in range(3):
+        t = sp.tree_set()
+        assert t is not None and len(t) == sp.K
+        assert constraint_violations(sp.city, t, sp.city.constraints) == []
+        assert ev.evaluate(t).route_time_min == pytest.approx(lb)
+        links = [tuple(sorted(x)) for r in t for x in zip(r, r[1:])]
+        assert len(links) == len(set(links)) == sp.n - 1  # each tree link run once
+
+
+def test_tree_set_is_none_when_routes_must_be_long():
+    assert space("mumford1").tree_set() is None  # L_min = 10: the tree's paths are shorter

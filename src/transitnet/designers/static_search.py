@@ -197,6 +197,66 @@ class StaticSpace:
         biased = self.rng.random() < 0.5
         return self.repair([self.pool_route(biased=biased) for _ in range(self.K)], max_rounds)
 
+    def tree_set(self) -> list[Route] | None:
+        """K routes that together run exactly the road network's minimum spanning tree (by
+        link time), or None when the bounds do not allow it: the tree's links paired up at
+        every node in a random order give edge-disjoint paths (a tree has no cycle, so the
+        pairing cannot close one); paths longer than L_max are cut, and while there are fewer
+        than K the longest is split at an inner node (the parts share it, no link is added).
+        Its C_o is the tree's total time, which is the operator lower bound wherever a
+        connected set covering every node cannot do better (Mandl 63, Mumford0 94)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import minimum_spanning_tree
+
+        rng, c = self.rng, self.city
+        e = c.link_ends
+        A = csr_matrix((c.link_time, (e[:, 0], e[:, 1])), shape=(self.n, self.n))
+        T = minimum_spanning_tree(A).tocoo()
+        edges = [(int(a), int(b)) for a, b in zip(T.row, T.col)]
+        if len(edges) != self.n - 1:
+            return None
+        inc: dict[int, list[int]] = {}
+        for k, (a, b) in enumerate(edges):
+            inc.setdefault(a, []).append(k)
+            inc.setdefault(b, []).append(k)
+        partner: dict[tuple[int, int], int] = {}  # (node, edge) -> the edge it continues on
+        for v, ks in inc.items():
+            ks = [ks[i] for i in rng.permutation(len(ks))]
+            for x, y in zip(ks[0::2], ks[1::2]):
+                partner[(v, x)], partner[(v, y)] = y, x
+        used = [False] * len(edges)
+        paths = []
+        for v, ks in inc.items():
+            for k in ks:
+                if used[k] or (v, k) in partner:
+                    continue
+                p, u = [v], v
+                while k is not None:  # walk from an end of the path
+                    used[k] = True
+                    a, b = edges[k]
+                    u = b if u == a else a
+                    p.append(u)
+                    k = partner.get((u, k))
+                paths.append(p)
+        out = []
+        for p in paths:  # cut at L_max (the parts share a node)
+            while len(p) > self.hi:
+                out.append(p[:self.hi])
+                p = p[self.hi - 1:]
+            out.append(p)
+        while len(out) < self.K:
+            j = max(range(len(out)), key=lambda i: len(out[i]))
+            p = out[j]
+            if len(p) < 3:
+                return None
+            cut = int(rng.integers(1, len(p) - 1))
+            out[j:j + 1] = [p[:cut + 1], p[cut:]]
+        routes = [canon(p) for p in out]
+        if len(routes) != self.K or len(set(routes)) != self.K \
+                or any(not self.lo <= len(r) <= self.hi for r in routes):
+            return None
+        return routes if self.feasible(routes) else None
+
     # ----- feasibility ------------------------------------------------------------------------
     def components(self, routes) -> tuple[np.ndarray, np.ndarray]:
         """(covered mask, component label per node; −1 = uncovered) of the route graph."""
@@ -590,6 +650,8 @@ def static_genetic(city: City, constraints: DesignConstraints, cfg: StaticSearch
     space = StaticSpace(city, constraints, cfg.weight, rng, pool, rich_moves=cfg.rich_moves)
     budget = Budget(cfg, ev)
     pop: list[tuple[list[Route], float, StaticCost]] = []
+    if cfg.weight < 0.5:  # operator-minded: sets that run exactly the minimum spanning tree
+        initial = list(initial) + [t for t in (space.tree_set() for _ in range(3)) if t]
     for s in initial:
         s = space.repair(list(s))
         if s is not None and len(pop) < cfg.population:

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import os
 import platform
-import statistics
-import time
 import warnings
 
 warnings.simplefilter("ignore", UserWarning)
@@ -30,17 +28,9 @@ from transitnet.data import load_city  # noqa: E402
 from transitnet.designers.static_search import RoutePool, StaticSpace  # noqa: E402
 from transitnet.learn.static_policy import ChooserTrainer, StaticPolicyConfig  # noqa: E402
 
+from bench_static_eval import median_time  # noqa: E402  (same folder: one timing rule)
+
 REPEATS = int(os.environ.get("BENCH_REPEATS", "5"))
-
-
-def median_time(fn, repeats=REPEATS):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
 
 
 def main():
@@ -58,9 +48,9 @@ def main():
         tr = ChooserTrainer(c, c.constraints, 1.0, 0, StaticPolicyConfig(), pool, space)
         routes = space.random_set()
         upd = median_time(tr.update, max(2, REPEATS // 2)) / tr.cfg.batch_episodes
-        smp = median_time(lambda: tr.design(greedy=False))
-        prop = median_time(lambda: tr.propose(routes, 0, 6))
-        ev = median_time(lambda: tr.prob.evaluator.evaluate(routes))
+        smp = median_time(lambda: tr.design(greedy=False), REPEATS)
+        prop = median_time(lambda: tr.propose(routes, 0, 6), REPEATS)
+        ev = median_time(lambda: tr.prob.evaluator.evaluate(routes), REPEATS)
         print(f"| {name} ({c.constraints.n_routes}, {c.n_nodes}, {len(pool)}) | "
               f"{upd * 1e3:.0f} ms | {smp * 1e3:.0f} ms | {prop * 1e3:.1f} ms | "
               f"{ev * 1e3:.2f} ms |")

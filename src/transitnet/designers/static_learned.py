@@ -22,7 +22,7 @@ import numpy as np
 
 from transitnet.data.city import City, DesignConstraints
 from transitnet.designers.static_search import (RoutePool, StaticResult, StaticSearchConfig,
-                                                StaticSpace, static_genetic)
+                                                StaticSpace, budget_spent, static_genetic)
 from transitnet.errors import TransitnetError
 from transitnet.learn.static_policy import ChooserTrainer, StaticPolicyConfig
 from transitnet.network.static_eval import constraint_violations
@@ -65,9 +65,7 @@ class _LearnedRun:
         return time.perf_counter() - self.t0
 
     def spent(self, share: float) -> bool:
-        tb, eb = self.cfg.time_budget_s, self.cfg.max_evaluations
-        return ((tb is not None and self.elapsed_s >= share * tb)
-                or (eb is not None and self.evals >= share * eb))
+        return budget_spent(self.cfg, self.elapsed_s, self.evals, share)
 
     def consider(self, res, on_progress=None) -> None:
         self.evals += 1

@@ -205,13 +205,10 @@ class StaticSpace:
         than K the longest is split at an inner node (the parts share it, no link is added).
         Its C_o is the tree's total time, which is the operator lower bound wherever a
         connected set covering every node cannot do better (Mandl 63, Mumford0 94)."""
-        from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import minimum_spanning_tree
 
-        rng, c = self.rng, self.city
-        e = c.link_ends
-        A = csr_matrix((c.link_time, (e[:, 0], e[:, 1])), shape=(self.n, self.n))
-        T = minimum_spanning_tree(A).tocoo()
+        rng = self.rng
+        T = minimum_spanning_tree(self.city.adjacency).tocoo()
         edges = [(int(a), int(b)) for a, b in zip(T.row, T.col)]
         if len(edges) != self.n - 1:
             return None
@@ -575,6 +572,14 @@ class StaticResult:
     history: list[tuple[float, int, float]] = field(default_factory=list)  # (s, evals, best)
 
 
+def budget_spent(cfg: StaticSearchConfig, elapsed_s: float, evaluations: int,
+                 share: float = 1.0) -> bool:
+    """Whether `share` of the configured budget (seconds and/or evaluations) is used up."""
+    return ((cfg.time_budget_s is not None and elapsed_s >= share * cfg.time_budget_s)
+            or (cfg.max_evaluations is not None
+                and evaluations >= share * cfg.max_evaluations))
+
+
 class Budget:
     def __init__(self, cfg: StaticSearchConfig, ev: StaticEvaluator):
         self.cfg, self.ev = cfg, ev
@@ -590,9 +595,7 @@ class Budget:
         return self.ev.evaluations - self.e0
 
     def exhausted(self) -> bool:
-        c = self.cfg
-        return ((c.time_budget_s is not None and self.elapsed_s >= c.time_budget_s)
-                or (c.max_evaluations is not None and self.evaluations >= c.max_evaluations))
+        return budget_spent(self.cfg, self.elapsed_s, self.evaluations)
 
 
 def improve_route(space: StaticSpace, ev: StaticEvaluator, objective: StaticObjective,

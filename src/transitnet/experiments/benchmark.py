@@ -210,6 +210,20 @@ def write_route_files(out: Path, stem: str, city, instance: str, routes, perspec
     return {"json": f"routes/{stem}.json", "txt": f"routes/{stem}.txt"}
 
 
+def reported_set(out: Path, key: str, stem: str, city, instance: str, routes,
+                 perspective: str, note: str) -> dict:
+    """Check a set a designer returned against every constraint (a broken one cannot happen
+    by construction; such a set is never reported), write its route files and return them
+    with the reference evaluator's numbers: the `sets` entry of a run record."""
+    from transitnet.network.static_eval import constraint_violations
+
+    probs = constraint_violations(city, routes, city.constraints)
+    if probs:
+        raise TransitnetError(f"{key}: internal error, a constraint is broken: {probs[0]}")
+    files = write_route_files(out, stem, city, instance, routes, perspective, note)
+    return {**files, "cost": reevaluate(city, routes)}
+
+
 def reevaluate(city, routes) -> dict:
     """The reference evaluator's numbers (what `transitnet static-eval` prints)."""
     from transitnet.network import RouteNetwork, static_evaluate
@@ -247,7 +261,6 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
             seed: int, pool=None) -> dict:
     from transitnet.designers.nsga import nsga_front
     from transitnet.designers.static_search import static_genetic
-    from transitnet.network.static_eval import constraint_violations
 
     key = settings.key(instance, designer, seed)
     cfg = settings.search_config(settings.objective)
@@ -265,15 +278,9 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
                           "cost": reevaluate(city, p.routes)})
         best_p = min(res.front, key=lambda p: (p.cost.att_min, p.cost.route_time_min))
         best_o = min(res.front, key=lambda p: (p.cost.route_time_min, p.cost.att_min))
-        files = {}
-        for persp, p in (("passenger", best_p), ("operator", best_o)):
-            probs = constraint_violations(city, p.routes, city.constraints)
-            if probs:  # cannot happen (nsga_front filters); never report such a set
-                raise TransitnetError(f"{key}: internal error, a constraint is broken: "
-                                      f"{probs[0]}")
-            files[persp] = write_route_files(out, f"{key}__{persp}", city, instance, p.routes,
-                                             persp, f"{key} (NSGA-II front, best {persp})")
-            files[persp]["cost"] = reevaluate(city, p.routes)
+        files = {persp: reported_set(out, key, f"{key}__{persp}", city, instance, p.routes,
+                                     persp, f"{key} (NSGA-II front, best {persp})")
+                 for persp, p in (("passenger", best_p), ("operator", best_o))}
         rec.update(front=front, sets=files, evaluations=res.evaluations,
                    search_s=res.wall_s)
         fdir = out / "fronts"
@@ -295,15 +302,10 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
                                 ("greedy", res.greedy_routes, res.greedy_objective)):
             if routes is None:  # greedy set that repair could not make feasible: not reported
                 continue
-            probs = constraint_violations(city, routes, city.constraints)
-            if probs:
-                raise TransitnetError(f"{key}: internal error, a constraint is broken: "
-                                      f"{probs[0]}")
             stem = key if name == settings.objective else f"{key}__greedy"
             note = key if name == settings.objective else f"{key} (greedy)"
-            sets[name] = {**write_route_files(out, stem, city, instance, routes,
-                                              settings.objective, note),
-                          "cost": reevaluate(city, routes), "objective_value": f}
+            sets[name] = {**reported_set(out, key, stem, city, instance, routes,
+                                         settings.objective, note), "objective_value": f}
         rec.update(sets=sets, objective_value=res.objective, evaluations=res.evaluations,
                    search_s=res.wall_s, train_episodes=res.train_episodes,
                    samples=res.samples,
@@ -316,13 +318,8 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
             res = learned_genetic(city, city.constraints, cfg, seed, pool=pool)
         else:
             res = static_genetic(city, city.constraints, cfg, seed, pool=pool)
-        probs = constraint_violations(city, res.routes, city.constraints)
-        if probs:
-            raise TransitnetError(f"{key}: internal error, a constraint is broken: {probs[0]}")
-        cost = reevaluate(city, res.routes)
-        files = write_route_files(out, key, city, instance, res.routes, settings.objective,
-                                  f"{key}")
-        rec.update(sets={settings.objective: {**files, "cost": cost}},
+        rec.update(sets={settings.objective: reported_set(out, key, key, city, instance,
+                                                          res.routes, settings.objective, key)},
                    objective_value=res.objective, evaluations=res.evaluations,
                    search_s=res.wall_s,
                    history=[[round(t, 3), e, f] for t, e, f in res.history])

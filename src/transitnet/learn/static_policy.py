@@ -74,11 +74,10 @@ def node_features(city: City) -> np.ndarray:
     out, inn = d.sum(1), d.sum(0)
     xy = np.asarray(city.xy, dtype=float)
     xy = (xy - xy.mean(0)) / np.maximum(xy.std(0), 1e-9)
-    deg = np.array([len(nb) for nb in city.neighbors], dtype=float)
-    lt = city.link_time
-    lid = city.link_id_matrix
-    mean_t = np.array([np.mean([lt[lid[i, int(j)]] for j in city.neighbors[i]])
-                       if len(city.neighbors[i]) else 0.0 for i in range(city.n_nodes)])
+    deg = city.degree.astype(float)
+    src, _ = city.directed_edges
+    sum_t = np.bincount(src, weights=np.tile(city.link_time, 2), minlength=city.n_nodes)
+    mean_t = np.divide(sum_t, deg, out=np.zeros_like(sum_t), where=deg > 0)
     cols = [out / max(out.max(), 1e-9), inn / max(inn.max(), 1e-9), xy[:, 0], xy[:, 1],
             deg / max(deg.max(), 1.0), mean_t / max(mean_t.max(), 1e-9)]
     return np.stack(cols, axis=1).astype(np.float32)
@@ -125,18 +124,13 @@ class StaticProblem:
 
         self.city, self.cons, self.pool = city, constraints, pool
         self.K = constraints.n_routes
-        n = city.n_nodes
-        self.n = n
+        self.n = city.n_nodes
         self.x = torch.from_numpy(node_features(city))
-        src, dst, t = [], [], []
-        lt, lid = city.link_time, city.link_id_matrix
-        for i in range(n):
-            for j in city.neighbors[i]:
-                src.append(i)
-                dst.append(int(j))
-                t.append(lt[lid[i, int(j)]])
-        t = np.asarray(t, dtype=np.float32)
-        self.edge_index = torch.tensor([src, dst], dtype=torch.long)
+        edges = city.directed_edges
+        order = np.lexsort((edges[1], edges[0]))  # by source, then target
+        edges = edges[:, order]
+        t = np.tile(city.link_time, 2)[order].astype(np.float32)
+        self.edge_index = torch.from_numpy(np.ascontiguousarray(edges)).long()
         self.edge_attr = torch.from_numpy(t / max(t.max(), 1e-9)).unsqueeze(1)
         M = pool.mask.astype(np.float32)
         self.MT = torch.from_numpy(np.ascontiguousarray(M.T))  # node × candidate
@@ -218,14 +212,14 @@ def step_logits(model, base, state: EpisodeState, k_total: int, temperature: flo
 
 
 def rollout(model, prob: StaticProblem, base, gen: torch.Generator, greedy: bool = False,
-            temperature: float = 1.0, chosen=(), steps: int | None = None):
-    """Pool indices of `steps` (default K) routes after `chosen`, sampled (or argmax), with the
-    episode's Σ log-prob and Σ entropy (differentiable when `base` requires grad)."""
-    st = EpisodeState(prob, chosen)
+            temperature: float = 1.0):
+    """Pool indices of K routes, sampled (or argmax), with the episode's Σ log-prob and
+    Σ entropy (differentiable when `base` requires grad)."""
+    st = EpisodeState(prob)
     acts = []
     logp = torch.zeros(())
     ent = torch.zeros(())
-    for _ in range(prob.K - len(chosen) if steps is None else steps):
+    for _ in range(prob.K):
         idx, lg = step_logits(model, base, st, prob.K, temperature)
         lp = torch.log_softmax(lg, 0)
         if greedy:
@@ -335,10 +329,9 @@ class ChooserTrainer:
                 if j != k:
                     st.add(None, r)
             st.k = prob.K - 1
-            for r in routes:  # the slot's own route too: a proposal must change it
-                i = prob.pool.index.get(tuple(r))
-                if i is not None:
-                    st.taken[i] = True
+            own = prob.pool.index.get(tuple(routes[k]))  # a proposal must change the slot
+            if own is not None:
+                st.taken[own] = True
             idx, lg = step_logits(self.model, self.base(), st, prob.K)
             if len(idx) == 0:
                 return []

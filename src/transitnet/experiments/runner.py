@@ -639,6 +639,9 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     row = {"designer": job.designer, "alpha": _fmt_alpha(job.alpha), "init": job.init,
            "seed": job.seed, "reward": sum(rewards) / len(rewards)}
     row.update(_mean_rows(per_seed))
+    if len(rewards) > 1:  # the spread over simulation seeds, not only its mean
+        for s, r in zip(settings.sim_seeds, rewards):
+            row[f"reward.sim_seed_{int(s)}"] = r
     row["design_s"] = design_s
     row["eval_s"] = eval_s
     row[DESIGN_HASH_COLUMN] = design_sha

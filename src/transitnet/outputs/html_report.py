@@ -11,6 +11,10 @@ the bar charts (bars.png, bars_<init>.png), the learning curves of the policies 
 their training run has a `curve.png`, the cost–service frontier where there is one
 (`write_frontier_report`), and the interactive maps of the best design (highest R_final) of
 every designer beside the real network. Every page ends with the command that produced it.
+
+Names from data (city, route, file names) are escaped for where they land
+(`transitnet.outputs.escape`); a map runs in `<iframe sandbox="allow-scripts">`: its script
+has no access to the report page, its cookies or storage, and cannot navigate it.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from transitnet.atomic import atomic_write_text
+from transitnet.outputs.escape import html_text
 
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;
@@ -58,7 +63,7 @@ def invocation(argv=None) -> str:
 def png_tag(source, alt: str) -> str:
     """An <img> with the PNG embedded (`source`: a path or the bytes)."""
     data = Path(source).read_bytes() if not isinstance(source, (bytes, bytearray)) else source
-    return (f'<img class="figure" alt="{html.escape(alt)}" '
+    return (f'<img class="figure" alt="{html_text(alt)}" '
             f'src="data:image/png;base64,{base64.b64encode(data).decode()}">')
 
 
@@ -73,23 +78,24 @@ def map_iframe(folium_map, caption: str) -> str:
     from transitnet.outputs.webmap import page_html
 
     doc = html.escape(page_html(folium_map), quote=True)
-    return (f'<figure><figcaption>{html.escape(caption)}</figcaption>'
-            f'<iframe class="map" title="{html.escape(caption)}" srcdoc="{doc}"></iframe>'
-            f'</figure>')
+    return (f'<figure><figcaption>{html_text(caption)}</figcaption>'
+            f'<iframe class="map" sandbox="allow-scripts" title="{html_text(caption)}" '
+            f'srcdoc="{doc}"></iframe></figure>')
 
 
 def table_html(header, rows) -> str:
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
+    head = "".join(f"<th>{html_text(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html_text(c)}</td>" for c in r) + "</tr>"
                    for r in rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def markdown_html(text: str) -> str:
-    """A summary.md / frontier.md as HTML (python-markdown with its tables extension)."""
-    import markdown
+    """A summary.md / frontier.md as HTML (python-markdown with its tables extension; raw HTML
+    in the text, e.g. from a city name, stays text)."""
+    from transitnet.outputs.escape import markdown_html as safe
 
-    return markdown.markdown(text, extensions=["tables"])
+    return safe(text)
 
 
 def page(title: str, sections: list[str], command: str) -> str:
@@ -104,13 +110,13 @@ def page(title: str, sections: list[str], command: str) -> str:
     nav = " · ".join(f"<a href='#{i}'>{h.split(':')[0]}</a>" for i, h in zip(ids, heads))
     return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
             f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
-            f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1>"
+            f"<title>{html_text(title)}</title><style>{CSS}</style></head><body>"
+            f"<h1>{html_text(title)}</h1>"
             + (f"<p class='muted'>{nav} · <a href='#command'>Command</a></p>" if heads else "")
             + "\n".join(sections)
             + "<h2>Command</h2><p class='muted'>This page was produced by:</p>"
-            f"<pre class='command' id='command'>{html.escape(command)}</pre>"
-            f"<p class='muted'>transitnet {html.escape(__version__)}</p></body></html>\n")
+            f"<pre class='command' id='command'>{html_text(command)}</pre>"
+            f"<p class='muted'>transitnet {html_text(__version__)}</p></body></html>\n")
 
 
 def write_page(path, title: str, sections: list[str], command: str) -> None:
@@ -142,9 +148,10 @@ def route_figure(infos, title: str) -> bytes:
     axes[1].set_title("vehicles per route", fontsize=10)
     for ax in axes:
         ax.set_xticks(x)
-        ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7)
+        # parse_math off: a '$' in a route name is text, not a (possibly broken) formula
+        ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7, parse_math=False)
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(title, fontsize=11, parse_math=False)
     fig.tight_layout()
     data = fig_png(fig)
     plt.close(fig)
@@ -168,8 +175,8 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
     rows.append(("Passengers generated / completed / boarded",
                  f"{p.get('generated', 0):,} / {p.get('completed', 0):,} / "
                  f"{p.get('boarded', 0):,}"))
-    secs = [f"<p>{html.escape(city.name)}: {network.n_routes} routes from "
-            f"<b>{html.escape(label)}</b>, α = {alpha:g}, {html.escape(mode)} mode, seed {seed}"
+    secs = [f"<p>{html_text(city.name)}: {network.n_routes} routes from "
+            f"<b>{html_text(label)}</b>, α = {alpha:g}, {html_text(mode)} mode, seed {seed}"
             + (f", fleet budget {sim_config.fleet_budget}" if sim_config.fleet_budget else "")
             + "</p>", "<h2>Metrics</h2>", table_html(("metric", "value"), rows)]
     infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config)
@@ -266,11 +273,11 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
     figs = unique
     if figs:
         secs.append("<h2>Figures</h2>")
-        secs += [f"<h3>{html.escape(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
+        secs += [f"<h3>{html_text(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
     curves = learning_curves(settings)
     if curves:
         secs.append("<h2>Learning curves</h2>")
-        secs += [f"<h3>{html.escape(p.parent.name)}</h3>{png_tag(p, 'learning curve')}"
+        secs += [f"<h3>{html_text(p.parent.name)}</h3>{png_tag(p, 'learning curve')}"
                  for p in curves]
     crs = getattr(city, "crs", None)
     maps = []
@@ -330,7 +337,7 @@ def write_frontier_report(out, budgets, command: str | None = None) -> Path:
         rep = budget_folder(out, b) / "report.html"
         if rep.is_file():
             rel = rep.relative_to(out).as_posix()
-            links.append(f"<li><a href='{html.escape(rel)}'>fleet budget {html.escape(str(b))}"
+            links.append(f"<li><a href='{html_text(rel)}'>fleet budget {html_text(b)}"
                          f"</a></li>")
     if links:
         secs += ["<h2>The experiment of every budget</h2><ul>" + "".join(links) + "</ul>"]

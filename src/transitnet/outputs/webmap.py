@@ -18,16 +18,25 @@ style sheet from a local copy when there is one — `$TRANSITNET_LEAFLET_DIR`, e
 the basemap tiles (without them the vector layers are still drawn). Without a local copy the
 page keeps folium's CDN links. Only these two are used (circle markers, no icon fonts, no
 Bootstrap).
+
+**Escaping**: names come from data files (route, stop, city and file names). folium puts a
+tooltip's or popup's text raw into a JavaScript template literal, so `</script>`, `${…}` or
+`<img onerror=…>` in a name would run; here every tooltip and popup is our own element
+(`SafeTooltip`, `SafePopup`) whose HTML is built with `html_text` and handed to Leaflet as a
+`js_string` literal, and layer names (shown by Leaflet's layer list as HTML) are escaped too
+(`transitnet.outputs.escape`).
 """
 
 from __future__ import annotations
 
-import html
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from transitnet.outputs.escape import html_text, js_string
 
 LOCAL_JS = {  # folium's name → (environment variable, Debian folder, script, style sheet)
     "leaflet": ("TRANSITNET_LEAFLET_DIR", "/usr/share/javascript/leaflet", "leaflet.js",
@@ -112,9 +121,55 @@ def _popup_html(info: RouteInfo, label: str, alpha: float, seed: int) -> str:
     if info.riders is not None:
         rows.append(("riders", f"{info.riders:,} boardings (fast simulation, α = {alpha:g}, "
                                f"seed {seed})"))
-    body = "".join(f"<tr><th style='text-align:left;padding-right:6px'>{html.escape(k)}</th>"
-                   f"<td>{html.escape(v)}</td></tr>" for k, v in rows)
-    return f"<b>{html.escape(info.name)}</b><table style='font-size:12px'>{body}</table>"
+    body = "".join(f"<tr><th style='text-align:left;padding-right:6px'>{html_text(k)}</th>"
+                   f"<td>{html_text(v)}</td></tr>" for k, v in rows)
+    return f"<b>{html_text(info.name)}</b><table style='font-size:12px'>{body}</table>"
+
+
+def _bound_class(kind: str):
+    """A folium element class that binds escaped HTML to its parent layer as a tooltip or
+    popup, the HTML passed as a safe JavaScript string literal (module doc)."""
+    from branca.element import MacroElement
+    from jinja2 import Template
+
+    class Bound(MacroElement):
+        _template = Template("{% macro script(this, kwargs) %}\n"
+                             "{{ this._parent.get_name() }}.bind" + kind
+                             + "({{ this.content }}, {{ this.options }});\n{% endmacro %}")
+
+        def __init__(self, content_html: str, options: dict):
+            super().__init__()
+            self._name = f"Safe{kind}"
+            self.content = js_string(content_html)
+            self.options = json.dumps(options)
+
+    return Bound
+
+
+_BOUND: dict = {}
+
+
+def _bound(kind: str, content_html: str, options: dict):
+    if kind not in _BOUND:
+        _BOUND[kind] = _bound_class(kind)
+    return _BOUND[kind](content_html, options)
+
+
+def SafeTooltip(text: str, **options):
+    """A tooltip showing `text` as text (never as HTML or script)."""
+    return _bound("Tooltip", f"<div>{html_text(text)}</div>", {"sticky": True, **options})
+
+
+def SafePopup(content_html: str, **options):
+    """A popup of `content_html`, HTML whose data strings were escaped with `html_text`."""
+    return _bound("Popup", content_html, options)
+
+
+def _layer(name: str, show: bool):
+    """A toggleable layer; its name is shown by Leaflet's layer list as HTML: escaped."""
+    import folium
+
+    return folium.FeatureGroup(name=html_text(name), show=show)
 
 
 def _add_network(fg, city, network, pts, infos, *, label, alpha, seed, dashed=False,
@@ -125,11 +180,12 @@ def _add_network(fg, city, network, pts, infos, *, label, alpha, seed, dashed=Fa
 
     colours = colours or ["#" + c for c, _ in route_colours(network.n_routes)]
     for k, (r, info) in enumerate(zip(network.routes, infos)):
-        folium.PolyLine(pts[list(r.nodes)].tolist(), color=colours[k], weight=5 if not dashed else 4,
-                        opacity=0.85, dash_array="8 6" if dashed else None,
-                        tooltip=f"{label}: {info.name}",
-                        popup=folium.Popup(_popup_html(info, label, alpha, seed),
-                                           max_width=360)).add_to(fg)
+        line = folium.PolyLine(pts[list(r.nodes)].tolist(), color=colours[k],
+                               weight=5 if not dashed else 4, opacity=0.85,
+                               dash_array="8 6" if dashed else None)
+        line.add_child(SafeTooltip(f"{label}: {info.name}"))
+        line.add_child(SafePopup(_popup_html(info, label, alpha, seed), maxWidth=360))
+        line.add_to(fg)
 
 
 def build_map(city, network, *, alpha: float, crs: str | None = None, compare=None,
@@ -150,50 +206,49 @@ def build_map(city, network, *, alpha: float, crs: str | None = None, compare=No
     m.default_js = [js for js in m.default_js if js[0] in LOCAL_JS]
     m.default_css = [css for css in m.default_css if css[0] == "leaflet_css"]
 
-    roads = folium.FeatureGroup(name="road network", show=True)
+    roads = _layer("road network", show=True)
     segs = [pts[list(e)].tolist() for e in np.asarray(city.link_ends)]
     folium.PolyLine(segs, color="#9a9a9a", weight=1.5, opacity=0.7).add_to(roads)
     roads.add_to(m)
 
-    demand = folium.FeatureGroup(name="OD demand by origin (trips/h)", show=False)
+    demand = _layer("OD demand by origin (trips/h)", show=False)
     tot = np.asarray(city.origin_totals, dtype=float)
     top = float(tot.max()) if tot.size and tot.max() > 0 else 1.0
     for v in np.flatnonzero(tot > 0):
         folium.CircleMarker(pts[v].tolist(), radius=float(3 + 17 * np.sqrt(tot[v] / top)),
-                            color="#d62728", weight=1, fill=True, fill_opacity=0.35,
-                            tooltip=f"node {city.node_ids[v]}: {tot[v]:,.0f} trips/h start "
-                                    f"here").add_to(demand)
+                            color="#d62728", weight=1, fill=True, fill_opacity=0.35).add_child(
+            SafeTooltip(f"node {city.node_ids[v]}: {tot[v]:,.0f} trips/h start here")
+        ).add_to(demand)
     demand.add_to(m)
 
-    fg = folium.FeatureGroup(name=f"{label} ({network.n_routes} routes)", show=True)
+    fg = _layer(f"{label} ({network.n_routes} routes)", show=True)
     _add_network(fg, city, network, pts, infos, label=label, alpha=alpha, seed=seed)
     fg.add_to(m)
     if compare is not None:
         cinfos = route_table(city, compare, alpha=alpha, seed=seed, riders=riders,
                              sim_config=sim_config)
-        cg = folium.FeatureGroup(name=f"{compare_label} ({compare.n_routes} routes, dashed)",
-                                 show=True)
+        cg = _layer(f"{compare_label} ({compare.n_routes} routes, dashed)", show=True)
         _add_network(cg, city, compare, pts, cinfos, label=compare_label, alpha=alpha,
                      seed=seed, dashed=True,
                      colours=["#333333" if k % 2 else "#7f3fbf" for k in range(compare.n_routes)])
         cg.add_to(m)
 
-    stops = folium.FeatureGroup(name="stops", show=True)
+    stops = _layer("stops", show=True)
     served: dict[int, list[str]] = {}
     for info, r in zip(infos, network.routes):
         for v in r.stop_nodes:
             served.setdefault(int(v), []).append(info.name)
     for v, names in sorted(served.items()):
         folium.CircleMarker(pts[v].tolist(), radius=3, color="#222222", weight=1, fill=True,
-                            fill_color="#ffffff", fill_opacity=1.0,
-                            tooltip=f"stop {city.node_ids[v]}: {', '.join(names)}").add_to(stops)
+                            fill_color="#ffffff", fill_opacity=1.0).add_child(
+            SafeTooltip(f"stop {city.node_ids[v]}: {', '.join(names)}")).add_to(stops)
     stops.add_to(m)
     if city.transit_center is not None:
-        tc = folium.FeatureGroup(name="transit centre", show=True)
+        tc = _layer("transit centre", show=True)
         v = int(city.transit_center)
         folium.CircleMarker(pts[v].tolist(), radius=10, color="#000000", weight=3, fill=True,
-                            fill_color="#ffd700", fill_opacity=1.0,
-                            tooltip=f"transit centre (node {city.node_ids[v]})").add_to(tc)
+                            fill_color="#ffd700", fill_opacity=1.0).add_child(
+            SafeTooltip(f"transit centre (node {city.node_ids[v]})")).add_to(tc)
         tc.add_to(m)
     folium.LayerControl(collapsed=collapsed_layers).add_to(m)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -205,7 +260,7 @@ def build_map(city, network, *, alpha: float, crs: str | None = None, compare=No
     m.get_root().html.add_child(folium.Element(
         f"<div id='transitnet-title' style='position:fixed;bottom:44px;left:10px;z-index:1000;"
         f"background:rgba(255,255,255,0.9);padding:4px 8px;border-radius:4px;"
-        f"font:13px sans-serif'><b>{html.escape(head)}</b><br>{html.escape(sub)}</div>"))
+        f"font:13px sans-serif'><b>{html_text(head)}</b><br>{html_text(sub)}</div>"))
     return m
 
 

@@ -18,11 +18,13 @@ from rich.console import Console
 from rich.table import Table
 
 from transitnet.cli_errors import user_errors
+from transitnet.cli_parsing import ListOptionsCommand, OneLineUsageErrors
 from transitnet.cli_support import (check_scenario_options, design_constraints, load_city_arg,
                                     load_network_arg, require_demand)
+from transitnet.display import plain
 from transitnet.errors import TransitnetError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, cls=OneLineUsageErrors,
                   help="Design city bus route networks and prove them in simulation.")
 city_app = typer.Typer(no_args_is_help=True, help="Inspect city datasets.")
 app.add_typer(city_app, name="city")
@@ -51,21 +53,22 @@ def city_show(city: str = typer.Argument(..., help="registry name (bloomington, 
     if as_json:
         print_json(s)
         return
-    t = Table(title=f"city {s['name']}", show_header=False)
+    t = Table(title=plain(f"city {s['name']}"), show_header=False)  # names are text, not markup
     t.add_row("nodes", str(s["nodes"]))
     t.add_row("links", str(s["links"]))
     t.add_row("OD pairs", str(s["od_pairs"]))
     t.add_row("total demand (trips/h)", f"{s['total_demand']:,.0f}")
-    t.add_row("max origin", f"node {s['max_origin']['node']}: {s['max_origin']['demand']:,.0f}")
+    t.add_row("max origin",
+              plain(f"node {s['max_origin']['node']}: {s['max_origin']['demand']:,.0f}"))
     t.add_row("max destination",
-              f"node {s['max_destination']['node']}: {s['max_destination']['demand']:,.0f}")
+              plain(f"node {s['max_destination']['node']}: {s['max_destination']['demand']:,.0f}"))
     t.add_row("existing routes", str(s["routes"]))
-    t.add_row("transit centre", str(s["transit_center"]))
+    t.add_row("transit centre", plain(s["transit_center"]))
     cons = s["constraints"]
     t.add_row("design constraints",
               f"K={cons['n_routes']}, {cons['min_nodes']}..{cons['max_nodes']} nodes per route")
     for w in s["warnings"]:
-        t.add_row("warning", w)
+        t.add_row("warning", plain(w))
     console.print(t)
 
 
@@ -125,12 +128,14 @@ def network_check(city: str = typer.Option(..., "--city", help="registry name or
     if as_json:
         print_json(out)
         return
-    t = Table(title=f"{c.name}: {len(net)} routes from {routes} (α = {alpha:g})")
+    t = Table(title=plain(f"{c.name}: {len(net)} routes from {routes} (α = {alpha:g})"))
     for col in ("route", "nodes", "stops", "length km", "one-way min", "max load/h", "buses/h",
                 "vehicles"):
-        t.add_column(col, justify="left" if col == "route" else "right")
+        t.add_column(col, justify="left" if col == "route" else "right",
+                     overflow="fold" if col == "route" else "ellipsis")  # a name shown whole
     for r in out["routes"]:
-        t.add_row(r["name"], str(r["n_nodes"]), str(r["n_stops"]), f"{r['length_m'] / 1000:.2f}",
+        t.add_row(plain(r["name"]), str(r["n_nodes"]), str(r["n_stops"]),
+                  f"{r['length_m'] / 1000:.2f}",
                   f"{r['one_way_time_s'] / 60:.1f}", f"{r['q_max']:.1f}",
                   f"{r['frequency']:.2f}" if isinstance(r["frequency"], float)
                   else str(r["frequency"]), str(r["vehicles"]))
@@ -174,7 +179,7 @@ def static_eval_cmd(city: str = typer.Option(..., "--city", help="registry name 
     if as_json:  # no served demand -> ATT is NaN, which JSON spells null
         print_json({k: (None if v != v else v) for k, v in res.items()})
         return
-    t = Table(title=f"static evaluation: {c.name}, {len(net)} routes", show_header=False)
+    t = Table(title=plain(f"static evaluation: {c.name}, {len(net)} routes"), show_header=False)
     t.add_row("ATT C_p (min)", f"{res['att_min']:.2f}")
     for k in ("d0", "d1", "d2", "d_un"):
         t.add_row(f"{k} (%)", f"{res[k]:.2f}")
@@ -272,20 +277,20 @@ def demo_cmd(city: str = typer.Option("bloomington", "--city", help="registry na
     run_demo(console, city, Path(out), designs=designs, ga_seconds=ga_seconds)
 
 
-@app.command("experiment", context_settings={"allow_extra_args": True,
-                                             "ignore_unknown_options": True})
+@app.command("experiment", cls=ListOptionsCommand)
 @user_errors
 def experiment_cmd(
-        ctx: typer.Context,
         city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),
-        alpha: list[float] = typer.Option([0.3, 1.0], "--alpha", help="modal split(s), e.g. --alpha 0.3 1.0"),
+        alpha: list[str] = typer.Option(["0.3", "1.0"], "--alpha", help="modal split(s): --alpha 0.3 1.0 or --alpha 0.3 --alpha 1.0"),
         init: list[str] = typer.Option(["transit_center", "random"], "--init",
-                                       help="route start(s): transit_center, random"),
+                                       help="route start(s): --init transit_center random (or repeated: "
+                                            "--init transit_center --init random)"),
         designs: int = typer.Option(5, "--designs", help="designs per designer and configuration (seeds 0..N-1)"),
         designers: str = typer.Option("real_world,random_walk,greedy_demand,greedy_shortest,genetic",
                                       "--designers", help="comma-separated designer names"),
         eval_mode: str = typer.Option("uxsim", "--eval-mode", help="evaluation simulation: uxsim or fast"),
-        sim_seed: list[int] = typer.Option([0], "--sim-seed", help="simulation seed(s), the same for every design"),
+        sim_seed: list[str] = typer.Option(["0"], "--sim-seed", help="simulation seed(s), the same for every design: --sim-seed 1 2 3 or "
+            "--sim-seed 1 --sim-seed 2 --sim-seed 3"),
         ga_seconds: Optional[float] = typer.Option(
             None, "--ga-seconds", help="genetic-algorithm time budget per design (s); default 60, "
             "or no time limit when --ga-evaluations is given (designs that repeat exactly)"),
@@ -326,6 +331,9 @@ def experiment_cmd(
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
+    List options (--alpha, --init, --sim-seed, --fleet-budget) take several values after the
+    flag or the flag repeated; every value belongs to the option written before it.
+
     The fast-mode switches apply to the evaluation and to the genetic designer's objective; like
     every setting a row depends on they are recorded in experiment.json, and a resume with other
     values is refused. So does the fleet budget: the designers optimise under it."""
@@ -338,28 +346,18 @@ def experiment_cmd(
                                   cost_per_vehicle_hour=cost_per_vehicle_hour,
                                   cost_per_vehicle_km=cost_per_vehicle_km)
 
-    # `--alpha 0.3 1.0 --init transit_center random`: click gives each flag its first value and
-    # leaves the rest in ctx.args; names go to --init, numbers to --alpha, and (with
-    # --fleet-budget) 'existing' and whole numbers > 1, which no modal split is, to the budgets
-    alphas, inits = list(alpha), [i for v in init for i in v.split(",") if i]
+    # list options arrive whole (cli_parsing.ListOptionsCommand reads `--alpha 0.3 1.0` by
+    # position); --init and --fleet-budget also take comma-separated values
+    alphas = [_list_value("--alpha", a, float) for a in alpha]
+    seeds = [_list_value("--sim-seed", x, int) for x in sim_seed]
+    inits = [i for v in init for i in v.split(",") if i]
     budgets = [b for v in (fleet_budget or []) for b in v.split(",") if b]
-    for extra in ctx.args:
-        if extra in ("transit_center", "random"):
-            inits.append(extra)
-            continue
-        if fleet_budget and (extra == "existing" or (extra.isdigit() and int(extra) > 1)):
-            budgets.append(extra)
-            continue
-        try:
-            alphas.append(float(extra))
-        except ValueError:
-            raise TransitnetError(f"unexpected argument {extra!r}") from None
     if ga_seconds is None:  # an evaluation budget alone must not be cut short by the clock
         ga_seconds = 60.0 if ga_evaluations is None else float("inf")
     settings = ExperimentSettings(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
-        eval_mode=eval_mode, sim_seeds=tuple(sim_seed), ga_seconds=ga_seconds,
+        eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
         policy=policy, policies=policies, train_episodes=train_episodes,
         learned_samples=learned_samples)
@@ -378,6 +376,15 @@ def experiment_cmd(
         settings = replace(settings, fleet_budget=budgets[0])
     run_experiment(out, settings, console=console)
     sys.stdout.write((Path(out) / "summary.md").read_text())
+
+
+def _list_value(option: str, text: str, kind):
+    """One value of a list option as `kind` (float or int), or one line naming it."""
+    try:
+        return kind(text.strip()) if kind is float else int(text.strip(), 10)
+    except ValueError:
+        what = "a number" if kind is float else "a whole number"
+        raise TransitnetError(f"{option}: {text[:40]!r} is not {what}") from None
 
 
 @app.command("train")

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
                                     require_demand, sim_config_from_options, write_json_atomic)
+from transitnet.display import plain
 from transitnet.errors import TransitnetError
 from transitnet.io_guard import city_input_files
+from transitnet.limits import MAX_SAMPLES, check_count
 
 
 def design_command(console, *, policy: str, city: str, alpha: float, init: str, seed: int,
@@ -29,16 +31,23 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     from transitnet.sim.metrics import summary_table_rows
 
     check_scenario_options(alpha=alpha, seed=seed, mode=mode)
-    try:
-        check_scenario_options(alpha=alpha, seed=sim_seed)
-    except TransitnetError as exc:
-        raise TransitnetError(str(exc).replace("--seed:", "--sim-seed:", 1)) from None
+    check_scenario_options(alpha=alpha, seed=sim_seed, seed_option="--sim-seed")
     if init not in INITS:
         raise TransitnetError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
-    if samples < 1:
-        raise TransitnetError(f"--samples must be at least 1, got {samples}")
+    check_count("--samples", samples, 1, MAX_SAMPLES)
     path = resolve_policy(policy)
-    _, sha = load_policy_file(path)  # a bad file fails here, before the city is read
+    loaded, sha = load_policy_file(path)  # a bad file fails here, before the city is read
+    from transitnet.sim.scenario import training_seed_clash
+
+    if training_seed_clash(loaded.meta, [sim_seed]):
+        from rich.console import Console
+
+        from transitnet.display import labelled
+
+        Console(stderr=True).print(labelled(
+            "warning:", "yellow", f"--sim-seed {sim_seed} is the simulation seed the policy "
+            f"{path} was trained on: its metrics there are on passenger draws it learned; "
+            f"evaluate on another seed (e.g. --sim-seed 1)"), highlight=False, soft_wrap=True)
     c = load_city_arg(city)
     inputs = city_input_files(c) + [str(path)]
     check_output_file(out, option="--out", inputs=inputs)
@@ -63,16 +72,16 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     how = ("greedy (argmax)" if samples == 1 else
            f"best of {samples} samples (sample {info['sample']}) by fast R_final, "
            f"simulation seed {info['sim_seed']}")
-    t = Table(title=f"{c.name}: {net.n_routes} routes by policy {policy}, α = {alpha:g}, init "
-                    f"{init}, seed {seed}; {mode} mode, simulation seed {sim_seed}",
-              show_header=False)
+    t = Table(title=plain(f"{c.name}: {net.n_routes} routes by policy {policy}, α = {alpha:g}, "
+                          f"init {init}, seed {seed}; {mode} mode, simulation seed {sim_seed}"),
+              show_header=False)  # names and paths are text, not markup
     for label, value in summary_table_rows(res):
         t.add_row(label, value)
     console.print(t)
     console.print(f"design: {how}; R_final (fast, seed {info['sim_seed']}) "
                   f"{info['r_final']:.3f}; Ψ = {info['psi']:.4f}, ω = {info['omega']:.4f}; "
                   f"{info['fast_simulations']} fast simulations", highlight=False)
-    console.print(f"policy {path} (sha256 {sha[:12]}…); wrote {out}", highlight=False)
+    console.print(plain(f"policy {path} (sha256 {sha[:12]}…); wrote {out}"), highlight=False)
     result = {"city": c.name, "policy": str(path), "policy_sha256": sha, "alpha": alpha,
               "init": init, "seed": seed, "samples": samples, "routes_file": str(out),
               "design": {k: info[k] for k in ("sample", "r_final", "psi", "omega", "sigma", "tau",
@@ -81,5 +90,5 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
               "evaluation": res.to_json()}
     if json_out:
         write_json_atomic(json_out, result)
-        console.print(f"wrote {json_out}", highlight=False)
+        console.print(plain(f"wrote {json_out}"), highlight=False)
     return result

@@ -54,44 +54,58 @@ def design_constraints(c, n_routes=None, min_nodes=None, max_nodes=None):
 
 
 def load_network_arg(c, routes: str, *, design_rules: bool, constraints=None):
-    """`existing` -> the city's published routes (stop sequences, no L_max); else a routes file
-    held to the design constraints (the city's unless given) when `design_rules`."""
+    """The network of `--routes`, with one rule check for every source. With `design_rules`,
+    a routes file and a GTFS feed are held to the design constraints (the city's unless
+    given): the same network gives the same verdict and message from either. `existing` -> the
+    city's published routes (stop sequences), held to constraints only where the command line
+    changed them from the city's (the city's own L_max is a rule for new designs, which its
+    published routes need not meet)."""
     from transitnet.network import RouteNetwork, load_routes_json
 
+    if design_rules and constraints is None:
+        constraints = c.constraints
     if routes == "existing":
         if not c.existing_routes:
             raise RouteError(f"city {c.name} has no existing routes (its folder has no "
                              f"existing_routes.json); give a routes file with --routes")
-        return RouteNetwork.existing(c).validate(None)
+        net = RouteNetwork.existing(c).validate(None)
+        if design_rules and constraints != c.constraints:
+            try:
+                net.validate(constraints)
+            except RouteError as exc:
+                raise RouteError(f"existing routes of {c.name}: {exc}", route=exc.route) from None
+        return net
     from transitnet.outputs.gtfs import is_gtfs_source
 
     if is_gtfs_source(routes):  # a GTFS feed: its trip patterns as stop sequences, like existing
-        return load_gtfs_arg(c, routes)
-    if design_rules and constraints is None:
-        constraints = c.constraints
+        return load_gtfs_arg(c, routes, constraints=constraints if design_rules else None)
     return load_routes_json(routes, c, constraints=constraints if design_rules else None)
 
 
-def load_gtfs_arg(c, routes: str):
+def load_gtfs_arg(c, routes: str, constraints=None):
     """`--routes feed.zip` / `gtfs:PATH`: the feed's trip patterns as routes (stops matched to
     the nearest road node; the distances are reported on stderr, so --json output stays
-    clean)."""
+    clean), held to `constraints` (DesignConstraints) where given."""
     from rich.console import Console
 
     from transitnet.outputs.gtfs import gtfs_path, read_gtfs_network
 
-    net, report = read_gtfs_network(gtfs_path(routes), c)
-    Console(stderr=True).print(report.line(c), highlight=False, soft_wrap=True)
+    from transitnet.display import plain
+
+    net, report = read_gtfs_network(gtfs_path(routes), c, constraints=constraints)
+    Console(stderr=True).print(plain(report.line(c)), highlight=False, soft_wrap=True)
     return net
 
 
-def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python") -> None:
+def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python",
+                           seed_option: str = "--seed") -> None:
     """The one scenario rule (`sim.scenario`), its messages prefixed with the option that
-    carried the value."""
-    from transitnet.sim.scenario import (validate_alpha, validate_engine, validate_mode,
-                                         validate_seed)
+    carried the value (`seed_option`: the name the command gives its simulation seed)."""
+    from transitnet.sim.scenario import (validate_alpha, validate_engine,
+                                         validate_evaluation_seed, validate_mode)
 
-    for option, check, value in (("--alpha", validate_alpha, alpha), ("--seed", validate_seed, seed),
+    for option, check, value in (("--alpha", validate_alpha, alpha),
+                                 (seed_option, validate_evaluation_seed, seed),
                                  ("--mode", validate_mode, mode),
                                  ("--engine", validate_engine, engine)):
         try:
@@ -128,10 +142,13 @@ def parse_fleet_budget(text: str):
     t = str(text).strip()
     if t == "existing":
         return t
-    if t.isdigit() and int(t) >= 1:
+    from transitnet.limits import MAX_VEHICLES
+
+    if t.isascii() and t.isdigit() and len(t) <= 12 and 1 <= int(t) <= MAX_VEHICLES:
         return int(t)
-    raise TransitnetError(f"--fleet-budget must be a whole number of vehicles >= 1 or "
-                          f"'existing', got {text!r}")
+    raise TransitnetError(f"--fleet-budget must be a whole number of vehicles in "
+                          f"1..{MAX_VEHICLES:,} or 'existing', got {t[:40]!r}"
+                          + ("…" if len(t) > 40 else ""))
 
 
 def service_settings_from_options(**settings):
@@ -215,13 +232,16 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
         car_link_table(c, alpha, seed, cfg)
     res = evaluate(c, net, alpha=alpha, mode=mode, seed=seed, config=cfg)
     out = {"city": c.name, "routes_source": routes, **res.to_json()}
-    t = Table(title=f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} mode, "
-                    f"seed {seed}" + (f", fleet budget {fleet_budget}" if fleet_budget is not None
-                                      else ""), show_header=False)
+    from transitnet.display import plain
+
+    t = Table(title=plain(f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} "
+                          f"mode, seed {seed}" + (f", fleet budget {fleet_budget}"
+                                                  if fleet_budget is not None else "")),
+              show_header=False)
     for label, value in summary_table_rows(res):
         t.add_row(label, value)
     console.print(t)
     if json_out:
         write_json_atomic(json_out, out)
-        console.print(f"wrote {json_out}", highlight=False)
+        console.print(plain(f"wrote {json_out}"), highlight=False)
     return out

@@ -16,6 +16,7 @@ from rich.table import Table
 
 from transitnet.cli_support import require_demand
 from transitnet.data import load_city
+from transitnet.display import labelled, plain
 from transitnet.errors import TransitnetError
 from transitnet.sim.metrics import METRIC_LABELS
 
@@ -24,10 +25,14 @@ METRIC_ROWS = [(METRIC_LABELS[k].label, k, METRIC_LABELS[k].fmt) for k in (
     "route_efficiency", "fleet_size", "bus_utilization", "psi", "omega", "elapsed_s")]
 """(label, key, format) of the demo's metric table, from the one table of metric labels."""
 
+DEMO_SEED = 1
+"""The demo's simulation seed: not 0, the seed the shipped policies were trained on, so the
+learned designer is scored on passenger draws it never saw (docs/model.md §15)."""
+
 
 def metrics_table(title: str, columns: dict[str, dict]) -> Table:
     """A Rich table of simulation metrics, one column per labelled result JSON."""
-    t = Table(title=title)
+    t = Table(title=plain(title))  # the city's name is text, not markup
     t.add_column("metric")
     for label in columns:
         t.add_column(label, justify="right")
@@ -48,14 +53,15 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
                               f"that has them, e.g. bloomington")
     require_demand(city)
     s = city.summary()
-    console.rule(f"[bold]1. city {s['name']}")
-    console.print(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "
-                  f"{s['total_demand']:,.0f} trips/h; max origin node {s['max_origin']['node']} "
-                  f"({s['max_origin']['demand']:,.0f}), max destination node "
-                  f"{s['max_destination']['node']} ({s['max_destination']['demand']:,.0f}); "
-                  f"{s['routes']} existing routes; transit centre {s['transit_center']}")
+    console.rule(plain(f"1. city {s['name']}", style="bold"))
+    console.print(plain(f"{s['nodes']} nodes, {s['links']} links, {s['od_pairs']:,} OD pairs, "
+                        f"{s['total_demand']:,.0f} trips/h; max origin node "
+                        f"{s['max_origin']['node']} ({s['max_origin']['demand']:,.0f}), max "
+                        f"destination node {s['max_destination']['node']} "
+                        f"({s['max_destination']['demand']:,.0f}); {s['routes']} existing "
+                        f"routes; transit centre {s['transit_center']}"))
     for w in s["warnings"]:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(labelled("warning:", "yellow", w))
 
     console.rule("[bold]2. existing routes: rules")
     net = RouteNetwork.existing(city)
@@ -76,9 +82,9 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     console.print(t)
 
     console.rule("[bold]3. existing routes: fast-mode simulation")
-    cols = {f"α = {a}": evaluate(city, net, alpha=a, mode="fast", seed=0).to_json()
+    cols = {f"α = {a}": evaluate(city, net, alpha=a, mode="fast", seed=DEMO_SEED).to_json()
             for a in (0.3, 1.0)}
-    console.print(metrics_table("existing network, fast mode, seed 0", cols))
+    console.print(metrics_table(f"existing network, fast mode, seed {DEMO_SEED}", cols))
 
     learned = learned_design_step(console, city, cols)
 
@@ -89,16 +95,16 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
 
     settings = ExperimentSettings(city=city_name, alphas=(0.3, 1.0),
                                   inits=("transit_center", "random"), n_designs=designs,
-                                  eval_mode="fast", ga_seconds=ga_seconds,
+                                  eval_mode="fast", ga_seconds=ga_seconds, sim_seeds=(DEMO_SEED,),
                                   designers=ALL_DESIGNERS + (("learned",) if learned else ()))
     run_experiment(out, settings, console=console)
-    console.print(f"results: {out / 'results.csv'}, figures: {out / 'bars.png'}, "
-                  f"{out / 'maps'}/, designs: {out / 'designs'}/", highlight=False)
+    console.print(plain(f"results: {out / 'results.csv'}, figures: {out / 'bars.png'}, "
+                        f"{out / 'maps'}/, designs: {out / 'designs'}/"))
     import sys
 
     sys.stdout.write((Path(out) / "summary.md").read_text())
-    console.print(f"the whole experiment on one page (open it in a browser): "
-                  f"{(Path(out) / 'report.html').resolve()}", highlight=False, soft_wrap=True)
+    console.print(plain(f"the whole experiment on one page (open it in a browser): "
+                        f"{(Path(out) / 'report.html').resolve()}"), soft_wrap=True)
 
 
 def learned_design_step(console: Console, city, existing: dict) -> bool:
@@ -116,17 +122,17 @@ def learned_design_step(console: Console, city, existing: dict) -> bool:
     alpha, init = 0.3, "random"
     path = have[(alpha, init)] or next((p for p in have.values() if p is not None), None)
     if path is None:
-        console.print(f"no shipped policy for {city.name} in this installation; train one with "
-                      f"`{how_to_train(city.name, 0.3, 'random')}` and design with "
-                      f"`transitnet design --policy RUN_DIR ...`", highlight=False)
+        console.print(plain(f"no shipped policy for {city.name} in this installation; train one "
+                            f"with `{how_to_train(city.name, 0.3, 'random')}` and design with "
+                            f"`transitnet design --policy RUN_DIR ...`"))
         return False
     alpha, init = next(c for c, p in have.items() if p == path)
     net, info = learned_design(city, DesignConfig(init=init, alpha=alpha, progress=False), 0,
                                policy_path=path)
-    res = evaluate(city, net, alpha=alpha, mode="fast", seed=0).to_json()
-    console.print(f"policy {policy_name(city.name, alpha, init)}: greedy design, R_final "
-                  f"{info['r_final']:.2f} (fast)", highlight=False)
-    console.print(metrics_table(f"{city.name}, α = {alpha}, fast mode, seed 0",
+    res = evaluate(city, net, alpha=alpha, mode="fast", seed=DEMO_SEED).to_json()
+    console.print(plain(f"policy {policy_name(city.name, alpha, init)}: greedy design, R_final "
+                        f"{info['r_final']:.2f} (fast)"))
+    console.print(metrics_table(f"{city.name}, α = {alpha}, fast mode, seed {DEMO_SEED}",
                                 {"existing": existing[f"α = {alpha}"],
                                  f"learned ({init} start)": res}))
     return all(p is not None for p in have.values())

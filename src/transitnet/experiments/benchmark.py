@@ -39,8 +39,9 @@ import numpy as np
 from transitnet import __version__
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
 from transitnet.errors import TransitnetError
-from transitnet.experiments.runner import (_json_safe, city_fingerprint, fingerprint_changes,
-                                           folder_lock, read_experiment_json)
+from transitnet.experiments.runner import (_check_out, _json_safe, city_fingerprint,
+                                           fingerprint_changes, read_experiment_json)
+from transitnet.run_folder import check_kind, claim
 
 INSTANCES = ("mandl", "mumford0", "mumford1", "mumford2", "mumford3")
 OBJECTIVES = {"passenger": 1.0, "operator": 0.0, "pareto": None}
@@ -114,17 +115,18 @@ class BenchmarkSettings:
         if self.objective not in OBJECTIVES:
             raise TransitnetError(f"--objective must be one of {', '.join(OBJECTIVES)}, got "
                                   f"{self.objective!r}")
-        if isinstance(self.seeds, bool) or int(self.seeds) != self.seeds or self.seeds < 1:
-            raise TransitnetError(f"--seeds must be a whole number >= 1, got {self.seeds!r}")
+        from transitnet.limits import (MAX_BENCH_SEEDS, MAX_EVALUATIONS, MAX_POPULATION,
+                                       check_budget, check_count)
+
+        check_count("--seeds", self.seeds, 1, MAX_BENCH_SEEDS)
         if (self.budget_s is None) == (self.budget_evals is None):
             raise TransitnetError("give exactly one budget: --budget-s S or --budget-evals N")
-        if self.budget_s is not None and not (math.isfinite(self.budget_s) and self.budget_s > 0):
-            raise TransitnetError(f"--budget-s must be a finite number of seconds > 0, got "
-                                  f"{self.budget_s!r}")
-        if self.budget_evals is not None and self.budget_evals < 1:
-            raise TransitnetError(f"--budget-evals must be >= 1, got {self.budget_evals!r}")
-        if self.population is not None and self.population < 2:
-            raise TransitnetError(f"--population must be >= 2, got {self.population!r}")
+        if self.budget_s is not None:  # finite and at most a week
+            check_budget("--budget-s", self.budget_s)
+        if self.budget_evals is not None:
+            check_count("--budget-evals", self.budget_evals, 1, MAX_EVALUATIONS)
+        if self.population is not None:
+            check_count("--population", self.population, 2, MAX_POPULATION)
 
     def search_config(self, objective: str):
         from transitnet.designers.static_search import StaticSearchConfig
@@ -334,13 +336,16 @@ def finished_run(out: Path, key: str, city) -> tuple[dict | None, list[str]]:
     path = out / "runs" / f"{key}.json"
     if not path.is_file():
         return None, []
+    from transitnet.data.json_input import read_json_file
+    from transitnet.errors import DataError
+
     try:
-        rec = json.loads(path.read_text())
+        rec, _ = read_json_file(path, expect=dict)  # bounded: size, nesting, numbers (issue 17)
         sets = rec["sets"]
         probs = []
         for s in sets.values():
             probs += checked_set(out, city, s["json"], s["cost"])
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+    except (DataError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
         return None, [f"{path}: damaged record ({exc}); run again"]
     if probs:
         return None, [f"{key}: {p}; run again" for p in probs]
@@ -559,15 +564,14 @@ def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) ->
 def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print) -> list[dict]:
     """Run (or resume) the benchmark into `out_dir`; returns the run records in plan order."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise TransitnetError(f"--out {out} is a file, not a folder")
+    _check_out(out)
+    check_kind(out, "benchmark")  # an experiment's or training run's folder is not touched
     cities = {i: _load(i) for i in settings.instances}
     for c in cities.values():
         if c.total_demand <= 0:
             raise TransitnetError(f"{c.name}: no demand, nothing to benchmark")
     fp = fingerprint(settings, cities)
-    out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out):
+    with claim(out, "benchmark"):
         remove_stale_temp_files(out)
         for sub in ("runs", "routes", "fronts"):
             if (out / sub).is_dir():

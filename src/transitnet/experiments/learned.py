@@ -38,17 +38,14 @@ def uses_learned(settings) -> bool:
     return any(d in LEARNED_DESIGNERS for d in settings.designers)
 
 
-def _whole(value, option: str, lo: int = 1) -> None:
-    if value is None:
-        return
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise TransitnetError(f"{option} must be a whole number >= {lo}, got {value!r}")
-
-
 def check_learned_settings(settings) -> None:
     """The learned options, checked with every other setting (before anything is written)."""
-    _whole(settings.learned_samples, "--learned-samples")
-    _whole(settings.train_episodes, "--train-episodes")
+    from transitnet.limits import MAX_EPISODES, MAX_SAMPLES, check_count
+
+    if settings.learned_samples is not None:
+        check_count("--learned-samples", settings.learned_samples, 1, MAX_SAMPLES)
+    if settings.train_episodes is not None:
+        check_count("--train-episodes", settings.train_episodes, 1, MAX_EPISODES)
     if "learned_best_of_n" in settings.designers and settings.learned_samples is None:
         raise TransitnetError("learned_best_of_n needs --learned-samples N (networks sampled per "
                               "design); N = ⌊E / K⌋ uses no more fast simulations than a genetic "
@@ -115,6 +112,42 @@ def plan_policies(settings, city, out: Path) -> dict:
     return plan
 
 
+def training_seed_warnings(plan: dict, sim_seeds) -> list[str]:
+    """One warning per policy of `plan` that was trained on one of the evaluation `sim_seeds`
+    (its PPO run's simulation seed): its numbers there are on passenger draws it learned."""
+    from transitnet.learn.policy_file import PolicyError
+    from transitnet.sim.scenario import training_seed_clash
+
+    out = []
+    for (alpha, init), (path, _) in plan.items():
+        if not Path(path).is_file():
+            continue  # trained by this run: in the training range, disjoint by construction
+        try:
+            from transitnet.designers.learned import load_policy_file
+
+            meta = load_policy_file(path)[0].meta
+        except PolicyError:
+            continue  # reported where the policy is used
+        clash = training_seed_clash(meta, sim_seeds)
+        if clash:
+            out.append(f"warning: evaluation seed {', '.join(map(str, clash))} is the simulation "
+                       f"seed the policy {path} was trained on (α = {alpha:g}, init {init}); "
+                       f"its scores there are on passenger draws it learned — evaluate on "
+                       f"other seeds (--sim-seed 1 2 3)")
+    return out
+
+
+def check_policy_files(plan: dict) -> None:
+    """Read every policy file of `plan` that exists (those still to be trained are checked by
+    their training's options), so a damaged or foreign file is one error before the experiment
+    writes anything, not after experiment.json has claimed the folder for that command."""
+    from transitnet.designers.learned import load_policy_file  # what the designs will read
+
+    for path, _ in plan.values():
+        if Path(path).is_file():
+            load_policy_file(path)
+
+
 def train_missing(plan: dict, settings, city, console=None) -> None:
     """Train every policy of `plan` that does not exist yet (`transitnet.learn.ppo`), into its
     run folder, with the experiment's simulation and reward settings and seed 0."""
@@ -124,9 +157,11 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
         if not needs or Path(path).is_file():
             continue
         if console is not None:
-            console.print(f"training the policy for {city.name}, α = {format_alpha(alpha)}, init "
-                          f"{init}: {settings.train_episodes} episodes into {Path(path).parent}",
-                          highlight=False)
+            from transitnet.display import plain
+
+            console.print(plain(f"training the policy for {city.name}, α = "
+                                f"{format_alpha(alpha)}, init {init}: {settings.train_episodes} "
+                                f"episodes into {Path(path).parent}"), highlight=False)
         train_policy(city, settings, alpha, init, Path(path).parent, console)
         if not Path(path).is_file():
             raise TransitnetError(f"training ended without writing {path}")

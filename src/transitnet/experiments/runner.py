@@ -69,16 +69,17 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
+from transitnet.limits import MAX_VEHICLES
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import ExperimentInterrupted, TransitnetError
+from transitnet.run_folder import LOCK_NAME, check_kind, claim  # noqa: F401 - LOCK_NAME re-exported
 from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
@@ -90,7 +91,6 @@ METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time
 """Metric columns every row must carry as numbers (the summary's table)."""
 DESIGN_HASH_COLUMN = "design_sha256"
 REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COLUMN,)
-LOCK_NAME = ".lock"
 EXISTING_BUDGET = "existing"
 """`--fleet-budget existing`: the real network's fleet at the row's α."""
 
@@ -222,9 +222,11 @@ class Job:
 
 
 def _fmt_alpha(a) -> str:
-    """0.3 -> "0.3", 1 -> "1.0" (the spelling of the paper and of results.csv)."""
-    s = f"{float(a):g}"
-    return s if any(ch in s for ch in ".e") else s + ".0"
+    """0.3 -> "0.3", 1 -> "1.0" (the spelling of the paper and of results.csv).
+
+    The shortest spelling that reads back as the same float (`repr`), so two modal splits that
+    differ anywhere (0.3 and 0.3000001) never share a row key, a design file or a resume slot."""
+    return repr(float(a))
 
 
 def _design_name(key: tuple) -> str:
@@ -369,20 +371,14 @@ def fingerprint_changes(old: dict, new: dict) -> list[str]:
 
 def read_experiment_json(path: Path) -> dict:
     """The recorded fingerprint; any damage is one clear error naming the file."""
-    advice = "use another --out folder"
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise TransitnetError(f"{path}: not UTF-8 text (byte {exc.start}); not an experiment "
-                              f"record of transitnet, {advice}") from None
-    try:
-        obj = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise TransitnetError(f"{path}, line {exc.lineno}: not valid JSON ({exc.msg}); the file "
-                              f"is damaged, {advice}") from None
-    if not isinstance(obj, dict):
-        raise TransitnetError(f"{path}: expected a JSON object of experiment settings, got a "
-                              f"JSON {type(obj).__name__}; {advice}")
+    from transitnet.data.json_input import read_json_file
+    from transitnet.errors import DataError
+
+    try:  # the one bounded reader: size, nesting, numbers, NaN, duplicate keys (issue 17)
+        obj, _ = read_json_file(path, expect=dict)
+    except DataError as exc:
+        raise TransitnetError(f"{exc}; not an experiment record of transitnet (damaged?), use "
+                              f"another --out folder") from None
     return obj
 
 
@@ -654,15 +650,55 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     return row
 
 
-def _init_worker() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them.
+def _init_worker(parent_pid: int) -> None:
+    """Workers leave Ctrl-C to the parent, which stops them; they die with the parent and do not
+    hold the folder lock.
 
-    A forked worker shares the parent's lock on DIR/.lock (one open file description), so the
-    folder stays locked while any process that may still write to it lives — even a worker
-    orphaned by a parent killed outright."""
+    A worker orphaned by a parent killed outright (`kill -9`) would finish its design alone and
+    then wait for ever on the pool's queue; it shared the parent's lock on DIR/.lock (one open
+    file description), so every rerun was refused. Now the kernel kills it when the parent goes
+    (`die_with_parent`), and it closes its copy of the lock, so DIR/.lock is held exactly while
+    the run's own process lives. A design file it may still be writing is written atomically,
+    and only the parent records rows."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from transitnet.run_folder import forget_locks_in_child
+
+    forget_locks_in_child()
+    die_with_parent(parent_pid)
+
+
+PARENT_POLL_S = 0.5
+"""How often a worker's parent-watch checks that its parent still lives (where no
+PR_SET_PDEATHSIG exists)."""
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """End this (forked) process as soon as `parent_pid` is no longer its parent.
+
+    Linux: prctl(PR_SET_PDEATHSIG, SIGKILL), the kernel's own signal at the parent's death;
+    everywhere: a daemon thread that polls os.getppid() (the fallback, and a second guard)."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError, TypeError):
+        pass  # not Linux: the watch below does it
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="transitnet-parent-watch", daemon=True).start()
 
 
 def _worker(args):
@@ -692,7 +728,7 @@ def _check_settings(settings: ExperimentSettings) -> None:
     from transitnet.designers import DESIGNERS
     from transitnet.env.construction import INITS
     from transitnet.network.service import validate_alpha
-    from transitnet.sim.scenario import validate_engine, validate_mode, validate_seed
+    from transitnet.sim.scenario import validate_engine, validate_evaluation_seed, validate_mode
 
     if not settings.designers:
         raise TransitnetError("--designers: name at least one designer")
@@ -713,25 +749,23 @@ def _check_settings(settings: ExperimentSettings) -> None:
         _scenario_check("--alpha", lambda: validate_alpha(a))
     _scenario_check("--eval-mode", lambda: validate_mode(settings.eval_mode))
     _scenario_check("SimConfig.uxsim_engine", lambda: validate_engine(settings.sim.uxsim_engine))
-    if settings.n_designs < 1:
-        raise TransitnetError("--designs must be at least 1")
+    from transitnet.limits import (MAX_DESIGNS, MAX_EVALUATIONS, MAX_JOBS, MAX_POPULATION,
+                                   check_budget, check_count)
+
+    check_count("--designs", settings.n_designs, 1, MAX_DESIGNS)
     if not settings.sim_seeds:
         raise TransitnetError("need at least one simulation seed")
     for seed in settings.sim_seeds:
-        _scenario_check("--sim-seed", lambda: validate_seed(seed))
-    if settings.jobs < 1:
-        raise TransitnetError("--jobs must be at least 1")
-    gs = float(settings.ga_seconds)
-    if not gs > 0:  # NaN fails too
-        raise TransitnetError(f"--ga-seconds must be positive, got {settings.ga_seconds}")
-    if settings.ga_evaluations is not None and int(settings.ga_evaluations) < 1:
-        raise TransitnetError(f"--ga-evaluations must be at least 1, got {settings.ga_evaluations}")
+        _scenario_check("--sim-seed", lambda: validate_evaluation_seed(seed))
+    check_count("--jobs", settings.jobs, 1, MAX_JOBS)
+    # every genetic budget is finite and stated: at most a week, at most 10^8 simulations
+    gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)
+    if settings.ga_evaluations is not None:
+        check_count("--ga-evaluations", settings.ga_evaluations, 1, MAX_EVALUATIONS)
     if math.isinf(gs) and settings.ga_evaluations is None:
         raise TransitnetError("--ga-seconds inf needs --ga-evaluations N: every genetic budget "
                               "must be finite")
-    if int(settings.ga_population) < 2:
-        raise TransitnetError(f"the genetic population must be at least 2, got "
-                              f"{settings.ga_population}")
+    check_count("the genetic population", settings.ga_population, 2, MAX_POPULATION)
     if not isinstance(settings.reward, RewardConfig):
         raise TransitnetError(f"reward settings must be a RewardConfig, got "
                               f"{type(settings.reward).__name__}")
@@ -748,9 +782,10 @@ def _check_budget(settings: ExperimentSettings, city) -> None:
     b = settings.fleet_budget
     if b is None:
         return
-    if b != EXISTING_BUDGET and (isinstance(b, bool) or not isinstance(b, int) or b < 1):
-        raise TransitnetError(f"--fleet-budget must be a whole number of vehicles >= 1 or "
-                              f"'existing', got {b!r}")
+    if b != EXISTING_BUDGET and (isinstance(b, bool) or not isinstance(b, int) or b < 1
+                                 or b > MAX_VEHICLES):
+        raise TransitnetError(f"--fleet-budget must be a whole number of vehicles in "
+                              f"1..{MAX_VEHICLES:,} or 'existing', got {b!r}")
     routes = []
     if any(d != "real_world" for d in settings.designers):
         routes.append(("designs", city.constraints.n_routes))
@@ -785,25 +820,6 @@ def _check_out(out: Path) -> None:
         raise TransitnetError(f"--out {out}: {p} is a file, so no folder can be made under it")
 
 
-@contextmanager
-def folder_lock(out: Path):
-    """Hold an exclusive, non-blocking OS lock on `out/.lock` (yields its descriptor)."""
-    import fcntl
-
-    path = out / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise TransitnetError(f"{out} is in use by another running experiment (it holds "
-                                  f"{path}); wait for it to end or use another --out "
-                                  f"folder") from None
-        yield fd
-    finally:
-        os.close(fd)
-
-
 def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, console=None,
                    **overrides) -> list[dict]:
     """Run (or resume) the experiment into `out_dir`; returns the rows of this run's plan.
@@ -822,6 +838,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
     settings = replace(settings, sim_seeds=tuple(int(s) for s in settings.sim_seeds))
     out = Path(out_dir)
     _check_out(out)
+    check_kind(out, "experiment")  # a benchmark's or training run's folder is not touched
     city = resolve_city(settings.city)
     if "real_world" in settings.designers and not city.existing_routes:
         raise TransitnetError(f"{city.name} has no existing routes; drop real_world from --designers")
@@ -833,11 +850,17 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
 
     policy_plan = learned.plan_policies(settings, city, out) if learned.uses_learned(settings) \
         else {}
+    learned.check_policy_files(policy_plan)  # a damaged policy file: refused before any write
     if policy_plan and (out / "experiment.json").is_file():  # refused before any training
         check_resume(out / "experiment.json", fp, out)
+    for line in learned.training_seed_warnings(policy_plan, settings.sim_seeds):
+        if console is not None:
+            from transitnet.display import labelled
 
-    out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out):
+            console.print(labelled("warning:", "yellow", line.removeprefix("warning: ")),
+                          highlight=False, soft_wrap=True)
+
+    with claim(out, "experiment"):
         try:
             if policy_plan:
                 learned.train_missing(policy_plan, settings, city, console)
@@ -866,13 +889,15 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
     from transitnet.atomic import atomic_write_text as write_text
     from transitnet.experiments.report import summary_markdown, write_reports
 
-    say = console.print if console is not None else (lambda *a, **k: None)
+    from transitnet.display import labelled, plain
+
+    def say(msg: str, **kw) -> None:  # paths and names are text, not markup (issue 17)
+        if console is not None:
+            console.print(plain(msg), **kw)
 
     def warn(msg: str) -> None:
         if console is not None:
-            from rich.markup import escape
-
-            console.print(f"[yellow]warning:[/] {escape(msg)}", highlight=False, soft_wrap=True)
+            console.print(labelled("warning:", "yellow", msg), highlight=False, soft_wrap=True)
         else:
             import warnings
 
@@ -944,44 +969,75 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
 
 
 def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], record) -> None:
-    """Run `todo` in worker processes; Ctrl-C cancels the queue and terminates the workers."""
+    """Run `todo` in worker processes; Ctrl-C cancels the queue and terminates the workers.
+
+    While the pool runs, SIGINT only sets a flag that the loop polls: a KeyboardInterrupt raised
+    at an arbitrary point landed inside the pool's or threading's own lock handling ("release
+    unlocked lock" tracebacks), inside `record`, or (a second Ctrl-C) inside the cleanup and
+    the interpreter's exit joins. The cleanup is bounded: workers terminated, then killed."""
     import multiprocessing as mp
+    import signal
+    import threading
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    interrupted = []
+    # a run whose SIGINT is ignored (started in the background) keeps ignoring it
+    main = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN)
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True)) if main else None
     errors = []
-    pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx,
-                               initializer=_init_worker)
-    futs = []
     try:
-        futs = [pool.submit(_worker, (settings, j, str(out))) for j in todo]
-        for f in as_completed(futs):
-            if f.cancelled():
-                continue
-            try:
-                job, row = f.result()
-            except Exception as exc:  # stop queued jobs, keep what the running ones finish
-                if not errors:
-                    for g in futs:
-                        g.cancel()
-                errors.append(exc)
-                continue
-            record(job, row)
-    except KeyboardInterrupt:
-        for g in futs:
-            g.cancel()
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        for p in procs:
-            p.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.join(5.0)
-        raise ExperimentInterrupted() from None
-    except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+        pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx,
+                                   initializer=_init_worker, initargs=(os.getpid(),))
+        pending = set()
+        try:
+            pending = {pool.submit(_worker, (settings, j, str(out))) for j in todo}
+            while pending and not interrupted:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for f in done:  # finished rows are recorded even when Ctrl-C came meanwhile
+                    if f.cancelled():
+                        continue
+                    try:
+                        job, row = f.result()
+                    except Exception as exc:  # stop queued jobs, keep what running ones finish
+                        if not errors:
+                            for g in pending:
+                                g.cancel()
+                        errors.append(exc)
+                        continue
+                    record(job, row)
+        except BaseException:
+            _stop_pool(pool, pending)
+            raise
+        if interrupted:
+            _stop_pool(pool, pending)
+            raise ExperimentInterrupted()
+        pool.shutdown(wait=True)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
     if errors:
         raise errors[0]
+
+
+def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
+    """Cancel the queue, end the workers (SIGTERM, then SIGKILL) and the pool's manager thread,
+    each wait bounded, so nothing is left for the interpreter's exit to join."""
+    for g in pending:
+        g.cancel()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        p.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(5.0)
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(5.0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1010,6 +1066,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     _check_settings(base)
     out = Path(out_dir)
     _check_out(out)
+    check_kind(out, "frontier")
     from transitnet.env.design_env import resolve_city
 
     city = resolve_city(settings.city)
@@ -1019,18 +1076,27 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     if "real_world" in settings.designers and EXISTING_BUDGET not in budgets:
         runs.append((EXISTING_BUDGET, replace(settings, fleet_budget=EXISTING_BUDGET,
                                               designers=("real_world",))))
+    from transitnet.experiments import learned
+
     for b, st in runs:  # every budget checked before the first folder is written
         _check_budget(st, city)
-    all_rows = []
-    for b, st in runs:
-        if console is not None:
-            console.print(f"[bold]fleet budget {b}[/]", highlight=False)
-        rows = run_experiment(budget_folder(out, b), st, console=console)
-        all_rows += [{"budget": str(b), **r} for r in rows]
-    write_rows(out / "frontier.csv", all_rows)
-    write_text(out / "frontier.md", frontier_markdown(all_rows, settings, budgets))
-    plot_frontier(all_rows, out / "frontier.png", city=settings.city)
-    from transitnet.outputs.html_report import write_frontier_report  # issue 11: report.html
+        sub = budget_folder(out, b)
+        check_kind(sub, "experiment")
+        if (sub / "experiment.json").is_file():  # a changed setting: refused before budget 1 runs
+            check_resume(sub / "experiment.json", st.fingerprint(city), sub)
+        if learned.uses_learned(st):
+            learned.check_policy_files(learned.plan_policies(st, city, sub))
+    with claim(out, "frontier"):  # the top folder too: one frontier at a time writes its files
+        all_rows = []
+        for b, st in runs:
+            if console is not None:
+                console.print(f"[bold]fleet budget {b}[/]", highlight=False)
+            rows = run_experiment(budget_folder(out, b), st, console=console)
+            all_rows += [{"budget": str(b), **r} for r in rows]
+        write_rows(out / "frontier.csv", all_rows)
+        write_text(out / "frontier.md", frontier_markdown(all_rows, settings, budgets))
+        plot_frontier(all_rows, out / "frontier.png", city=settings.city)
+        from transitnet.outputs.html_report import write_frontier_report  # issue 11
 
-    write_frontier_report(out, [b for b, _ in runs])
+        write_frontier_report(out, [b for b, _ in runs])
     return all_rows

@@ -82,6 +82,30 @@ class ModelConfig:
                                   f"choose one of {', '.join(ACTIVATIONS)}")
         if min(self.channels) < 1 or min(self.heads) < 1 or self.proj_channels < 1:
             raise TransitnetError("ModelConfig: channels, heads and proj_channels must be >= 1")
+        # stated maxima (transitnet.limits), checked before any weight is allocated: a policy
+        # file that claims 10^6 channels is refused here, not by an allocation of terabytes
+        from transitnet.limits import (MAX_HEADS, MAX_LAYERS, MAX_PARAMETERS, MAX_WIDTH,
+                                       check_count)
+
+        for f in ("channels", "heads", "actor_hidden", "critic_hidden", "static_features"):
+            check_count(f"ModelConfig: the number of {f} entries", len(getattr(self, f)),
+                        0, MAX_LAYERS)
+        for f in ("node_features", "edge_features", "proj_channels", "dynamic_channels"):
+            check_count(f"ModelConfig.{f}", getattr(self, f), 1, MAX_WIDTH)
+        check_count("ModelConfig.dynamic_rounds", self.dynamic_rounds, 0, MAX_LAYERS)
+        for f in ("channels", "actor_hidden", "critic_hidden"):
+            for v in getattr(self, f):
+                check_count(f"ModelConfig.{f}", v, 1, MAX_WIDTH)
+        for v in self.heads:
+            check_count("ModelConfig.heads", v, 1, MAX_HEADS)
+        widths = (self.proj_channels,) + tuple(self.channels)
+        weights = sum(2 * h * a * b for h, a, b in zip(self.heads, widths, widths[1:]))
+        for hidden in (self.actor_hidden, self.critic_hidden):
+            sizes = (widths[-1] * 2,) + tuple(hidden) + (1,)
+            weights += sum(a * b for a, b in zip(sizes, sizes[1:]))
+        if weights > MAX_PARAMETERS:
+            raise TransitnetError(f"ModelConfig: about {weights:,} weights, more than the "
+                                  f"{MAX_PARAMETERS:,} a policy may have")
         bad = [c for c in self.static_features if not 0 <= c < self.node_features]
         if bad or len(set(self.static_features)) != len(self.static_features):
             raise TransitnetError(f"ModelConfig: static_features {list(self.static_features)} "

@@ -47,6 +47,10 @@ from transitnet.learn.graphs import CityGraph
 from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, ModelConfig,
                                     episode_progress)
 from transitnet.learn.policy_file import save_policy
+from transitnet.run_folder import holds_run_folder
+from transitnet.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
+                               check_count, check_seed)
+from transitnet.sim.scenario import TRAINING_SEED_BASE
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     norm_reward: bool = True
     norm_adv: bool = True
-    sim_seed: int = 0
+    sim_seed: int = TRAINING_SEED_BASE  # in the training range 2^62.., disjoint from evaluations
     checkpoint_every: int = 20  # updates
     metrics_window: int = 20  # episodes averaged in each metrics row
     mask_rule: str = "paper"  # env.construction.MASK_RULES; the designs use the policy's rule
@@ -93,11 +97,16 @@ class PPOConfig:
         if self.mask_rule not in MASK_RULES:
             raise TransitnetError(f"unknown mask rule {self.mask_rule!r}; choose one of "
                                   f"{', '.join(MASK_RULES)}")
-        for name in ("episodes", "n_envs", "update_epochs", "minibatch_size", "rollout_steps",
-                     "checkpoint_every", "metrics_window"):
-            if int(getattr(self, name)) < 1:
-                raise TransitnetError(f"{name.replace('_', '-')} must be at least 1, "
-                                      f"got {getattr(self, name)}")
+        # every count has a stated maximum (transitnet.limits), checked before anything is built
+        for name, high in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS),
+                           ("update_epochs", MAX_UPDATE_EPOCHS),
+                           ("minibatch_size", MAX_ROLLOUT_STEPS),
+                           ("rollout_steps", MAX_ROLLOUT_STEPS),
+                           ("checkpoint_every", MAX_EPISODES), ("metrics_window", MAX_EPISODES)):
+            option = "--envs" if name == "n_envs" else "--" + name.replace("_", "-")
+            check_count(option, getattr(self, name), 1, high)
+        check_seed("--seed", self.seed)
+        check_seed("sim_seed", self.sim_seed)
         if self.rollout_steps % self.n_envs:
             raise TransitnetError(f"rollout_steps {self.rollout_steps} is not a multiple of "
                                   f"--envs {self.n_envs}")
@@ -181,6 +190,48 @@ class RewardNormalizer:
         self.rms.mean, self.rms.var, self.rms.count = s["mean"], s["var"], s["count"]
 
 
+def ppo_losses(model, graph, cfg: "PPOConfig", device, x, mask, prog, act, old_logp, adv, ret):
+    """The clipped PPO loss of one minibatch (k states): (loss, policy loss, value loss,
+    entropy, ratio, log ratio). Before any gradient step the ratio is exactly 1: the rollout
+    and the update run the same (eval-mode) model."""
+    k, n, n_feat = x.shape
+    mask_mb = mask.to(device)
+    logits, new_value = graph.forward(model, x.view(k * n, n_feat).to(device), k,
+                                      mask=mask_mb.view(k * n), progress=prog.to(device))
+    logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
+    new_logp = logp_all.gather(1, act.to(device)[:, None]).squeeze(1)
+    p_all = logp_all.exp()
+    entropy = -(torch.where(mask_mb, p_all * logp_all, torch.zeros_like(p_all))).sum(1)
+    log_ratio = new_logp - old_logp.to(device)
+    ratio = log_ratio.exp()
+    adv = adv.to(device)
+    if cfg.norm_adv and k > 1:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    pg_loss = torch.max(-adv * ratio,
+                        -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+    v_loss = 0.5 * ((new_value - ret.to(device)) ** 2).mean()
+    ent = entropy.mean()
+    loss = pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss
+    return loss, pg_loss, v_loss, ent, ratio, log_ratio
+
+
+ROLLOUT_MEMORY_LIMIT = 8 << 30
+"""Bytes the rollout buffers of one update may take (observations of every transition)."""
+
+
+def _check_rollout_memory(cfg: "PPOConfig", city) -> None:
+    """Refuse a batch shape whose rollout buffers would not fit, before anything is allocated:
+    they hold rollout_steps × nodes × (features + mask) numbers (float32 + bool)."""
+    from transitnet.env.features import N_FEATURES
+
+    need = int(cfg.rollout_steps) * int(city.n_nodes) * (4 * N_FEATURES + 1)
+    if need > ROLLOUT_MEMORY_LIMIT:
+        raise TransitnetError(
+            f"--rollout-steps {cfg.rollout_steps} on {city.n_nodes} nodes needs "
+            f"{need / 2 ** 30:.1f} GiB of rollout buffers (limit "
+            f"{ROLLOUT_MEMORY_LIMIT / 2 ** 30:.0f} GiB); use fewer --rollout-steps")
+
+
 def episode_seed(seed: int, env_index: int, episode: int) -> int:
     """The reset seed of env `env_index`'s `episode`-th episode (independent streams)."""
     return int(np.random.SeedSequence([int(seed), int(env_index), int(episode)])
@@ -261,6 +312,7 @@ def _config_diff(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
+@holds_run_folder("train")  # one run per folder: a second `train --resume` is refused
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
           command: str | None = None, progress=None, stop_after_updates: int | None = None,
           tensorboard: bool = True) -> TrainResult:
@@ -276,6 +328,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         raise TransitnetError("--device cuda: no CUDA device is available here")
     device = torch.device(cfg.device)
     city_obj = resolve_city(city if city is not None else cfg.city)
+    _check_rollout_memory(cfg, city_obj)
     config = run_config(cfg, model_cfg, reward, cfg.city, {"city_fingerprint": _city_fingerprint(city_obj)})
     config_path, ckpt_path = out / "config.json", out / "checkpoint.pt"
 
@@ -283,10 +336,12 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     if resume:
         if not config_path.exists():
             raise TransitnetError(f"{out}: nothing to resume (no config.json); run without --resume")
-        try:
-            old = json.loads(config_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise TransitnetError(f"{config_path}: unreadable ({exc})") from None
+        from transitnet.data.json_input import read_json_file
+
+        try:  # the one bounded reader: size, nesting, numbers, duplicate keys (issue 17)
+            old, _ = read_json_file(config_path, expect=dict, allow_nan=True)
+        except TransitnetError as exc:
+            raise TransitnetError(f"{exc}; not the config.json of a transitnet training run") from None
         old_run = dict(old.get("run", {}))
         try:  # settings added since the run was started take their defaults (= its behaviour)
             old_run["model"] = ModelConfig.from_dict(old_run["model"]).to_dict()
@@ -434,7 +489,11 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
 
         # ----- 3. PPO update --------------------------------------------------------------------
         t0 = time.perf_counter()
-        model.train()
+        # the update runs the model in eval mode, as the rollout did: with dropout on here (the
+        # paper config) the old and new log-probabilities came from different functions and the
+        # ratio was not 1 before the first step (mean |r - 1| ≈ 0.03), so the clip acted on
+        # dropout noise; the default model has no dropout, so nothing changes for it
+        model.eval()
         N = T * B
         b_x, b_mask, b_prog = buf_x.view(N, n, n_feat), buf_mask.view(N, n), buf_prog.view(N, -1)
         b_act, b_logp = buf_act.view(N), buf_logp.view(N)
@@ -446,25 +505,9 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             perm = torch.randperm(N, generator=gen)
             for start in range(0, N, mb):
                 idx = perm[start:start + mb]
-                k = idx.numel()
-                mask_mb = b_mask[idx].to(device)
-                logits, new_value = graph.forward(model, b_x[idx].view(k * n, n_feat).to(device), k,
-                                                  mask=mask_mb.view(k * n),
-                                                  progress=b_prog[idx].to(device))
-                logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
-                new_logp = logp_all.gather(1, b_act[idx].to(device)[:, None]).squeeze(1)
-                p_all = logp_all.exp()
-                entropy = -(torch.where(mask_mb, p_all * logp_all, torch.zeros_like(p_all))).sum(1)
-                log_ratio = new_logp - b_logp[idx].to(device)
-                ratio = log_ratio.exp()
-                adv = b_adv[idx].to(device)
-                if cfg.norm_adv and k > 1:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                pg_loss = torch.max(-adv * ratio,
-                                    -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                v_loss = 0.5 * ((new_value - b_ret[idx].to(device)) ** 2).mean()
-                ent = entropy.mean()
-                loss = pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss
+                loss, pg_loss, v_loss, ent, ratio, log_ratio = ppo_losses(
+                    model, graph, cfg, device, b_x[idx], b_mask[idx], b_prog[idx], b_act[idx],
+                    b_logp[idx], b_adv[idx], b_ret[idx])
                 optimizer.zero_grad()
                 loss.backward()
                 nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)

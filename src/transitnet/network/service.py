@@ -24,7 +24,7 @@ import numbers
 from dataclasses import dataclass
 from typing import ClassVar
 
-from transitnet.errors import TransitnetError
+from transitnet.errors import TransitnetError, plain_value
 
 
 class SettingsError(TransitnetError, ValueError):
@@ -72,12 +72,17 @@ class ServiceSettings:
         if self.f_max < self.f_min:
             self._bad("f_max", f"must be >= f_min ({self.f_min})")
         if self.fleet_budget is not None:
-            self._check_whole("fleet_budget", 1)
+            from transitnet.limits import MAX_VEHICLES
+
+            self._check_whole("fleet_budget", 1, MAX_VEHICLES)
         self._check_non_negative("cost_per_vehicle_hour", "cost_per_vehicle_km")
 
     # the checks subclasses (SimConfig) reuse for their own fields
     def _bad(self, field: str, why: str):
-        raise self.error_type(f"{type(self).__name__}.{field} {why}, got {getattr(self, field)!r}")
+        from transitnet.limits import shown
+
+        raise self.error_type(f"{type(self).__name__}.{field} {why}, got "
+                              f"{shown(getattr(self, field))}")
 
     def _number(self, field: str) -> float:
         v = getattr(self, field)
@@ -95,11 +100,12 @@ class ServiceSettings:
             if not 0 <= self._number(f) < math.inf:
                 self._bad(f, "must be a finite number >= 0")
 
-    def _check_whole(self, field: str, lo: int):
+    def _check_whole(self, field: str, lo: int, hi: int | None = None):
         v = getattr(self, field)
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) \
-                or int(v) != v or v < lo:
-            self._bad(field, f"must be a whole number >= {lo}")
+                or int(v) != v or v < lo or (hi is not None and v > hi):
+            self._bad(field, f"must be a whole number >= {lo}" if hi is None
+                      else f"must be a whole number in {lo}..{hi:,}")
 
 
 DEFAULT_SERVICE = ServiceSettings()
@@ -124,7 +130,8 @@ def validate_alpha(alpha) -> float:
     try:
         a = float(alpha)
     except (TypeError, ValueError):
-        raise AlphaError(f"alpha must be a number in (0, 1], got {alpha!r}") from None
+        raise AlphaError(f"alpha must be a number in (0, 1], got {plain_value(alpha)}") from None
     if isinstance(alpha, bool) or not 0.0 < a <= 1.0:  # NaN fails the comparison
-        raise AlphaError(f"alpha must lie in (0, 1] (α = 0: no bus passengers), got {alpha!r}")
+        raise AlphaError(f"alpha must lie in (0, 1] (α = 0: no bus passengers), got "
+                         f"{plain_value(alpha)}")
     return a

@@ -6,8 +6,8 @@ reject the same values with the same message. The rules:
 
 - α (modal split) ∈ (0, 1] — `transitnet.network.validate_alpha`, the rule the frequencies use;
   at α = 0 no passenger rides and the service rate σ is undefined;
-- seed: a whole number ≥ 0 (NumPy's seeding rejects negative seeds, and a float seed would be
-  silently truncated);
+- seed: a whole number in 0..2^63−1 (NumPy's seeding rejects negative seeds, a float seed would
+  be silently truncated, and UXsim fails on 2^63 and above);
 - mode: "fast" (event-driven buses on a link-time table) or "uxsim" (UXsim co-simulation);
 - engine (UXsim mode): "python" or "cpp".
 """
@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import numbers
 
+from transitnet.limits import SEED_LIMIT, shown
 from transitnet.network.service import ScenarioError, validate_alpha
 
 __all__ = ["MODES", "ENGINES", "ScenarioError", "validate_scenario", "validate_alpha",
-           "validate_seed", "validate_mode", "validate_engine"]  # validate_alpha: network's rule
+           "validate_seed", "validate_mode", "validate_engine", "TRAINING_SEED_BASE",
+           "validate_evaluation_seed", "training_seed_clash"]  # validate_alpha: network's rule
 MODES = ("fast", "uxsim")
 """Simulation modes of `evaluate`."""
 ENGINES = ("python", "cpp")
@@ -27,10 +29,38 @@ ENGINES = ("python", "cpp")
 
 
 def validate_seed(seed) -> int:
-    """A seed is a whole number >= 0; returns it as an int."""
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ScenarioError(f"seed must be a whole number >= 0, got {seed!r}")
+    """A seed is a whole number 0 <= seed < 2**63 (`transitnet.limits.SEED_LIMIT`: NumPy and
+    UXsim take it; 2**63 passes Python and fails deep inside UXsim); returns it as an int."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) \
+            or not 0 <= seed < SEED_LIMIT:
+        raise ScenarioError(f"seed must be a whole number in 0..2^63-1, got {shown(seed)}")
     return int(seed)
+
+
+TRAINING_SEED_BASE = 2 ** 62
+"""Simulation seeds from 2^62 to 2^63 − 1 belong to training (`PPOConfig.sim_seed`, docs/model.md
+§15): a policy never learns the passenger draws it is scored on, because evaluation seeds
+(`validate_evaluation_seed`: simulate, experiment, design, map) lie below 2^62."""
+
+
+def validate_evaluation_seed(seed) -> int:
+    """The seed of an evaluation: 0 <= seed < 2^62 (the training range lies above it)."""
+    seed = validate_seed(seed)
+    if seed >= TRAINING_SEED_BASE:
+        raise ScenarioError(f"seeds from 2^62 on are reserved for training simulations; an "
+                            f"evaluation seed must be in 0..2^62-1, got {seed}")
+    return seed
+
+
+def training_seed_clash(policy_meta: dict, seeds) -> list[int]:
+    """The evaluation `seeds` that the policy of `policy_meta` was trained on (its PPO run's
+    simulation seed, recorded in the policy file): evaluating there scores the policy on the
+    passenger draws it learned. Policies trained since the training range exists never clash."""
+    ppo = policy_meta.get("ppo") if isinstance(policy_meta, dict) else None
+    trained = ppo.get("sim_seed") if isinstance(ppo, dict) else None
+    if isinstance(trained, bool) or not isinstance(trained, int):
+        return []
+    return sorted({int(s) for s in seeds if int(s) == trained})
 
 
 def validate_mode(mode) -> str:

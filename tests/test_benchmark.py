@@ -154,8 +154,8 @@ def test_learned_designers_tables_and_files(tmp_path):
      "the learned designers optimise one weighted objective"),
     (["--instances", "mandl", "--objective", "both"], "--objective must be one of"),
     (["--instances", "mandl", "--budget-s", "5", "--budget-evals", "10"], "exactly one budget"),
-    (["--instances", "mandl", "--budget-s", "inf"], "--budget-s must be a finite"),
-    (["--instances", "mandl", "--seeds", "0"], "--seeds must be a whole number >= 1"),
+    (["--instances", "mandl", "--budget-s", "inf"], "--budget-s must be in (0, 604,800], got inf"),
+    (["--instances", "mandl", "--seeds", "0"], "--seeds must be in 1..1,000"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, args, message):
     res = bench(tmp_path / "x", *args)

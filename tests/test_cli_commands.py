@@ -53,7 +53,7 @@ def test_simulate_fast_mode_switches_reach_the_result(data_dir, tmp_path):
     (["--alpha", "inf"], "--alpha: alpha must lie in (0, 1]"),
     (["--alpha", "-inf"], "--alpha: alpha must lie in (0, 1]"),
     (["--alpha", "0"], "--alpha: alpha must lie in (0, 1]"),
-    (["--alpha", "0.3", "--seed", "-3"], "--seed: seed must be a whole number >= 0, got -3"),
+    (["--alpha", "0.3", "--seed", "-3"], "--seed: seed must be a whole number in 0..2^63-1, got -3"),
     (["--alpha", "0.3", "--mode", "warp"], "--mode: mode must be one of fast, uxsim"),
     (["--alpha", "0.3", "--link-times", "jammed"], "--link-times must be one of congested, free"),
 ])

@@ -87,7 +87,7 @@ def test_mumford_implausible_values(mumford):
     (None, '"constraints" must be an object'),
     ({"n_routes": None}, r"constraints\.n_routes must be a whole number >= 1, got None"),
     ({"n_routes": "8"}, r"constraints\.n_routes must be a whole number >= 1, got '8'"),
-    ({"n_routes": 1e400}, r"constraints\.n_routes must be a whole number >= 1, got inf"),
+    ({"n_routes": 1e400}, r"number 1e400 is out of range"),  # refused by the JSON reader
     ({"max_nodes": 7.5}, r"constraints\.max_nodes must be a whole number >= 1, got 7\.5"),
     ({"min_nodes": -2}, r"constraints\.min_nodes must be a whole number >= 1, got -2"),
     ({"min_nodes": 0}, r"constraints\.min_nodes must be a whole number >= 1, got 0"),

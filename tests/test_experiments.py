@@ -222,8 +222,8 @@ def test_ga_evaluation_budget_alone_has_no_time_limit(tmp_path, monkeypatch, dat
 
 
 def test_experiment_cli_bad_budgets(tmp_path, data_dir):
-    for extra, msg in ((["--ga-seconds", "0"], "--ga-seconds must be positive"),
-                       (["--ga-evaluations", "0"], "--ga-evaluations must be at least 1")):
+    for extra, msg in ((["--ga-seconds", "0"], "--ga-seconds must be in (0, 604,800]"),
+                       (["--ga-evaluations", "0"], "--ga-evaluations must be in 1..100,000,000")):
         res = runner.invoke(app, ["experiment", "--designers", "genetic", "--eval-mode", "fast",
                                   "--out", str(tmp_path / "b")] + extra)
         assert res.exit_code == 2 and msg in res.output, res.output

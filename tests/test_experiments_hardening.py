@@ -286,15 +286,15 @@ def test_a_table_that_cannot_be_read_is_one_error_and_left_alone(tmp_path, data_
 # ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("extra, message", [
     (["--city", "mandll"], "unknown city"),
-    (["--sim-seed", "-1"], "--sim-seed: seed must be a whole number >= 0"),
+    (["--sim-seed", "-1"], "--sim-seed: seed must be a whole number in 0..2^63-1"),
     (["--designers", "genetic", "--sim-seed", "-1"], "--sim-seed: seed must be"),  # before designing
     (["--designers", "bogus"], "unknown designer"),
     (["--alpha", "1.5"], "alpha must lie in (0, 1]"),
     (["--link-times", "jammed"], "--link-times must be one of congested, free"),
     (["--designers", "genetic", "--ga-seconds", "inf"], "every genetic budget must be finite"),
-    (["--designers", "genetic", "--ga-seconds", "nan"], "--ga-seconds must be positive"),
+    (["--designers", "genetic", "--ga-seconds", "nan"], "--ga-seconds must be in (0, 604,800]"),
     (["--designers", "genetic", "--ga-seconds", "nan", "--ga-evaluations", "5"],
-     "--ga-seconds must be positive"),
+     "--ga-seconds must be in (0, 604,800]"),
 ])
 def test_a_failed_first_run_writes_nothing(tmp_path, data_dir, extra, message):
     out = tmp_path / "new" / "exp"
@@ -315,7 +315,7 @@ def test_out_that_is_a_file_and_broken_experiment_json(tmp_path, data_dir):
     out = tmp_path / "exp"
     out.mkdir()
     meta = out / "experiment.json"
-    for content, message in ((b'{"city": {"na', "not valid JSON"), (b"\xff\xfe{}", "not UTF-8"),
+    for content, message in ((b'{"city": {"na', "invalid JSON"), (b"\xff\xfe{}", "not UTF-8"),
                              (b"[1, 2]", "expected a JSON object")):
         meta.write_bytes(content)
         res = runner.invoke(app, MANDL + ["--out", str(out)])

@@ -170,7 +170,7 @@ def test_export_cli_crs_and_bad_inputs(data_dir, tmp_path):
     for extra, msg in ((["--alpha", "0"], "--alpha"),
                        (["--fleet-budget", "3"], "fleet budget 3 is below the number of routes"),
                        (["--service-start", "7am"], "--service-start must be a time HH:MM:SS"),
-                       (["--start-date", "2026-01-05"], "--start-date must be a date YYYYMMDD"),
+                       (["--start-date", "2026-01-05"], "--start-date must be a real calendar date YYYYMMDD"),
                        (["--crs", "EPSG:99999999"], "not a coordinate reference system")):
         r = runner.invoke(app, base + ["--city", "bloomington", *extra])
         assert r.exit_code == 2 and msg in r.output, (extra, r.output)
@@ -201,8 +201,14 @@ def test_gtfs_feed_as_routes_in_simulate_and_network_check(data_dir, tmp_path):
     for k in ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
               "fleet_size", "psi", "omega", "frequencies", "vehicles"):
         assert res["feed"][k] == res["existing"][k], k
+    # a feed is held to the design rules like a routes file (issue 17): the real network's
+    # longest route (24 nodes) exceeds Bloomington's L_max of 14 ...
     r = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes",
                             f"gtfs:{feed}", "--alpha", "0.3", "--json"])
+    assert r.exit_code == 2 and "has 18 nodes; allowed 2..14" in r.output, r.output
+    # ... and passes with the limits it meets
+    r = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes",
+                            f"gtfs:{feed}", "--alpha", "0.3", "--json", "--max-nodes", "24"])
     assert r.exit_code == 0, r.output
     chk = json.loads(r.stdout[r.stdout.index("{"):])
     assert chk["fleet_size"] == 49 and len(chk["routes"]) == 16
@@ -212,7 +218,8 @@ def test_gtfs_feed_as_routes_in_simulate_and_network_check(data_dir, tmp_path):
     (tmp_path / "junk.zip").write_text("not a zip")
     r = runner.invoke(app, ["simulate", "--city", "bloomington", "--routes",
                             str(tmp_path / "junk.zip"), "--alpha", "0.3"])
-    assert r.exit_code == 2 and "junk.zip: not a readable GTFS feed" in r.output
+    assert r.exit_code == 2 and "junk.zip: not a readable GTFS feed (not a zip archive" in \
+        r.output
 
 
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402

@@ -52,8 +52,8 @@ def test_train_writes_a_complete_run_folder(tmp_path, data_dir):
     (["--init", "middle"], "unknown init 'middle'"),
     (["--model", "huge"], "unknown model 'huge'"),
     (["--alpha", "1.5"], "--alpha"),
-    (["--envs", "0"], "--envs must be at least 1"),
-    (["--episodes", "0"], "--episodes must be at least 1"),
+    (["--envs", "0"], "--envs must be at least 1, got 0"),
+    (["--episodes", "0"], "--episodes must be at least 1, got 0"),
     (["--device", "tpu"], "device must be 'cpu' or 'cuda'"),
     (["--city", "no_such_city"], "no_such_city"),
 ])

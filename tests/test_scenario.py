@@ -3,6 +3,8 @@ enforced with the same message by every entry point that makes a scenario."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from env_helpers import hand_city
 
@@ -21,8 +23,8 @@ BAD = [  # (alpha, seed, mode, engine), the message
     ((-0.1, 0, "fast", "python"), r"alpha must lie in \(0, 1\]"),
     ((1.5, 0, "fast", "python"), r"alpha must lie in \(0, 1\]"),
     ((float("nan"), 0, "fast", "python"), r"alpha must lie in \(0, 1\]"),
-    ((0.3, -1, "fast", "python"), "seed must be a whole number >= 0"),
-    ((0.3, 1.5, "fast", "python"), "seed must be a whole number >= 0"),
+    ((0.3, -1, "fast", "python"), r"seed must be a whole number in 0\.\.2\^63-1"),
+    ((0.3, 1.5, "fast", "python"), r"seed must be a whole number in 0\.\.2\^63-1"),
     ((0.3, 0, "warp", "python"), "mode must be one of fast, uxsim"),
     ((0.3, 0, "fast", "gpu"), "engine must be one of python, cpp"),
 ]

@@ -60,9 +60,11 @@ def atomic_path(path, *, make_parents: bool = True):
 
 
 def atomic_write_text(path, text: str) -> None:
-    """Write `text` to `path` atomically (flushed to disk before the rename)."""
+    """Write `text` to `path` atomically (flushed to disk before the rename), as UTF-8; a lone
+    surrogate (a typed path with bytes that are not UTF-8) is written as its escape, `\\udcff`,
+    rather than failing the write after the work is done."""
     with atomic_path(path) as tmp:
-        with open(tmp, "w", newline="") as fh:
+        with open(tmp, "w", newline="", encoding="utf-8", errors="backslashreplace") as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())

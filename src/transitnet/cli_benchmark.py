@@ -37,6 +37,7 @@ def benchmark_cmd(
     best published values, route sets (JSON + Mumford text), fronts (CSV + figure)."""
     from rich.console import Console
 
+    from transitnet.display import plain
     from transitnet.experiments.benchmark import BenchmarkSettings, run_benchmark
 
     def split(s: str) -> tuple:
@@ -48,7 +49,7 @@ def benchmark_cmd(
                                  objective=objective, seeds=seeds, budget_s=budget_s,
                                  budget_evals=budget_evals, population=population)
     console = Console(stderr=True)
-    run_benchmark(out, settings, log=lambda m: console.print(m, markup=False, highlight=False))
+    run_benchmark(out, settings, log=lambda m: console.print(plain(m), highlight=False))
     from pathlib import Path
 
     typer.echo((Path(out) / "summary.md").read_text())

@@ -19,8 +19,8 @@ import warnings
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 
+from transitnet.display import labelled
 from transitnet.errors import ExperimentInterrupted, TransitnetError
 
 EXIT_BAD_INPUT = 2
@@ -76,8 +76,9 @@ def user_message(exc: BaseException) -> str | None:
 
 
 def report_error(message: str) -> None:
-    """Print `error: message` as one line whatever the terminal width; never as markup."""
-    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    """Print `error: message` as one line whatever the terminal width; never as markup, and a
+    newline or control character from a file's name or contents is shown escaped."""
+    err_console.print(labelled("error:", "bold red", message), highlight=False, soft_wrap=True)
 
 
 def user_errors(fn):

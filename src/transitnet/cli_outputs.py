@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from transitnet.cli_errors import user_errors
+from transitnet.display import plain
 
 console = Console()
 export_app = typer.Typer(no_args_is_help=True, help="Export a route network to standard files.")
@@ -82,26 +83,28 @@ def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name 
     net = load_network_arg(c, routes, design_rules=False)
     s = export_gtfs(c, net, out, alpha=alpha, service=service, crs=crs,
                     service_start=service_start, start_date=start_date)
-    t = Table(title=f"{c.name}: GTFS feed of {len(net)} routes from {routes} (α = {alpha:g}"
-                    + (f", fleet budget {fleet_budget}" if fleet_budget is not None else "")
-                    + ")")
+    t = Table(title=plain(f"{c.name}: GTFS feed of {len(net)} routes from {routes} (α = "
+                          f"{alpha:g}" + (f", fleet budget {fleet_budget}"
+                                          if fleet_budget is not None else "") + ")"))
     for col in ("route", "stops", "headway (s)", "vehicles"):
-        t.add_column(col, justify="left" if col == "route" else "right")
+        t.add_column(col, justify="left" if col == "route" else "right",
+                     overflow="fold" if col == "route" else "ellipsis")  # a name shown whole
     for r, h, v in zip(net.routes, s.headways_s, s.vehicles):
-        t.add_row(r.name, str(r.n_stops), str(h), str(v))
+        t.add_row(plain(r.name), str(r.n_stops), str(h), str(v))  # names: text, not markup
     console.print(t)
-    console.print(f"wrote {out}: {s.routes} routes, {s.stops} stops, {s.trips} template trips, "
-                  f"service {s.service_window[0]}–{s.service_window[1]}, fleet {s.fleet_size}; "
-                  f"CRS {crs}", highlight=False, soft_wrap=True)
+    console.print(plain(f"wrote {out}: {s.routes} routes, {s.stops} stops, {s.trips} template "
+                        f"trips, service {s.service_window[0]}–{s.service_window[1]}, fleet "
+                        f"{s.fleet_size}; CRS {crs}"), highlight=False, soft_wrap=True)
     if len(s.errors):
         from transitnet.errors import TransitnetError
 
         first = s.errors.iloc[0]
         raise TransitnetError(f"{out}: gtfs-kit finds {len(s.errors)} error(s) in the feed, "
                               f"first: {first['message']} ({first['table']})")
-    console.print(f"gtfs-kit validate: no errors, {len(s.warnings)} warning(s)"
-                  + "".join(f"\n  warning: {w['message']} ({w['table']})"
-                            for _, w in s.warnings.iterrows()), highlight=False, soft_wrap=True)
+    console.print(f"gtfs-kit validate: no errors, {len(s.warnings)} warning(s)", highlight=False,
+                  soft_wrap=True)
+    for _, w in s.warnings.iterrows():
+        console.print(plain(f"  warning: {w['message']} ({w['table']})"), soft_wrap=True)
 
 
 @user_errors
@@ -141,9 +144,9 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
                   compare_label=routes_label(compare) if compare else "compare", seed=seed,
                   riders=riders, sim_config=sim)
     write_map_html(m, out)
-    console.print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB; "
-                  + ("basemap in " + use_crs if use_crs else "plain x/y: the city has no CRS")
-                  + ")", highlight=False, soft_wrap=True)
+    console.print(plain(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB; "
+                        + ("basemap in " + use_crs if use_crs else
+                           "plain x/y: the city has no CRS") + ")"), soft_wrap=True)
 
 
 def check_report_path(report: str, routes: str, json_out: str | None = None) -> None:
@@ -177,7 +180,7 @@ def simulation_report(console, report: str, result: dict, *, city, routes, alpha
     net = load_network_arg(c, routes, design_rules=False)
     write_simulation_report(report, c, net, result, label=routes_label(routes), alpha=alpha,
                             mode=mode, seed=seed, sim_config=sim)
-    console.print(f"wrote {report}", highlight=False, soft_wrap=True)
+    console.print(plain(f"wrote {report}"), soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

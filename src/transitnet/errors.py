@@ -3,6 +3,14 @@
 from __future__ import annotations
 
 
+def plain_value(v) -> str:
+    """A value for a message: its repr, but a numpy scalar as the number it holds (`-3.0`, not
+    `np.float64(-3.0)`, which means nothing to the user)."""
+    if type(v).__module__ == "numpy" and getattr(v, "ndim", None) == 0:
+        v = v.item()
+    return repr(v)
+
+
 class TransitnetError(Exception):
     """Base class of every error the CLI reports to the user (exit code 2)."""
 

@@ -16,6 +16,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from transitnet.errors import plain_value
+
 DEFAULT_SPEED_MPS = 13.89
 """Free-flow speed used when links.csv has no speed column (docs/model.md §2)."""
 
@@ -45,7 +47,7 @@ class DesignConstraints:
         for name in ("n_routes", "min_nodes", "max_nodes"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+                raise ValueError(f"{name} must be a whole number >= 1, got {plain_value(v)}")
         if self.min_nodes > self.max_nodes:
             raise ValueError(f"min_nodes {self.min_nodes} exceeds max_nodes {self.max_nodes}")
 
@@ -61,6 +63,9 @@ class ExistingRoute:
     name: str
     stops: tuple[int, ...]
     path: tuple[int, ...]
+    source: str | None = None
+    """The file and line the route was read from ("existing_routes.json, line 4"), so that a
+    rule the filled-in road walk breaks later is reported where the user can fix it."""
 
 
 @dataclass(eq=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import warnings as _warnings
 from dataclasses import fields
@@ -21,6 +22,7 @@ from scipy.sparse import csgraph
 from transitnet.data.city import (DEFAULT_SPEED_MPS, MAX_COORD_M, MAX_LINK_LENGTH_M,
                                   MAX_OD_VOLUME, MAX_SPEED_MPS, MIN_LINK_LENGTH_M, MIN_SPEED_MPS,
                                   City, DesignConstraints, ExistingRoute)
+from transitnet.data.json_input import read_json_file
 from transitnet.errors import DataError
 
 MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
@@ -100,13 +102,10 @@ def _read_text(path: Path) -> str:
 
 
 def _read_json(path: Path):
-    """Parse a JSON file; errors name the file and line. Returns (data, text)."""
-    text = _read_text(path)
-    try:
-        return json.loads(text), text
-    except json.JSONDecodeError as exc:
-        raise DataError(f"invalid JSON: {exc.msg} (column {exc.colno})", file=str(path),
-                        line=exc.lineno) from None
+    """Parse a JSON file through the one bounded reader (`data.json_input`: size, nesting,
+    number length, NaN, duplicate keys, lone surrogates); errors name the file and line.
+    Returns (data, text)."""
+    return read_json_file(path)
 
 
 def _line_of(df: pd.DataFrame, k: int) -> int:
@@ -174,7 +173,8 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     if constraints is None:
         constraints = _constraints_from_metadata(meta, meta_path)
 
-    city = City(name=name or str(meta.get("name") or folder.name), node_ids=node_ids, xy=xy,
+    city = City(name=name or _meta_text(meta, "name", meta_path) or _folder_name(folder),
+                node_ids=node_ids, xy=xy,
                 link_ends=ends, link_length=length, link_speed=speed, demand=demand,
                 link_names=link_names, transit_center=tc_index, constraints=constraints,
                 warnings=warnings, source=str(folder), crs=_meta_text(meta, "crs", meta_path),
@@ -186,6 +186,13 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
         city.existing_routes = load_existing_routes(rpath, city)
         city.source_files.append(str(rpath))
     return city
+
+
+def _folder_name(folder: Path) -> str:
+    """The folder's name as text: bytes that are not UTF-8 (Python's surrogateescape) are shown
+    as \\xNN, so the city's name can be printed and written to every file."""
+    name = Path(os.path.abspath(folder)).name or "city"  # `.` names the folder it is
+    return os.fsencode(name).decode("utf-8", "backslashreplace")
 
 
 def _meta_text(meta: dict, key: str, meta_path: Path) -> str | None:
@@ -315,6 +322,7 @@ def _read_demand(dpath: Path, index: dict[str, int], warnings: list[str]) -> np.
     origs = dem[dcols["orig"]].astype(str).str.strip().tolist()
     dests = dem[dcols["dest"]].astype(str).str.strip().tolist()
     vol = _numeric(dem, "volume", dpath, "volume")
+    raw_vol = dem["volume"].astype(str).str.strip().tolist()
     n = len(index)
     demand = np.zeros((n, n))
     seen_od: dict[tuple[int, int], int] = {}
@@ -325,9 +333,9 @@ def _read_demand(dpath: Path, index: dict[str, int], warnings: list[str]) -> np.
             if v not in index:
                 raise DataError(f"unknown node id {v!r} in column {col!r}", file=str(dpath),
                                 line=line, value=v)
-        if vol[k] < 0:
-            raise DataError(f"negative demand {vol[k]!r}", file=str(dpath), line=line,
-                            value=vol[k])
+        if vol[k] < 0:  # the file's text: a numpy scalar's repr is np.float64(-3.0)
+            raise DataError(f"negative demand {raw_vol[k]!r}", file=str(dpath), line=line,
+                            value=raw_vol[k])
         if vol[k] > MAX_OD_VOLUME:
             raise DataError(f"implausible demand {vol[k]:g} trips/h for one OD pair (limit "
                             f"{MAX_OD_VOLUME:g})", file=str(dpath), line=line, value=vol[k])
@@ -498,6 +506,7 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     routes = []
     for rname, stops, line in read_route_file(path, city):
         check_stop_sequence(city, rname, stops, path, line)
+        where = f"{Path(path).name}, line {line}: " if line else f"{Path(path).name}: "
         for a, b in zip(stops[:-1], stops[1:]):
             if city.are_adjacent(a, b):
                 continue
@@ -507,18 +516,19 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
                 raise DataError(f"route {rname!r}: no road between consecutive stops "
                                 f"{city.node_ids[a]!r} and {city.node_ids[b]!r}",
                                 file=str(path), line=line) from None
-            msg = (f"route {rname!r}: stops {city.node_ids[a]} -> {city.node_ids[b]} are not "
-                   f"adjacent; expanded along the shortest road path "
+            msg = (f"{where}route {rname!r}: stops {city.node_ids[a]} -> {city.node_ids[b]} are "
+                   f"not adjacent; expanded along the shortest road path "
                    f"{' -> '.join(city.ids(gap))}")
             city.warnings.append(msg)
             _warnings.warn(msg, stacklevel=2)
         walk, _ = expand_stop_sequence(city, stops)
         if len(set(walk)) != len(walk):
-            msg = (f"route {rname!r}: the road path between its stops passes a node more than "
-                   f"once")
+            msg = (f"{where}route {rname!r}: the road path between its stops passes a node more "
+                   f"than once")
             city.warnings.append(msg)
             _warnings.warn(msg, stacklevel=2)
-        routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk)))
+        routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk),
+                                    source=str(path) + (f", line {line}" if line else "")))
     return routes
 
 

@@ -200,6 +200,9 @@ def resolve_dataset_folder(ds: Dataset) -> Path:
 def load_city(name_or_path: str | Path, **kwargs) -> City:
     """Load a registered city by name (e.g. 'bloomington', 'mandl') or a city folder by path."""
     key = str(name_or_path).lower()
+    if not key.strip():  # '' would be read as the current folder: "nodes.csv: file not found"
+        raise DataError(f"no city given (an empty name): name a registered dataset "
+                        f"({', '.join(DATASETS)}) or a city folder")
     if key in DATASETS:
         ds = DATASETS[key]
         folder = resolve_dataset_folder(ds)

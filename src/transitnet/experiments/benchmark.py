@@ -340,7 +340,7 @@ def finished_run(out: Path, key: str, city) -> tuple[dict | None, list[str]]:
     from transitnet.errors import DataError
 
     try:
-        rec, _ = read_json_file(path, expect=dict)  # bounded: size, nesting, numbers (issue 17)
+        rec, _ = read_json_file(path, expect=dict, own_record=True)  # bounded (issue 17)
         sets = rec["sets"]
         probs = []
         for s in sets.values():

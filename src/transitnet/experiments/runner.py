@@ -375,7 +375,7 @@ def read_experiment_json(path: Path) -> dict:
     from transitnet.errors import DataError
 
     try:  # the one bounded reader: size, nesting, numbers, NaN, duplicate keys (issue 17)
-        obj, _ = read_json_file(path, expect=dict)
+        obj, _ = read_json_file(path, expect=dict, own_record=True)
     except DataError as exc:
         raise TransitnetError(f"{exc}; not an experiment record of transitnet (damaged?), use "
                               f"another --out folder") from None

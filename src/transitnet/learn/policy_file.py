@@ -71,9 +71,13 @@ def load_policy(path, device="cpu") -> LoadedPolicy:
     if payload.get("version") != VERSION:
         raise PolicyError(f"{p}: policy file version {payload.get('version')!r}; this transitnet "
                           f"reads version {VERSION}")
-    try:
-        cfg = ModelConfig.from_dict(json.loads(payload["model_config"]))
-        meta = json.loads(payload["meta"])
+    from transitnet.data.json_input import parse_json_text
+
+    try:  # the one bounded JSON reader (issue 17); meta may hold NaN, as json.dumps writes it
+        cfg = ModelConfig.from_dict(parse_json_text(payload["model_config"],
+                                                    f"{p} (model config)", expect=dict))
+        meta = parse_json_text(payload["meta"], f"{p} (meta)", expect=dict, allow_nan=True,
+                               own_record=True)
         state = payload["state_dict"]
     except (KeyError, TypeError, ValueError, TransitnetError) as exc:
         raise PolicyError(f"{p}: corrupt policy file ({exc})") from None

@@ -339,7 +339,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         from transitnet.data.json_input import read_json_file
 
         try:  # the one bounded reader: size, nesting, numbers, duplicate keys (issue 17)
-            old, _ = read_json_file(config_path, expect=dict, allow_nan=True)
+            old, _ = read_json_file(config_path, expect=dict, allow_nan=True, own_record=True)
         except TransitnetError as exc:
             raise TransitnetError(f"{exc}; not the config.json of a transitnet training run") from None
         old_run = dict(old.get("run", {}))

@@ -42,8 +42,11 @@ def format_alpha(alpha) -> str:
 
 
 def policy_name(city: str, alpha, init: str) -> str:
-    """The name of the policy for a configuration: `bloomington-a0.3-random`."""
-    return f"{str(city).lower()}-a{format_alpha(alpha)}-{init}"
+    """The name of the policy for a configuration: `bloomington-a0.3-random`. It names a folder,
+    so in a city name from a city.json (`[/]`, `../x`) every character but letters, digits,
+    `.`, `-` and `_` becomes `_` (registry names are unchanged)."""
+    safe = re.sub(r"[^\w.-]", "_", str(city).lower()) or "city"
+    return f"{safe}-a{format_alpha(alpha)}-{init}"
 
 
 def shipped_names() -> list[str]:
@@ -153,20 +156,21 @@ def ship_policy(run_dir, *, dest=None) -> Path:
     policy.pt, config.json and command.txt (the exact command, from config.json), the name from
     the run's city, α and init. Returns the folder. The lead's one step per shipped policy:
     `python -m transitnet.learn.shipped RUN_DIR ...`."""
-    import json
     import shutil
 
     from transitnet.atomic import atomic_path, atomic_write_text
+    from transitnet.data.json_input import read_json_file
     from transitnet.learn.policy_file import load_policy
 
     run = Path(run_dir)
     policy = run / POLICY_FILE
     load_policy(policy)  # a policy this transitnet reads (PolicyError otherwise)
-    try:
-        config = json.loads((run / "config.json").read_text())
+    try:  # the one bounded JSON reader (issue 17)
+        config, _ = read_json_file(run / "config.json", expect=dict, allow_nan=True,
+                                   own_record=True)
         ppo, command = config["run"]["ppo"], config["command"]
         name = policy_name(ppo["city"], ppo["alpha"], ppo["init"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (TransitnetError, OSError, ValueError, KeyError, TypeError) as exc:
         raise TransitnetError(f"{run / 'config.json'}: not the config.json of a finished "
                               f"`transitnet train` run ({exc})") from None
     if not command or not SHIPPED_NAME.match(name):

@@ -53,6 +53,9 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
     out_path = Path(out)
     if out_path.exists() and not out_path.is_dir():
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
+    from transitnet.run_folder import check_kind
+
+    check_kind(out_path, "train")  # an experiment's or benchmark's folder is not touched
     if rollout_steps is None:  # the paper's update frequency, rounded to a multiple of --envs
         rollout = 128 if 128 % envs == 0 else envs * max(1, round(128 / envs))
     else:
@@ -91,4 +94,6 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
                   f"{res.wall_time_s / 60:.1f} min: simulations {t['simulation_s']:.0f} s, "
                   f"rollout forwards {t['rollout_forward_s']:.0f} s, PPO updates "
                   f"{t['update_s']:.0f} s (this session)")
-    console.print(f"policy: {res.policy_path}")
+    from transitnet.display import plain
+
+    console.print(plain(f"policy: {res.policy_path}"))  # a path is text, not markup

@@ -94,14 +94,18 @@ class RouteNetwork:
                 r = Route(tuple(r), name=f"route {k + 1}")
             rs.append(r)
         self.routes: list[Route] = rs
+        self.sources: list[str | None] = [None] * len(rs)
+        """Per route, the file and line it was read from, where known: `validate` names it."""
 
     # ----- construction ----------------------------------------------------------------------
     @classmethod
     def existing(cls, city: City) -> "RouteNetwork":
         """The city's published routes, as the road walks the buses drive (gaps expanded); only
         the published stops are stops, the nodes inserted in gaps are driven through."""
-        return cls(city, [Route(r.path, r.name, stops=_stop_mask(r.path, r.stops))
-                          for r in city.existing_routes])
+        net = cls(city, [Route(r.path, r.name, stops=_stop_mask(r.path, r.stops))
+                         for r in city.existing_routes])
+        net.sources = [r.source for r in city.existing_routes]
+        return net
 
     @classmethod
     def load_routes_json(cls, path, city: City, *, constraints: DesignConstraints | None = None,
@@ -130,6 +134,23 @@ class RouteNetwork:
 
     # ----- validation ------------------------------------------------------------------------
     def validate(self, constraints: DesignConstraints | None = None) -> "RouteNetwork":
+        """`_validate`; a broken route read from a file (an existing route) is named by its file
+        and line, and when its stops were joined along the road, the walk that broke the rule
+        is shown (the file lists only the stops)."""
+        try:
+            return self._validate(constraints)
+        except RouteError as exc:
+            k = exc.route
+            where = self.sources[k] if k is not None and k < len(self.sources) else None
+            if where is None:
+                raise
+            r = self.routes[k]
+            filled = (f"; non-adjacent stops are joined along the shortest road path, which gives "
+                      f"the walk {' -> '.join(self.city.ids(r.nodes))}: list more of its stops "
+                      f"to set the road it takes" if r.stops is not None else "")
+            raise RouteError(f"{where}: {exc}{filled}", route=k) from None
+
+    def _validate(self, constraints: DesignConstraints | None = None) -> "RouteNetwork":
         """Raise RouteError unless every route is a simple walk on the road graph.
 
         With `constraints`, also require min..max nodes per route and exactly K routes (the

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from transitnet.data.city import City, DesignConstraints
-from transitnet.errors import TransitnetError
+from transitnet.errors import TransitnetError, plain_value
 from transitnet.network.coverage import transit_components
 from transitnet.network.paths import plan_paths
 from transitnet.network.routes import RouteNetwork
@@ -313,7 +313,7 @@ class StaticObjective:
     @classmethod
     def for_city(cls, city: City, weight: float) -> "StaticObjective":
         if not (isinstance(weight, (int, float)) and 0.0 <= float(weight) <= 1.0):
-            raise TransitnetError(f"objective weight must be in [0, 1], got {weight!r}")
+            raise TransitnetError(f"objective weight must be in [0, 1], got {plain_value(weight)}")
         return cls(float(weight), passenger_reference_min(city), operator_reference_min(city))
 
     def __call__(self, c: StaticCost) -> float:

@@ -25,15 +25,26 @@ becomes a route; each stop is matched to the nearest road node in the city's CRS
 distances are reported, and a stop farther than `max_stop_distance_m` is an error naming it.
 Stops matched to the same node one after the other are one stop; consecutive stops on
 non-adjacent nodes are joined by the shortest road path (driven through, as for an existing
-route file).
+route file). With design rules (`network check`) the routes are held to K, L_min, L_max like a
+routes JSON file of the same network (`design_constraints`).
+
+**Reading a feed** (`read_feed`): a zip is read member by member as streams, nothing extracted
+to disk. Before a byte is decompressed the archive is checked against stated limits — at most
+`MAX_FEED_MEMBERS` members, `MAX_MEMBER_BYTES` per member and `MAX_FEED_BYTES` in all
+(uncompressed, as the archive declares; zipfile never inflates past a declared size), and no
+member over 1 MiB inflating more than `MAX_COMPRESSION_RATIO`-fold (a zip bomb) — and refused
+if a member is encrypted, has an absolute path or a `..` component (zip slip) or appears twice.
+Tables are UTF-8 (a BOM is dropped); every value of a numeric column is checked. Errors name
+the feed, the member and the line.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import io
-import shutil
+import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +52,7 @@ import numpy as np
 import pandas as pd
 
 from transitnet.atomic import atomic_path
-from transitnet.errors import DataError, TransitnetError
+from transitnet.errors import DataError, RouteError, TransitnetError
 
 DEFAULT_SERVICE_START = "07:00:00"
 """Clock time of the simulation's t = 0 in the feed (the peak the demand describes)."""
@@ -51,19 +62,30 @@ DEFAULT_MAX_STOP_DISTANCE_M = 400.0
 usual walking catchment of a bus stop, rounded up)."""
 GTFS_PREFIX = "gtfs:"
 
+MAX_FEED_MEMBERS = 200
+"""A feed zip with more members is refused (GTFS defines about 30 files)."""
+MAX_MEMBER_BYTES = 256 * 2**20
+"""Largest uncompressed member (256 MiB): a stop_times.txt of several million rows."""
+MAX_FEED_BYTES = 512 * 2**20
+"""Largest uncompressed feed, all members together (512 MiB)."""
+MAX_COMPRESSION_RATIO = 100
+"""A member over `RATIO_CHECK_BYTES` that inflates more than this is refused (CSV text
+deflates 5–20-fold; a zip bomb thousands-fold)."""
+RATIO_CHECK_BYTES = 2**20
+DATE_RANGE = (dt.date(1900, 1, 1), dt.date(2099, 12, 31))
+"""Service dates a feed may carry: the first and the last day of the calendar must lie here."""
+
 
 # ----------------------------------------------------------------------------------------------
 # export
 # ----------------------------------------------------------------------------------------------
 def parse_clock(text: str, *, option: str = "--service-start") -> int:
     """'HH:MM:SS' → seconds after midnight."""
-    parts = str(text).split(":")
-    try:
-        h, m, s = (int(p) for p in parts)
-    except ValueError:
-        h = m = s = -1
-    if len(parts) != 3 or not (0 <= h < 48 and 0 <= m < 60 and 0 <= s < 60):
-        raise TransitnetError(f"{option} must be a time HH:MM:SS, got {text!r}")
+    m_ = re.fullmatch(r"([0-9]{1,2}):([0-9]{2}):([0-9]{2})", str(text))
+    h, m, s = (int(p) for p in m_.groups()) if m_ else (-1, -1, -1)
+    if not (0 <= h < 48 and 0 <= m < 60 and 0 <= s < 60):
+        raise TransitnetError(f"{option} must be a time HH:MM:SS from 00:00:00 to 47:59:59, "
+                              f"got {text!r}")
     return h * 3600 + m * 60 + s
 
 
@@ -73,11 +95,22 @@ def clock(seconds: float) -> str:
     return f"{t // 3600:02d}:{t % 3600 // 60:02d}:{t % 60:02d}"
 
 
-def parse_date(text: str, *, option: str = "--start-date") -> dt.date:
+def parse_date(text: str, *, option: str = "--start-date", days: int = 365) -> dt.date:
+    """'YYYYMMDD' → a date such that the `days`-day calendar from it stays in `DATE_RANGE`
+    (checked once here: past year 9999 `date` overflows, before 1900 gtfs-kit rejects it)."""
+    lo, hi = DATE_RANGE
+    last_start = hi - dt.timedelta(days=int(days) - 1)
+    rule = (f"a real calendar date YYYYMMDD from {lo:%Y%m%d} to {last_start:%Y%m%d} (the "
+            f"{days}-day calendar must end by {hi:%Y%m%d})")
     try:
-        return dt.datetime.strptime(str(text), "%Y%m%d").date()
+        if not re.fullmatch(r"[0-9]{8}", str(text)):
+            raise ValueError
+        d = dt.date(int(text[:4]), int(text[4:6]), int(text[6:]))
     except ValueError:
-        raise TransitnetError(f"{option} must be a date YYYYMMDD, got {text!r}") from None
+        raise TransitnetError(f"{option} must be {rule}; got {text!r}") from None
+    if not lo <= d <= last_start:
+        raise TransitnetError(f"{option} must be {rule}; got {text!r}")
+    return d
 
 
 def route_colours(n: int) -> list[tuple[str, str]]:
@@ -138,7 +171,8 @@ def feed_tables(city, network, *, alpha: float, service=None, crs: str | None = 
     crs = city_crs(city, crs)
     lonlat = check_crs_fits(city, crs)
     t0 = parse_clock(service_start)
-    first = parse_date(start_date) if start_date else dt.datetime.now(dt.timezone.utc).date()
+    first = parse_date(start_date, days=days) if start_date else \
+        dt.datetime.now(dt.timezone.utc).date()
     last = first + dt.timedelta(days=int(days) - 1)
     fr = freq_result or budget_frequencies(city, network, alpha, service=service)
     ids = city.node_ids
@@ -235,20 +269,214 @@ def write_feed_zip(tables: dict[str, pd.DataFrame], path) -> None:
                 zf.writestr(info, buf.getvalue())
 
 
-def read_feed(path):
-    """The feed at `path` (a zip or a folder) as a gtfs-kit Feed; a file that is no feed is a
-    one-line error naming it."""
-    import gtfs_kit
+@dataclass
+class FeedSource:
+    """Where a feed's tables came from, for messages: `where[table]` is 'feed.zip, member
+    stops.txt' (or the file of a folder feed); `rows[table]` its data rows (0: a header
+    only), absent for a member the feed lacks; `empty`: tables whose file is empty."""
 
+    path: str
+    where: dict[str, str] = field(default_factory=dict)
+    rows: dict[str, int] = field(default_factory=dict)
+    empty: set[str] = field(default_factory=set)
+
+    def place(self, table: str) -> str:
+        return self.where.get(table, f"{self.path}, {table}.txt")
+
+
+def _mib(n: int) -> str:
+    return f"{n / 2**20:,.1f} MiB" if n >= 2**20 else f"{n / 1024:,.1f} KiB"
+
+
+def _unsafe_name(name: str) -> bool:
+    """An absolute path, a drive letter or a '..' component: a member that would land outside
+    the folder it is extracted to (zip slip)."""
+    parts = re.split(r"[\\/]", name)
+    return (name.startswith(("/", "\\")) or bool(re.match(r"^[A-Za-z]:", name))
+            or ".." in parts)
+
+
+def check_archive(path, infos) -> None:
+    """The member count, names, encryption and sizes of a feed zip against the stated limits
+    (module doc), before anything is decompressed."""
+    path = str(path)
+    if len(infos) > MAX_FEED_MEMBERS:
+        raise DataError(f"not a GTFS feed: the archive holds {len(infos)} members; the limit is "
+                        f"{MAX_FEED_MEMBERS}", file=path)
+    seen, total = set(), 0
+    for info in infos:
+        name = info.filename
+        where = f"{path}, member {name!r}"
+        if _unsafe_name(name):
+            raise DataError("refused: an absolute path or a '..' component (it would land "
+                            "outside the feed's folder)", file=where)
+        if name in seen:
+            raise DataError("appears twice in the archive", file=where)
+        seen.add(name)
+        if info.flag_bits & 0x1:
+            raise DataError("is encrypted; a GTFS feed's members must be plain", file=where)
+        if info.file_size > MAX_MEMBER_BYTES:
+            raise DataError(f"expands to {_mib(info.file_size)}; the limit is "
+                            f"{_mib(MAX_MEMBER_BYTES)} per member", file=where)
+        if info.file_size > RATIO_CHECK_BYTES and \
+                info.file_size > MAX_COMPRESSION_RATIO * max(info.compress_size, 1):
+            raise DataError(f"expands {info.file_size / max(info.compress_size, 1):,.0f}-fold "
+                            f"({_mib(info.compress_size)} to {_mib(info.file_size)}); the limit "
+                            f"is {MAX_COMPRESSION_RATIO}-fold (a zip bomb?)", file=where)
+        total += info.file_size
+    if total > MAX_FEED_BYTES:
+        raise DataError(f"not a GTFS feed: the members expand to {_mib(total)} in all; the limit "
+                        f"is {_mib(MAX_FEED_BYTES)}", file=path)
+
+
+_NUMERIC = {"float": float, "Int8": np.int8, "Int16": np.int16, "Int32": np.int32}
+
+
+def _first_bad_line(opener, where: str) -> None:
+    """Name the first line of a member that is not UTF-8 (after a UnicodeDecodeError)."""
+    with opener() as raw:
+        for n, line in enumerate(raw, 1):
+            try:
+                line.decode("utf-8-sig" if n == 1 else "utf-8")
+            except UnicodeDecodeError as exc:
+                raise DataError(f"not UTF-8 text (byte {line[exc.start:exc.start + 1]!r} at "
+                                f"column {exc.start + 1}); save the file as UTF-8",
+                                file=where, line=n) from None
+    raise DataError("not UTF-8 text; save the file as UTF-8", file=where)
+
+
+def _read_table(opener, where: str, table: str) -> pd.DataFrame | None:
+    """One GTFS table from a binary stream: every column read as text, then the numeric columns
+    (gtfs-kit's types) checked value by value. None for an empty file. The DataFrame's index is
+    the 0-based data row, so that line = index + 2 (blank lines are kept out of the rows but
+    counted)."""
+    import gtfs_kit.constants as cs
+
+    try:
+        with opener() as raw:
+            text = io.TextIOWrapper(raw, encoding="utf-8-sig", newline="")
+            df = pd.read_csv(text, dtype=str, skip_blank_lines=False)
+    except pd.errors.EmptyDataError:
+        return None
+    except UnicodeDecodeError:
+        _first_bad_line(opener, where)
+    except pd.errors.ParserError as exc:
+        msg = " ".join(str(exc).split())
+        m = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", msg)
+        if m:
+            raise DataError(f"expected {m.group(1)} fields (as in the header), saw {m.group(3)}",
+                            file=where, line=int(m.group(2))) from None
+        raise DataError(f"not a readable CSV table ({msg})", file=where) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    df = df.dropna(how="all")  # blank lines (their index keeps the line numbers)
+    for col in df.columns:
+        typ = str(cs.DTYPE.get(col, "string"))
+        if typ not in _NUMERIC:
+            df[col] = df[col].astype("string")
+            continue
+        raw_col = df[col].str.strip()
+        num = pd.to_numeric(raw_col, errors="coerce")
+        bad = num.isna() & raw_col.notna() & (raw_col != "")
+        kind = "a number"
+        if typ != "float":
+            info = np.iinfo(_NUMERIC[typ])
+            kind = f"a whole number in {info.min}..{info.max}"
+            bad |= num.notna() & ((num % 1 != 0) | (num < info.min) | (num > info.max))
+        elif num.notna().any():
+            bad |= num.notna() & ~np.isfinite(num)
+        if bad.any():
+            i = bad[bad].index[0]
+            raise DataError(f"{col} must be {kind}, got {df.at[i, col]!r}", file=where,
+                            line=int(i) + 2, value=df.at[i, col])
+        df[col] = num.astype(typ)
+    return df
+
+
+def _feed_files(path: Path):
+    """(member name, table, size, opener) of a feed's GTFS tables, a zip checked first; for a
+    zip, also the open ZipFile to close."""
+    import gtfs_kit.constants as cs
+
+    known = set(cs.GTFS_REF["table"])
+    if path.is_dir():
+        files = [p for p in sorted(path.iterdir()) if p.is_file() and p.suffix == ".txt"
+                 and p.stem in known]
+        total = 0
+        for p in files:
+            size = p.stat().st_size
+            total += size
+            if size > MAX_MEMBER_BYTES:
+                raise DataError(f"is {_mib(size)}; the limit is {_mib(MAX_MEMBER_BYTES)} per "
+                                f"table", file=str(p))
+        if total > MAX_FEED_BYTES:
+            raise DataError(f"the tables hold {_mib(total)} in all; the limit is "
+                            f"{_mib(MAX_FEED_BYTES)}", file=str(path))
+        return None, [(str(p), p.stem, p.stat().st_size, (lambda p=p: open(p, "rb")))
+                      for p in files]
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError) as exc:
+        raise DataError(f"not a readable GTFS feed (not a zip archive, or a truncated or damaged "
+                        f"one: {' '.join(str(exc).split()) or type(exc).__name__})",
+                        file=str(path)) from None
+    try:
+        infos = zf.infolist()
+        check_archive(path, infos)
+    except BaseException:
+        zf.close()
+        raise
+    out = []
+    for info in infos:  # tables at the top of the archive, as gtfs-kit reads them
+        name = info.filename
+        if "/" in name or not name.endswith(".txt") or name[:-4] not in known:
+            continue
+        out.append((f"{path}, member {name}", name[:-4], info.file_size,
+                    (lambda info=info: zf.open(info))))
+    return zf, out
+
+
+def read_tables(path) -> tuple[dict[str, pd.DataFrame], FeedSource]:
+    """The GTFS tables of the feed at `path` (zip or folder) as gtfs-kit reads them (column
+    names stripped, gtfs-kit's dtypes), read as streams within the module's limits."""
     path = Path(path)
     if not path.exists():
         raise DataError("GTFS feed not found", file=str(path))
+    src = FeedSource(str(path))
+    zf, files = _feed_files(path)
+    tables: dict[str, pd.DataFrame] = {}
     try:
-        return gtfs_kit.read_feed(path, dist_units="m")
-    except (zipfile.BadZipFile, shutil.ReadError, ValueError, KeyError,
-            pd.errors.ParserError) as exc:
-        raise DataError(f"not a readable GTFS feed ({' '.join(str(exc).split()) or type(exc).__name__})",
-                        file=str(path)) from None
+        for where, table, _, opener in files:
+            src.where[table] = where
+            try:
+                df = _read_table(opener, where, table)
+            except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError,
+                    OSError) as exc:
+                if zf is None and isinstance(exc, OSError):  # a folder's file: as it is
+                    raise
+                raise DataError(f"a damaged member ({' '.join(str(exc).split()) or type(exc).__name__})",
+                                file=where) from None
+            if df is None:
+                src.empty.add(table)
+                continue
+            src.rows[table] = len(df)
+            if len(df):
+                tables[table] = df
+    finally:
+        if zf is not None:
+            zf.close()
+    return tables, src
+
+
+def read_feed(path):
+    """The feed at `path` (a zip or a folder) as a gtfs-kit Feed, read by `read_tables` (module
+    doc: limits, streams); a file that is no feed is a one-line error naming it. The Feed's
+    `transitnet_source` says where each table came from."""
+    import gtfs_kit
+
+    tables, src = read_tables(path)
+    feed = gtfs_kit.Feed(dist_units="m", **tables)
+    feed.transitnet_source = src
+    return feed
 
 
 def validate_feed(path) -> pd.DataFrame:
@@ -306,28 +534,111 @@ class TripPattern:
     both_directions: bool = False
 
 
+REQUIRED = {"stops": ("stop_id", "stop_lat", "stop_lon"), "routes": ("route_id",),
+            "trips": ("route_id", "trip_id"), "stop_times": ("trip_id", "stop_id", "stop_sequence")}
+"""The tables and columns an import reads (frequencies.txt is optional)."""
+
+
+def _source(feed) -> FeedSource:
+    return getattr(feed, "transitnet_source", None) or FeedSource("GTFS feed")
+
+
+def check_import_tables(feed) -> None:
+    """Every table an import needs is there with rows and its columns, else one line saying
+    which file is missing, empty or lacks what."""
+    src = _source(feed)
+    absent = [f"{t}.txt" for t in REQUIRED if t not in src.rows and t not in src.empty
+              and getattr(feed, t) is None]
+    if absent:
+        raise DataError(f"the feed lacks {', '.join(absent)} (an import needs stops.txt, "
+                        f"routes.txt, trips.txt and stop_times.txt)", file=src.path)
+    for t, cols in REQUIRED.items():
+        df = getattr(feed, t)
+        if df is None:
+            what = "is an empty file" if t in src.empty else "has a header but no rows"
+            count = {"trips": "0 trips", "stop_times": "0 stop times", "stops": "0 stops",
+                     "routes": "0 routes"}[t]
+            raise DataError(f"{what} ({count}): nothing to import", file=src.place(t))
+        missing = [c for c in cols if c not in df.columns]
+        if missing:
+            raise DataError(f"lacks the column {missing[0]} (header: "
+                            f"{', '.join(map(str, df.columns))})", file=src.place(t), line=1)
+        for c in cols:
+            if c in ("stop_lat", "stop_lon"):  # needed of the stops routes use only (below)
+                continue
+            empty = df[c].isna() | (df[c].astype("string").str.strip() == "")
+            if empty.any():
+                raise DataError(f"{c} is empty", file=src.place(t),
+                                line=int(empty[empty].index[0]) + 2)
+
+
+def _line(df, i) -> int:
+    return int(df.index[i]) + 2
+
+
 def trip_patterns(feed) -> list[TripPattern]:
     """Every distinct (route, stop sequence) of the feed, a pattern and its reverse merged into
-    one bidirectional pattern (the direction listed first), in the feed's route order."""
-    st = feed.stop_times
-    if st is None or feed.trips is None or feed.routes is None or feed.stops is None:
-        raise DataError("the feed needs stops.txt, routes.txt, trips.txt and stop_times.txt")
+    one bidirectional pattern (the direction listed first), in the feed's route order. A trip
+    naming a route routes.txt lacks, a stop time naming a trip trips.txt lacks, a stop_id
+    listed twice and a trip with two stops at one stop_sequence are errors naming the line."""
+    check_import_tables(feed)
+    src = _source(feed)
+    routes_t, trips_t, st = feed.routes, feed.trips, feed.stop_times
+    for df, col, table in ((routes_t, "route_id", "routes"), (trips_t, "trip_id", "trips"),
+                           (feed.stops, "stop_id", "stops")):
+        ids = df[col].astype(str)
+        dup = ids.duplicated()
+        if dup.any():
+            j = int(np.flatnonzero(dup.to_numpy())[0])
+            first = int(np.flatnonzero((ids == ids.iloc[j]).to_numpy())[0])
+            raise DataError(f"{col} {ids.iloc[j]!r} appears twice (also line "
+                            f"{_line(df, first)})", file=src.place(table), line=_line(df, j),
+                            value=ids.iloc[j])
+    route_ids = set(routes_t["route_id"].astype(str))
+    unknown = ~trips_t["route_id"].astype(str).isin(route_ids)
+    if unknown.any():
+        j = int(np.flatnonzero(unknown.to_numpy())[0])
+        rid = str(trips_t["route_id"].iloc[j])
+        raise DataError(f"trip {str(trips_t['trip_id'].iloc[j])!r} names route_id {rid!r}, which "
+                        f"routes.txt lacks", file=src.place("trips"), line=_line(trips_t, j),
+                        value=rid)
+    trip_ids = set(trips_t["trip_id"].astype(str))
+    unknown = ~st["trip_id"].astype(str).isin(trip_ids)
+    if unknown.any():
+        j = int(np.flatnonzero(unknown.to_numpy())[0])
+        tid = str(st["trip_id"].iloc[j])
+        raise DataError(f"names trip_id {tid!r}, which trips.txt lacks",
+                        file=src.place("stop_times"), line=_line(st, j), value=tid)
+    twice = st.assign(_t=st["trip_id"].astype(str)).duplicated(["_t", "stop_sequence"])
+    if twice.any():
+        j = int(np.flatnonzero(twice.to_numpy())[0])
+        raise DataError(f"trip {str(st['trip_id'].iloc[j])!r} has two stops at stop_sequence "
+                        f"{st['stop_sequence'].iloc[j]}", file=src.place("stop_times"),
+                        line=_line(st, j))
     st = st.assign(stop_sequence=pd.to_numeric(st["stop_sequence"])).sort_values(
         ["trip_id", "stop_sequence"], kind="stable")
     seqs = st.groupby("trip_id", sort=False)["stop_id"].agg(lambda s: tuple(map(str, s)))
     heads: dict[str, list[int]] = {}
-    if feed.frequencies is not None and len(feed.frequencies):
-        for tid, h in zip(feed.frequencies["trip_id"], feed.frequencies["headway_secs"]):
+    fq = feed.frequencies
+    if fq is not None and len(fq):
+        for col in ("trip_id", "headway_secs"):
+            if col not in fq.columns:
+                raise DataError(f"lacks the column {col}", file=src.place("frequencies"), line=1)
+        for j, (tid, h) in enumerate(zip(fq["trip_id"], fq["headway_secs"])):
+            if pd.isna(h) or int(h) <= 0:
+                raise DataError(f"headway_secs must be a whole number of seconds >= 1, got "
+                                f"{'nothing' if pd.isna(h) else int(h)}",
+                                file=src.place("frequencies"), line=_line(fq, j))
             heads.setdefault(str(tid), []).append(int(h))
     names = {}
-    for _, r in feed.routes.iterrows():
+    for _, r in routes_t.iterrows():
         short, long_ = r.get("route_short_name"), r.get("route_long_name")
         names[str(r["route_id"])] = str(short) if isinstance(short, str) and short.strip() \
-            else str(long_)
+            else str(long_) if isinstance(long_, str) and long_.strip() else str(r["route_id"])
     out: list[TripPattern] = []
     index: dict[tuple, TripPattern] = {}
     order = {rid: i for i, rid in enumerate(names)}
-    trips = feed.trips.assign(_o=feed.trips["route_id"].astype(str).map(order)).sort_values(
+    trips = trips_t.assign(_o=trips_t["route_id"].astype(str).map(order)).sort_values(
         "_o", kind="stable")
     for _, t in trips.iterrows():
         tid, rid = str(t["trip_id"]), str(t["route_id"])
@@ -380,9 +691,12 @@ class ImportReport:
 
 
 def read_gtfs_network(path, city, *, crs: str | None = None,
-                      max_stop_distance_m: float = DEFAULT_MAX_STOP_DISTANCE_M):
+                      max_stop_distance_m: float = DEFAULT_MAX_STOP_DISTANCE_M,
+                      constraints=None):
     """A GTFS feed as a `RouteNetwork` on `city` (stop sequences, like an existing-routes
-    file) and its `ImportReport`. Errors name the feed, the stop or the route."""
+    file) and its `ImportReport`. With `constraints` (DesignConstraints) the network is held to
+    K, L_min, L_max as a routes JSON file is. Errors name the feed, the member, the line, the
+    stop or the route."""
     from scipy.spatial import cKDTree
 
     from transitnet.data.loaders import check_stop_sequence, expand_stop_sequence
@@ -392,21 +706,30 @@ def read_gtfs_network(path, city, *, crs: str | None = None,
     path = Path(path)
     crs = city_crs(city, crs)
     feed = read_feed(path)
+    src = feed.transitnet_source
     patterns = trip_patterns(feed)
     if not patterns:
-        raise DataError("no trips with stop times: nothing to import", file=str(path))
-    stops = feed.stops.assign(stop_id=feed.stops["stop_id"].astype(str)).set_index("stop_id")
+        raise DataError("no trip of trips.txt has stop times in stop_times.txt: nothing to "
+                        "import", file=str(path))
+    st = feed.stop_times
+    stops = feed.stops.assign(stop_id=feed.stops["stop_id"].astype(str),
+                              _line=feed.stops.index + 2).set_index("stop_id")
     used = sorted({s for p in patterns for s in p.stop_ids})
     missing = [s for s in used if s not in stops.index]
     if missing:
-        raise DataError(f"stop_times.txt names stop {missing[0]!r}, which stops.txt lacks",
-                        file=str(path), value=missing[0])
+        j = int(np.flatnonzero((st["stop_id"].astype(str) == missing[0]).to_numpy())[0])
+        raise DataError(f"names stop_id {missing[0]!r}, which stops.txt lacks",
+                        file=src.place("stop_times"), line=_line(st, j), value=missing[0])
     lat = pd.to_numeric(stops.loc[used, "stop_lat"], errors="coerce").to_numpy(float)
     lon = pd.to_numeric(stops.loc[used, "stop_lon"], errors="coerce").to_numpy(float)
     bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180))
     if bad.any():
         s = used[int(np.flatnonzero(bad)[0])]
-        raise DataError(f"stop {s!r} has no valid stop_lat/stop_lon", file=str(path), value=s)
+        row = stops.loc[s]
+        shown = ["empty" if pd.isna(row[k]) else f"{row[k]:g}" for k in ("stop_lat", "stop_lon")]
+        raise DataError(f"stop {s!r} has no valid position (stop_lat {shown[0]}, stop_lon "
+                        f"{shown[1]}; latitude -90..90, longitude -180..180)",
+                        file=src.place("stops"), line=int(row["_line"]), value=s)
     xy = from_lonlat(np.column_stack([lon, lat]), crs)
     dist, node = cKDTree(np.asarray(city.xy, dtype=float)).query(xy)
     matches = {s: StopMatch(s, int(n), float(d)) for s, n, d in zip(used, node, dist)}
@@ -417,19 +740,25 @@ def read_gtfs_network(path, city, *, crs: str | None = None,
                         f"of {city.name} (node {city.node_ids[m.node]}); the limit is "
                         f"{max_stop_distance_m:g} m (wrong city or CRS?)", file=str(path),
                         value=m.stop_id)
-    routes = []
+    routes, lines = [], []
+    route_line = {str(r): _line(feed.routes, j) for j, r in enumerate(feed.routes["route_id"])}
     for p in patterns:
         nodes = [matches[s].node for s in p.stop_ids]
         nodes = [v for j, v in enumerate(nodes) if j == 0 or v != nodes[j - 1]]
-        check_stop_sequence(city, p.name, nodes, path, None)
+        where = f"{src.place('routes')}, line {route_line[p.route_id]}"
+        check_stop_sequence(city, p.name, nodes, where, None)
         try:
             walk, mask = expand_stop_sequence(city, nodes)
         except ValueError as exc:
-            raise DataError(f"route {p.name!r}: {exc}", file=str(path)) from None
+            raise DataError(f"route {p.name!r}: {exc}", file=where) from None
         routes.append(Route(walk, p.name, stops=mask))
+        lines.append(where)
     net = RouteNetwork(city, routes)
     try:
-        net.validate(None)
+        net.validate(constraints)
+    except RouteError as exc:  # as for a routes file: the route's line, else the feed
+        where = lines[exc.route] if exc.route is not None else str(path)
+        raise RouteError(f"{where}: {exc}", route=exc.route) from None
     except TransitnetError as exc:
         raise DataError(str(exc), file=str(path)) from None
     return net, ImportReport(str(path), len(patterns), matches)

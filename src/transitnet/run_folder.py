@@ -1,0 +1,229 @@
+"""A run folder (`--out DIR`) belongs to one kind of run, and while a run works in it, to that run.
+
+- **One kind per folder.** `experiment`, `frontier` (experiment with several fleet budgets),
+  `benchmark` and `train` each keep their own files; a folder's kind is read from the record its
+  run writes (experiment.json, frontier.csv or budget_<B>/, benchmark.json, config.json /
+  checkpoint.pt) and, before that record exists (e.g. while an experiment trains its
+  policies), from the kind noted in DIR/.lock. A run of another kind is refused with one line
+  naming the folder and what it holds, before anything in it is touched.
+- **One running run per folder.** `claim` holds an exclusive, non-blocking OS lock (`flock`) on
+  DIR/.lock from the run's first write to its end; a second run stops at once with an error
+  naming the folder and the pid of the run holding it. The kernel drops the lock when its
+  holder's last descriptor closes (process end, `kill -9` included), so a lock held by no live
+  process is simply taken. Forked workers close their copy (`forget_locks_in_child`): the lock
+  means exactly "the run's own process is alive", never "some leftover child is".
+- **A refused run leaves nothing behind.** When the claimed block fails before anything but the
+  lock file was written, the lock file and the folders the claim made are removed again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from contextlib import contextmanager
+from pathlib import Path
+
+from transitnet.errors import TransitnetError
+
+LOCK_NAME = ".lock"
+KINDS = {
+    "experiment": ("an experiment", ("experiment.json",)),
+    "frontier": ("a cost–service frontier", ("frontier.csv",)),
+    "benchmark": ("a benchmark", ("benchmark.json",)),
+    "train": ("a training run", ("config.json", "checkpoint.pt")),
+}
+"""kind -> (what the messages call it, the files that record it)."""
+FRONTIER_PREFIX = "budget_"
+"""A frontier's per-budget experiments: DIR/budget_<B>/ (see experiments.runner.budget_folder)."""
+
+_HELD: set[int] = set()
+"""Descriptors of the locks this process holds (closed by `forget_locks_in_child`)."""
+
+
+def _noun(kind: str) -> str:
+    return KINDS[kind][0] if kind in KINDS else f"a {kind} run"
+
+
+def _read_record(path: Path) -> dict:
+    """The lock file's note {kind, pid, host} ({} when absent or unreadable: it is only a note)."""
+    try:
+        with open(path, "rb") as fh:
+            obj = json.loads(fh.read(4096).decode("utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return obj if isinstance(obj, dict) else {}
+
+
+def folder_kinds(out) -> dict[str, str]:
+    """{kind: the file that shows it} of what `out` holds (empty for a new or foreign folder)."""
+    out = Path(out)
+    if not out.is_dir():
+        return {}
+    found = {}
+    for kind, (_, files) in KINDS.items():
+        for name in files:
+            if (out / name).is_file():
+                found.setdefault(kind, name)
+    try:
+        budgets = sorted(p.name for p in out.iterdir()
+                         if p.name.startswith(FRONTIER_PREFIX) and p.is_dir())
+    except OSError:
+        budgets = []
+    if budgets:
+        found.setdefault("frontier", budgets[0] + "/")
+    if not found:
+        noted = _read_record(out / LOCK_NAME).get("kind")
+        if noted in KINDS:
+            found[noted] = LOCK_NAME
+    return found
+
+
+def check_kind(out, kind: str) -> None:
+    """Refuse `out` when it holds a run of another kind than `kind` (one line, nothing touched)."""
+    other = {k: f for k, f in folder_kinds(out).items() if k != kind}
+    if other:
+        what = " and ".join(f"{_noun(k)} ({Path(out) / f})" for k, f in other.items())
+        raise TransitnetError(f"--out {out} holds {what}; {_noun(kind)} needs a folder of its "
+                              f"own: use another --out folder")
+
+
+def _pid_alive(pid) -> bool:
+    if isinstance(pid, bool) or not isinstance(pid, int) or pid <= 0:
+        return True  # unknown: do not claim it has ended
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _busy(out: Path, path: Path, kind: str) -> TransitnetError:
+    rec = _read_record(path)
+    noun = _noun(rec.get("kind", kind))
+    pid = rec.get("pid")
+    same_host = rec.get("host") == socket.gethostname()
+    if same_host and not _pid_alive(pid):
+        return TransitnetError(
+            f"{out} is locked ({path}) by a process left over from {noun} (pid {pid}) that has "
+            f"ended; end the process that still holds the lock (`fuser -v {path}` names it) "
+            f"and rerun")
+    who = f" (pid {pid})" if isinstance(pid, int) and not isinstance(pid, bool) else ""
+    return TransitnetError(f"{out} is in use by another running {noun.split(' ', 1)[1]}{who}, "
+                           f"which holds {path}; wait for it to end or use another --out folder")
+
+
+def _lock(out: Path, kind: str) -> int:
+    """Open and flock out/.lock; the descriptor (its file is still the one at the path)."""
+    import fcntl
+
+    path = out / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise _busy(out, path, kind) from None
+        except BaseException:
+            os.close(fd)
+            raise
+        try:  # a refused run may have removed the file between open and flock: lock the new one
+            st, now = os.fstat(fd), os.stat(path)
+            if (st.st_dev, st.st_ino) == (now.st_dev, now.st_ino):
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+def _made_folders(out: Path) -> list[Path]:
+    """The folders `out.mkdir(parents=True)` would create, deepest first."""
+    made, p = [], out
+    while not p.exists() and p != p.parent:
+        made.append(p)
+        p = p.parent
+    return made
+
+
+@contextmanager
+def claim(out, kind: str):
+    """Make `out` (parents included) and hold it for one run of `kind` until the block ends.
+
+    Checks the folder's kind before making anything and again under the lock; notes the kind
+    and this process's pid in the lock file. A block that fails while the folder holds nothing
+    but the lock file undoes the claim (lock file and the folders it made removed)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise TransitnetError(f"--out {out}: is a file, not a folder")
+    check_kind(out, kind)
+    made = _made_folders(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    had_lock = path.exists()
+    fd = _lock(out, kind)
+    old = b""
+    ok = False
+    try:
+        old = os.pread(fd, 4096, 0)
+        check_kind(out, kind)  # a run of another kind may have ended just before we locked
+        note = json.dumps({"kind": kind, "pid": os.getpid(), "host": socket.gethostname()})
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (note + "\n").encode(), 0)
+        _HELD.add(fd)
+        yield out
+        ok = True
+    finally:
+        _HELD.discard(fd)
+        try:
+            if not ok:
+                _undo(out, path, fd, had_lock, old, made)
+        finally:
+            os.close(fd)
+
+
+def _undo(out: Path, path: Path, fd: int, had_lock: bool, old: bytes, made: list[Path]) -> None:
+    """Undo a claim whose run wrote nothing (still holding the lock, so no run sees it half)."""
+    try:
+        if [p.name for p in out.iterdir()] != [LOCK_NAME]:
+            return  # the run wrote something: it stays, and so does the lock file beside it
+        if had_lock:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, old, 0)
+            return
+        path.unlink()
+        for folder in made:
+            folder.rmdir()
+    except OSError:
+        pass  # best effort: a folder that is not empty any more is someone's
+
+
+def forget_locks_in_child() -> None:
+    """In a forked worker: close the inherited lock descriptors (never unlock them: the lock is
+    shared with the parent, which keeps holding it)."""
+    for fd in list(_HELD):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD.clear()
+
+
+def holds_run_folder(kind: str, arg: str = "out_dir"):
+    """Decorator: run the function with its `arg` folder claimed for `kind` (see `claim`)."""
+    import functools
+    import inspect
+
+    def wrap(fn):
+        sig = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            with claim(sig.bind(*args, **kwargs).arguments[arg], kind):
+                return fn(*args, **kwargs)
+
+        return run
+
+    return wrap

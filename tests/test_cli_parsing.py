@@ -276,3 +276,11 @@ def test_real_run_records_the_typed_grid(data_dir, tmp_path):
     for row in rows:  # both seeds evaluated, their mean is the row's reward
         per_seed = [float(row["reward.sim_seed_2"]), float(row["reward.sim_seed_5"])]
         assert float(row["reward"]) == pytest.approx(sum(per_seed) / 2)
+    # summary.md: R_final over designs × seeds, mean ± sample std of the row's two seeds
+    summary = (out / "summary.md").read_text()
+    for row in rows:
+        a, b = float(row["reward.sim_seed_2"]), float(row["reward.sim_seed_5"])
+        mean, sd = (a + b) / 2, abs(a - b) / 2 ** 0.5  # sample std of two values
+        section = summary.split(f"### α = {row['alpha']}")[1].split("###")[0]
+        line = next(x for x in section.splitlines() if "designs × seeds" in x)
+        assert line.endswith(f"| {mean:.2f} ± {sd:.2f} |"), line

@@ -30,7 +30,7 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     from transitnet.sim import evaluate
     from transitnet.sim.metrics import summary_table_rows
 
-    check_scenario_options(alpha=alpha, seed=seed, mode=mode)
+    check_scenario_options(alpha=alpha, seed=seed, mode=mode, evaluation=False)
     check_scenario_options(alpha=alpha, seed=sim_seed, seed_option="--sim-seed")
     if init not in INITS:
         raise TransitnetError(f"--init must be one of {', '.join(INITS)}, got {init!r}")

@@ -98,14 +98,17 @@ def load_gtfs_arg(c, routes: str, constraints=None):
 
 
 def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python",
-                           seed_option: str = "--seed") -> None:
+                           seed_option: str = "--seed", evaluation: bool = True) -> None:
     """The one scenario rule (`sim.scenario`), its messages prefixed with the option that
-    carried the value (`seed_option`: the name the command gives its simulation seed)."""
+    carried the value (`seed_option`: the name the command gives its seed). `evaluation`: the
+    seed is a simulation seed of an evaluation, so the training range (2^62..) is refused; a
+    design seed (random starts, samples) only has to be a seed."""
     from transitnet.sim.scenario import (validate_alpha, validate_engine,
-                                         validate_evaluation_seed, validate_mode)
+                                         validate_evaluation_seed, validate_mode, validate_seed)
 
     for option, check, value in (("--alpha", validate_alpha, alpha),
-                                 (seed_option, validate_evaluation_seed, seed),
+                                 (seed_option, validate_evaluation_seed if evaluation
+                                  else validate_seed, seed),
                                  ("--mode", validate_mode, mode),
                                  ("--engine", validate_engine, engine)):
         try:

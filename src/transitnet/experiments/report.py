@@ -107,8 +107,24 @@ def aggregate(rows: list[dict]) -> dict:
             if vals.size:
                 sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
                 stats[col] = (float(vals.mean()), sd, int(vals.size))
+        per_seed = _per_seed_rewards(rs)
+        if per_seed.size > len(rs):  # several simulation seeds: the spread over both
+            stats[SEED_SPREAD] = (float(per_seed.mean()), float(per_seed.std(ddof=1)),
+                                  int(per_seed.size))
         out[key] = stats
     return out
+
+
+SEED_SPREAD = "reward.designs_x_seeds"
+"""aggregate's key of R_final over every (design, simulation seed) pair: with several seeds a
+row's `reward` is its mean over the seeds, so the spread over designs alone hides the seeds'."""
+
+
+def _per_seed_rewards(rows: list[dict]) -> np.ndarray:
+    """R_final of every (row, simulation seed) pair, from the rows' `reward.sim_seed_S`."""
+    arr = np.array([_f(v) for r in rows for k, v in r.items()
+                    if k.startswith("reward.sim_seed_")], dtype=float)
+    return arr[np.isfinite(arr)]
 
 
 def _order(designers) -> list[str]:
@@ -200,7 +216,9 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
         *_learned_lines(settings),
         f"- rows: {len(rows)}; time spent designing {total_s:.0f} s, evaluating {total_e:.0f} s"
         + (f"; wall time of the last run {elapsed_s:.0f} s" if elapsed_s is not None else ""),
-        "- cells: mean ± sample std over designs (single designs: the value)", "",
+        "- cells: mean ± sample std over designs (single designs: the value); with several "
+        "simulation seeds a row's metrics are its means over the seeds, and the row *designs × "
+        "seeds* is R_final's mean ± sample std over every (design, seed) pair", "",
     ]
     for init in inits:
         lines += [f"## {INIT_LABELS.get(init, init).capitalize()}", ""]
@@ -214,6 +232,10 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
             for col, label, arrow in METRICS + EXTRA + COST:
                 cells = [_cell(agg[(init, a, d)].get(col), col) for d in ds]
                 lines.append(f"| {label} {arrow} | " + " | ".join(cells) + " |")
+                if col == "reward" and any(SEED_SPREAD in agg[(init, a, d)] for d in ds):
+                    cells = [_cell(agg[(init, a, d)].get(SEED_SPREAD), col) for d in ds]
+                    lines.append(f"| {label}, designs × seeds {arrow} | " + " | ".join(cells)
+                                 + " |")
             lines.append("")
     return "\n".join(lines) + "\n"
 

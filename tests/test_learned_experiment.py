@@ -128,7 +128,7 @@ def test_policies_dir_and_missing_policies(tmp_path, data_dir):
     (["--designers", "learned", "--policy", "x.pt", "--train-episodes", "3"],
      "--policy names one that exists"),
     (["--designers", "learned_best_of_n", "--learned-samples", "0"],
-     "--learned-samples must be a whole number >= 1"),
+     "--learned-samples must be in 1..100,000, got 0"),
     (["--designers", "learned", "--policy", "nowhere/policy.pt"], "no such policy file"),
 ])
 def test_bad_learned_options(tmp_path, data_dir, args, message):

@@ -30,3 +30,18 @@ def bloomington(data_dir):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         return load_city("bloomington")
+
+
+@pytest.fixture(autouse=True)
+def no_debian_javascript(tmp_path_factory, monkeypatch):
+    """Every test runs as on a machine without Debian's libjs-leaflet / libjs-jquery (issue 18):
+    the overrides point at an empty folder and the Debian folders at nowhere, so a page can
+    inline Leaflet and jQuery only from the XStatic packages transitnet depends on."""
+    from transitnet.outputs import webmap
+
+    empty = tmp_path_factory.mktemp("no-javascript-here")
+    monkeypatch.setenv("TRANSITNET_LEAFLET_DIR", str(empty))
+    monkeypatch.setenv("TRANSITNET_JQUERY_DIR", str(empty))
+    monkeypatch.setattr(webmap, "LOCAL_JS", {
+        name: (var, module, str(empty / "debian" / name), js, css)
+        for name, (var, module, _debian, js, css) in webmap.LOCAL_JS.items()})

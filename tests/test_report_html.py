@@ -15,10 +15,8 @@ from browser_helpers import check_map_drawn, chromium, javascript_errors, open_p
 from transitnet.cli import app
 from transitnet.experiments import ExperimentSettings, run_experiment
 from transitnet.outputs.html_report import invocation
-from transitnet.outputs.webmap import local_script
 
 runner = CliRunner()
-SELF_CONTAINED = bool(local_script("leaflet") and local_script("jquery"))
 
 
 def _external_refs(text: str) -> list[str]:
@@ -50,8 +48,7 @@ def test_simulate_report(data_dir, tmp_path, monkeypatch):
     assert re.search(r"<td>A</td><td>4</td>", text) and re.search(r"<td>B</td><td>2</td>", text)
     assert f"<pre class='command' id='command'>transitnet simulate --city bloomington --routes " \
            f"{design} --alpha 0.3 --json {js} --report {rep}</pre>" in html.unescape(text)
-    if SELF_CONTAINED:
-        assert _external_refs(text) == []
+    assert _external_refs(text) == []  # Leaflet and jQuery inlined from XStatic (issue 18)
 
 
 def test_simulate_report_bad_paths_refused_before_the_run(data_dir, tmp_path):
@@ -89,8 +86,7 @@ def test_experiment_report(data_dir, tmp_path):
     for d, label in (("random_walk", "Random walk"), ("greedy_demand", "Greedy demand")):
         assert (f"best {label}: random start, α = 0.3, seed {best[d]['seed']}, R_final "
                 f"{float(best[d]['reward']):.2f}") in text
-    if SELF_CONTAINED:
-        assert _external_refs(text) == []
+    assert _external_refs(text) == []  # Leaflet and jQuery inlined from XStatic (issue 18)
     _small_experiment(tmp_path / "nomaps", maps=False)
     assert "<iframe" not in (tmp_path / "nomaps" / "report.html").read_text()
 

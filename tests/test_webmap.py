@@ -53,8 +53,8 @@ def test_map_layers_popups_and_compare(bloomington):
     assert "transit centre (node 96)" in text
     # colours as in the GTFS feed and the PNG maps (tab20)
     assert '"color": "#1F77B4"' in text
-    if local_script("leaflet") and local_script("jquery"):  # self-contained offline
-        assert not re.search(r"<script src=|<link rel=\"stylesheet\"", page_html(m))
+    assert local_script("leaflet") and local_script("jquery")  # the XStatic packages (issue 18)
+    assert not re.search(r"<script src=|<link rel=\"stylesheet\"", page_html(m))  # offline
 
 
 def test_map_of_a_city_without_crs_is_plain_xy(data_dir):

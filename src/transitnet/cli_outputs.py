@@ -129,7 +129,7 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
     from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
                                         load_network_arg, require_demand,
                                         sim_config_from_options)
-    from transitnet.outputs.webmap import build_map, write_map_html
+    from transitnet.outputs.webmap import build_map, missing_note, write_map_html
 
     check_scenario_options(alpha=alpha, seed=seed)
     sim = sim_config_from_options(fleet_budget=fleet_budget)
@@ -147,6 +147,10 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
     console.print(plain(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB; "
                         + ("basemap in " + use_crs if use_crs else
                            "plain x/y: the city has no CRS") + ")"), soft_wrap=True)
+    note = missing_note()
+    if note is not None:  # a stripped install: the page loads them from folium's CDN
+        console.print(plain(f"note: {note}; the page loads them from the internet"),
+                      soft_wrap=True)
 
 
 def check_report_path(report: str, routes: str, json_out: str | None = None) -> None:

@@ -50,6 +50,14 @@ def _save_fig(fig, path: Path) -> None:
 def plot_map(city, network, path, *, title: str = "") -> None:
     """Base network in grey, each route in its own colour, the transit centre marked."""
     plt = _mpl()
+    fig = map_figure(city, network, title=title)
+    _save_fig(fig, path)
+    plt.close(fig)
+
+
+def map_figure(city, network, *, title: str = ""):
+    """The figure of `plot_map` (also report.html's static map where no Leaflet copy exists)."""
+    plt = _mpl()
     from matplotlib.collections import LineCollection
 
     xy = np.asarray(city.xy, dtype=float) / 1000.0
@@ -76,8 +84,7 @@ def plot_map(city, network, path, *, title: str = "") -> None:
     ax.set_title(f"{title}\n{sub}" if title else sub, fontsize=9)
     if len(routes) <= 20:
         ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    _save_fig(fig, path)
-    plt.close(fig)
+    return fig
 
 
 # ----------------------------------------------------------------------------------------------

@@ -83,6 +83,29 @@ def map_iframe(folium_map, caption: str) -> str:
             f'srcdoc="{doc}"></iframe></figure>')
 
 
+def network_map(city, network, caption: str, **build) -> str:
+    """The interactive map of `network` where Leaflet and jQuery can be inlined; else (a
+    stripped install: `webmap.missing_scripts`) the static PNG map of the same network with one
+    line saying why, never an empty box that would wait for a CDN."""
+    from transitnet.outputs.webmap import build_map, missing_note
+
+    note = missing_note()
+    if note is None:
+        return map_iframe(build_map(city, network, **build), caption)
+    from transitnet.experiments.report import map_figure
+
+    fig = map_figure(city, network, title=caption)
+    try:
+        png = fig_png(fig)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return (f"<figure class='static-map'><figcaption>{html_text(caption)}</figcaption>"
+            f"{png_tag(png, 'map: ' + caption)}<p class='muted'>static map: the interactive "
+            f"one is not drawn because {html_text(note)}</p></figure>")
+
+
 def table_html(header, rows) -> str:
     head = "".join(f"<th>{html_text(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html_text(c)}</td>" for c in r) + "</tr>"
@@ -116,7 +139,10 @@ def page(title: str, sections: list[str], command: str) -> str:
             + "\n".join(sections)
             + "<h2>Command</h2><p class='muted'>This page was produced by:</p>"
             f"<pre class='command' id='command'>{html_text(command)}</pre>"
-            f"<p class='muted'>transitnet {html_text(__version__)}</p></body></html>\n")
+            f"<p class='muted'>transitnet {html_text(__version__)}"
+            + (" · interactive maps drawn with Leaflet (BSD-2-Clause) and jQuery (MIT), inlined"
+               if "<iframe class=\"map\"" in "".join(sections) else "")
+            + "</p></body></html>\n")
 
 
 def write_page(path, title: str, sections: list[str], command: str) -> None:
@@ -162,7 +188,7 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
                         seed: int, sim_config) -> list[str]:
     """Metrics, per-route table and figure, the map (and the real network's beside it)."""
     from transitnet.network.routes import RouteNetwork
-    from transitnet.outputs.webmap import build_map, route_table
+    from transitnet.outputs.webmap import route_table
     from transitnet.sim.metrics import METRIC_LABELS
 
     crs = getattr(city, "crs", None)
@@ -187,14 +213,13 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
                           f"{i.frequency:g}", i.vehicles, f"{i.riders:,}") for i in infos]),
              png_tag(route_figure(infos, f"{label}: riders and vehicles per route"),
                      "riders and vehicles per route")]
-    maps = [map_iframe(build_map(city, network, alpha=alpha, crs=crs, label=label, seed=seed,
-                                 sim_config=sim_config, collapsed_layers=True),
-                       f"{label} (α = {alpha:g})")]
+    maps = [network_map(city, network, f"{label} (α = {alpha:g})", alpha=alpha, crs=crs,
+                        label=label, seed=seed, sim_config=sim_config, collapsed_layers=True)]
     if label != "existing" and city.existing_routes:
         real = RouteNetwork.existing(city)
-        maps.append(map_iframe(build_map(city, real, alpha=alpha, crs=crs, label="existing",
-                                         seed=seed, sim_config=sim_config, collapsed_layers=True),
-                               f"the real network (α = {alpha:g})"))
+        maps.append(network_map(city, real, f"the real network (α = {alpha:g})", alpha=alpha,
+                                crs=crs, label="existing", seed=seed, sim_config=sim_config,
+                                collapsed_layers=True))
     secs += ["<h2>Map</h2><p class='muted'>Click a route for its popup; the layer list "
              "toggles roads, stops, the transit centre and the OD demand by origin.</p>",
              f"<div class='maps'>{''.join(maps)}</div>"]
@@ -255,7 +280,6 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
     from transitnet.experiments.report import DESIGNER_LABELS, INIT_LABELS
     from transitnet.experiments.runner import _design_name
     from transitnet.network.routes import RouteNetwork, load_routes_json
-    from transitnet.outputs.webmap import build_map
 
     out = Path(out)
     secs = []
@@ -286,10 +310,9 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
         return secs
     if city.existing_routes:
         a = float(settings.alphas[0])
-        maps.append(map_iframe(build_map(city, RouteNetwork.existing(city), alpha=a, crs=crs,
-                                         label="existing", sim_config=sim_for(city, a),
-                                         collapsed_layers=True),
-                               f"the real network (α = {a:g})"))
+        maps.append(network_map(city, RouteNetwork.existing(city),
+                                f"the real network (α = {a:g})", alpha=a, crs=crs, label="existing", sim_config=sim_for(city, a),
+                                collapsed_layers=True))
     for r in best_designs(rows):
         if r["designer"] == "real_world":
             continue
@@ -301,9 +324,8 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
         label = DESIGNER_LABELS.get(r["designer"], r["designer"])
         cap = (f"best {label}: {INIT_LABELS.get(r['init'], r['init'])}, α = {a:g}, seed "
                f"{r['seed']}, R_final {_f(r['reward']):.2f}")
-        maps.append(map_iframe(build_map(city, net, alpha=a, crs=crs, label=label,
-                                         sim_config=sim_for(city, a), collapsed_layers=True),
-                               cap))
+        maps.append(network_map(city, net, cap, alpha=a, crs=crs, label=label,
+                                sim_config=sim_for(city, a), collapsed_layers=True))
     if maps:
         secs += ["<h2>Maps: the best design of every designer beside the real network</h2>"
                  "<p class='muted'>Best = highest R_final of the designer's rows; riders from a "

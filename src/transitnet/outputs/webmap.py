@@ -12,12 +12,16 @@ latitude on an OpenStreetMap basemap; otherwise it is plain x/y on Leaflet's sim
 CRS has no zoom below 0 without a tile layer, so the city must fit at zoom ≥ 0).
 
 **Offline**: folium pages load Leaflet from a CDN. `page_html` inlines Leaflet's script and
-style sheet from a local copy when there is one — `$TRANSITNET_LEAFLET_DIR`, else Debian's
-`libjs-leaflet` (/usr/share/javascript/leaflet) — and jQuery (folium's popups call `$`) from
-`$TRANSITNET_JQUERY_DIR` or Debian's `libjs-jquery`, so the page needs no network except for
-the basemap tiles (without them the vector layers are still drawn). Without a local copy the
-page keeps folium's CDN links. Only these two are used (circle markers, no icon fonts, no
-Bootstrap).
+style sheet and jQuery (folium's popups call `$`) from a local copy, looked for in this order:
+`$TRANSITNET_LEAFLET_DIR` / `$TRANSITNET_JQUERY_DIR` (an override), the `XStatic-Leaflet` /
+`XStatic-jQuery` packages (ordinary dependencies of transitnet, so every pip install has them),
+Debian's `libjs-leaflet` / `libjs-jquery`. The page then needs no network except for the basemap
+tiles (without them the vector layers are still drawn). Only these two are used (circle
+markers, no icon fonts, no Bootstrap). Where no copy is found at all (a stripped install),
+`missing_scripts` says so: report.html then shows the static PNG map instead of an empty box,
+and `transitnet map` says in one line that its page needs the internet.
+Leaflet is BSD-2-Clause (© Volodymyr Agafonkin, CloudMade), jQuery MIT (© OpenJS Foundation);
+the page's footer says which copies it inlines (`LICENCES`).
 
 **Escaping**: names come from data files (route, stop, city and file names). folium puts a
 tooltip's or popup's text raw into a JavaScript template literal, so `</script>`, `${…}` or
@@ -38,13 +42,38 @@ import numpy as np
 
 from transitnet.outputs.escape import html_text, js_string
 
-LOCAL_JS = {  # folium's name → (environment variable, Debian folder, script, style sheet)
-    "leaflet": ("TRANSITNET_LEAFLET_DIR", "/usr/share/javascript/leaflet", "leaflet.js",
-                "leaflet.css"),
-    "jquery": ("TRANSITNET_JQUERY_DIR", "/usr/share/javascript/jquery", "jquery.min.js", None),
+LOCAL_JS = {  # folium's name → (environment variable, XStatic module, Debian folder, script,
+    #                              style sheet)
+    "leaflet": ("TRANSITNET_LEAFLET_DIR", "xstatic.pkg.leaflet", "/usr/share/javascript/leaflet",
+                "leaflet.js", "leaflet.css"),
+    "jquery": ("TRANSITNET_JQUERY_DIR", "xstatic.pkg.jquery", "/usr/share/javascript/jquery",
+               "jquery.min.js", None),
 }
-"""Where local copies of the two scripts a map needs are looked for (Debian: libjs-leaflet,
-libjs-jquery)."""
+"""Where local copies of the two scripts a map needs are looked for (module doc)."""
+LICENCES = {"leaflet": "Leaflet (BSD-2-Clause)", "jquery": "jQuery (MIT)"}
+
+
+def _xstatic_dir(module: str) -> Path | None:
+    """The data folder of an installed XStatic package (None when it is not installed)."""
+    import importlib
+
+    try:
+        return Path(importlib.import_module(module).BASE_DIR)
+    except (ImportError, AttributeError, TypeError):
+        return None
+
+
+def _candidates(name: str) -> list[Path]:
+    var, module, debian, _, _ = LOCAL_JS[name]
+    out = []
+    env = os.environ.get(var)
+    if env:
+        out.append(Path(env))
+    xs = _xstatic_dir(module)
+    if xs is not None:
+        out.append(xs)
+    out.append(Path(debian))
+    return out
 
 
 @dataclass
@@ -264,25 +293,40 @@ def build_map(city, network, *, alpha: float, crs: str | None = None, compare=No
     return m
 
 
+def local_dir(name: str) -> Path | None:
+    """The first folder (module doc: override, XStatic, Debian) that holds `name`'s script and
+    style sheet, or None."""
+    _, _, _, js, css = LOCAL_JS[name]
+    for d in _candidates(name):
+        if (d / js).is_file() and (css is None or (d / css).is_file()):
+            return d
+    return None
+
+
 def local_script(name: str) -> tuple[str, str | None] | None:
     """(script, style sheet or None) of a local copy of folium's `name` script, or None."""
-    var, debian, js, css = LOCAL_JS[name]
-    for d in (os.environ.get(var), debian):
-        if not d:
-            continue
-        d = Path(d)
-        if (d / js).is_file() and (css is None or (d / css).is_file()):
-            return ((d / js).read_text(encoding="utf-8"),
-                    None if css is None else (d / css).read_text(encoding="utf-8"))
-    return None
+    d = local_dir(name)
+    if d is None:
+        return None
+    _, _, _, js, css = LOCAL_JS[name]
+    return ((d / js).read_text(encoding="utf-8"),
+            None if css is None else (d / css).read_text(encoding="utf-8"))
 
 
-def local_dir(name: str) -> Path | None:
-    var, debian, js, _ = LOCAL_JS[name]
-    for d in (os.environ.get(var), debian):
-        if d and (Path(d) / js).is_file():
-            return Path(d)
-    return None
+def missing_scripts() -> list[str]:
+    """The scripts a map needs of which no local copy exists (empty: pages draw offline)."""
+    return [name for name in LOCAL_JS if local_dir(name) is None]
+
+
+MISSING_NOTE = ("no local copy of {names} was found (pip install XStatic-Leaflet XStatic-jQuery, "
+                "or set $TRANSITNET_LEAFLET_DIR / $TRANSITNET_JQUERY_DIR)")
+
+
+def missing_note() -> str | None:
+    """One line saying which scripts are missing and how to get them (None: none missing)."""
+    miss = missing_scripts()
+    return MISSING_NOTE.format(names=" and ".join(LICENCES[m].split(" (")[0] for m in miss)) \
+        if miss else None
 
 
 def _inline_images(css: str, folder: Path | None) -> str:

@@ -11,61 +11,30 @@ from __future__ import annotations
 
 import io
 import os
-import shutil
-import time
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync")
-
-
-def _find(*names) -> str | None:
-    for n in names:
-        p = shutil.which(n) or (f"/usr/bin/{n}" if Path(f"/usr/bin/{n}").exists() else None)
-        if p:
-            return p
-    return None
+from transitnet.outputs.screenshot import browser_missing, chromium_driver
+from transitnet.outputs.screenshot import open_page as _open_page
 
 
 @contextmanager
 def chromium(tmp_path: Path, size=(1300, 1000)):
     """A headless Chromium (fresh profile in tmp_path) with its console log recorded."""
-    browser, driver_bin = _find("chromium", "chromium-browser"), _find("chromedriver")
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:  # pragma: no cover - selenium is a dev dependency
-        browser = None
-    if browser is None or driver_bin is None:
+    why = browser_missing()
+    if why is not None:
         if os.environ.get("CI"):
-            pytest.fail("Chromium / chromedriver not installed (.ci/run installs them)")
-        pytest.skip("Chromium / chromedriver not installed (apt-get install chromium "
-                    "chromium-driver)")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = browser
-    profile = tmp_path / "chromium-profile"
-    for flag in (*FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}"):
-        opts.add_argument(flag)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(driver_bin), options=opts)
-    try:
+            pytest.fail(f"{why} (.ci/run installs them)")
+        pytest.skip(why)
+    with chromium_driver(tmp_path / "chromium-profile", size=size) as driver:
         yield driver
-    finally:
-        driver.quit()
 
 
 def open_page(driver, path: Path, *, settle_s: float = 1.0) -> None:
-    driver.get(Path(path).resolve().as_uri())
-    t0 = time.monotonic()
-    while driver.execute_script("return document.readyState") != "complete":
-        if time.monotonic() - t0 > 30:
-            raise AssertionError(f"{path}: the page did not finish loading in 30 s")
-        time.sleep(0.1)
-    time.sleep(settle_s)  # Leaflet draws after load (fitBounds, SVG renderer)
+    _open_page(driver, path, settle_s=settle_s)
 
 
 def javascript_errors(driver) -> list[str]:

@@ -58,7 +58,7 @@ def test_network_check_fleet_budget(data_dir):
     r = runner.invoke(app, ["network", "check", "--city", "bloomington", "--routes", "existing",
                             "--alpha", "1.0", "--json", "--fleet-budget", "49"])
     assert r.exit_code == 0, r.output
-    js = json.loads(r.output)
+    js = json.loads(r.stdout)  # the data warning goes to stderr
     assert js["fleet_size"] == 49 and js["budget_bound"] is True
     assert js["max_load_fleet_size"] == 134
     assert sum(x["vehicles"] for x in js["routes"]) == 49
@@ -101,9 +101,13 @@ def test_frontier_files_and_the_real_network_point(frontier_run):
     assert "## α = 0.3" in output and "## α = 1.0" in output
     summary = (out / "budget_30" / "summary.md").read_text()
     assert "fleet budget 30 vehicles" in summary
-    for label in ("Vehicle-km per h", "Operating cost per h", "Wait passenger-hours per h",
+    for label in ("Vehicle-km per h", "Wait passenger-hours per h",
                   "In-vehicle passenger-hours per h"):
         assert f"| {label} ↓ |" in summary
+    # no unit costs were set: no row of zeros, one note saying how to set them (issue 18)
+    assert "| Operating cost" not in summary
+    assert summary.count("*Operating cost not shown: no unit costs were set") == 1
+    assert "Operating cost/h" not in md and md.count("Operating cost not shown") == 1
     assert "fleet budget: the real network's fleet at each α" in \
         (out / "budget_existing" / "summary.md").read_text()
 

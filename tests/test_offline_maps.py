@@ -132,3 +132,53 @@ def test_stripped_report_in_chromium(data_dir, tmp_path, monkeypatch):
         assert d.execute_script("return arguments[0].complete && arguments[0].naturalWidth",
                                 img) > 300
         assert d.find_elements("css selector", "iframe") == []
+
+
+def test_screenshot_command_refuses_what_it_cannot_picture(tmp_path, capsys):
+    from transitnet.outputs import screenshot
+
+    assert screenshot.main([]) == 2
+    assert screenshot.main([str(tmp_path / "none.html"), str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert "usage:" in err
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.slow  # an experiment report, then its picture in the browser (~40 s)
+def test_the_readme_picture_of_a_report_shows_drawn_maps(data_dir, tmp_path):
+    """What `python -m transitnet.outputs.screenshot runs/demo/report.html docs/img/report.png`
+    does, on a small experiment, without Debian's JavaScript: the picture's maps are drawn."""
+    import io as _io
+
+    import numpy as np
+    from PIL import Image
+
+    from browser_helpers import drawn_fraction
+    from transitnet.outputs import screenshot
+
+    if screenshot.browser_missing():
+        pytest.skip(screenshot.browser_missing())
+    out = tmp_path / "exp"
+    r = runner.invoke(app, ["experiment", "--city", "bloomington", "--alpha", "0.3", "--init",
+                            "random", "--designers", "real_world,random_walk", "--designs", "1",
+                            "--link-times", "free", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    png = tmp_path / "report.png"
+    assert screenshot.main([str(out / "report.html"), str(png)]) == 0
+    img = Image.open(png).convert("RGB")
+    assert img.size[0] == 1000 and 680 <= img.size[1] <= 740  # (330 + 590) px at 1000/1300
+    maps = np.asarray(img)[round(330 * 1000 / 1300) + 70:, :, :]  # below the maps heading
+    buf = _io.BytesIO()
+    Image.fromarray(maps).save(buf, format="PNG")
+    frac, colours = drawn_fraction(buf.getvalue(), background=(221, 221, 221))
+    assert frac > 0.05 and colours > 8, (frac, colours)
+    # route colours (tab20) are in the picture: Leaflet drew the vector layers
+    assert (np.abs(maps.astype(int) - np.array([31, 119, 180])).sum(axis=2) < 40).sum() > 50
+    # a page without a maps section is refused
+    nomaps = tmp_path / "nomaps"
+    r = runner.invoke(app, ["experiment", "--city", "bloomington", "--alpha", "0.3", "--init",
+                            "random", "--designers", "random_walk", "--designs", "1",
+                            "--link-times", "free", "--no-maps", "--out", str(nomaps)])
+    assert r.exit_code == 0, r.output
+    assert screenshot.main([str(nomaps / "report.html"), str(tmp_path / "n.png")]) == 2
+    assert not (tmp_path / "n.png").exists()

@@ -48,7 +48,13 @@ def city_show(city: str = typer.Argument(..., help="registry name (bloomington, 
                   False, "--allow-disconnected",
                   help="load a road graph in several pieces (reported as a warning) to inspect it")):
     """Summary of a city: nodes, links, OD pairs, demand, routes, warnings."""
-    c = _load(city, allow_disconnected)
+    import warnings
+
+    from transitnet.errors import DataWarning
+
+    with warnings.catch_warnings():  # shown in the table (and the JSON), not twice
+        warnings.simplefilter("ignore", DataWarning)
+        c = _load(city, allow_disconnected)
     s = c.summary()
     if as_json:
         print_json(s)

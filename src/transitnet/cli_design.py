@@ -28,7 +28,7 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     from transitnet.env.construction import INITS
     from transitnet.learn.shipped import resolve_policy
     from transitnet.sim import evaluate
-    from transitnet.sim.metrics import summary_table_rows
+    from transitnet.sim.metrics import summary_table_caption, summary_table_rows
 
     check_scenario_options(alpha=alpha, seed=seed, mode=mode, evaluation=False)
     check_scenario_options(alpha=alpha, seed=sim_seed, seed_option="--sim-seed")
@@ -74,7 +74,8 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
            f"simulation seed {info['sim_seed']}")
     t = Table(title=plain(f"{c.name}: {net.n_routes} routes by policy {policy}, α = {alpha:g}, "
                           f"init {init}, seed {seed}; {mode} mode, simulation seed {sim_seed}"),
-              show_header=False)  # names and paths are text, not markup
+              show_header=False,  # names and paths are text, not markup
+              caption=summary_table_caption(res))
     for label, value in summary_table_rows(res):
         t.add_row(label, value)
     console.print(t)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import errno
 import functools
+from contextlib import contextmanager
 import json
 import os
 import re
@@ -21,7 +22,7 @@ import typer
 from rich.console import Console
 
 from transitnet.display import labelled
-from transitnet.errors import ExperimentInterrupted, TransitnetError
+from transitnet.errors import DataWarning, ExperimentInterrupted, TransitnetError
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -81,15 +82,78 @@ def report_error(message: str) -> None:
     err_console.print(labelled("error:", "bold red", message), highlight=False, soft_wrap=True)
 
 
+_SHOWN_DATA_WARNINGS: set[str] = set()
+"""The data warnings this command has said (or will say at its end): each is said once."""
+_PENDING: list[str] = []
+"""Data warnings waiting for the command to end well (a refused command says only why)."""
+
+
+def report_data_warning(message: str) -> None:
+    """Queue `warning: message` for stderr, once per command (a city loaded twice says it
+    once)."""
+    if message in _SHOWN_DATA_WARNINGS:
+        return
+    _SHOWN_DATA_WARNINGS.add(message)
+    _PENDING.append(message)
+
+
+def data_warnings_shown(messages) -> None:
+    """Note data warnings a command printed its own way (`demo`'s city section): said once."""
+    _SHOWN_DATA_WARNINGS.update(str(m) for m in messages)
+
+
+@contextmanager
+def data_warnings_as_lines():
+    """Within: a DataWarning (a repaired flaw of a city's data) is one line `warning: …` on
+    stderr, once per command, without Python's source line, said when the command has ended
+    well (`flush_data_warnings`); other libraries' UserWarnings stay silent."""
+    shown, pending = _SHOWN_DATA_WARNINGS.copy(), list(_PENDING)
+    _SHOWN_DATA_WARNINGS.clear()
+    _PENDING.clear()
+    with warnings.catch_warnings():
+        original = warnings.showwarning
+        warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("always", DataWarning)  # deduplicated here, by the text
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, DataWarning):
+                report_data_warning(str(message))
+            else:
+                original(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        try:
+            yield
+        finally:
+            _SHOWN_DATA_WARNINGS.clear()
+            _SHOWN_DATA_WARNINGS.update(shown)
+            _PENDING.clear()
+            _PENDING.extend(pending)
+
+
+def flush_data_warnings() -> None:
+    """Print the queued data warnings (the command ended well)."""
+    for message in _PENDING:
+        err_console.print(labelled("warning:", "yellow", message), highlight=False,
+                          soft_wrap=True)
+    _PENDING.clear()
+
+
 def user_errors(fn):
     """Run a command; turn every expected failure into one line and its exit code."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # reported through city.warnings
-                return fn(*args, **kwargs)
+            with data_warnings_as_lines():
+                try:
+                    result = fn(*args, **kwargs)
+                except typer.Exit as exc:
+                    if exc.exit_code in (0, 1):  # a finding (e.g. network check), not an error
+                        flush_data_warnings()
+                    raise
+                flush_data_warnings()
+                return result
         except typer.Exit:
             raise
         except (KeyboardInterrupt, ExperimentInterrupted) as exc:

@@ -211,7 +211,7 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
 
     from transitnet.sim import evaluate
     from transitnet.sim.evaluate import warmup
-    from transitnet.sim.metrics import summary_table_rows
+    from transitnet.sim.metrics import summary_table_caption, summary_table_rows
 
     check_scenario_options(alpha=alpha, seed=seed, mode=mode, engine=engine)
     cfg = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
@@ -240,7 +240,7 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
     t = Table(title=plain(f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} "
                           f"mode, seed {seed}" + (f", fleet budget {fleet_budget}"
                                                   if fleet_budget is not None else "")),
-              show_header=False)
+              show_header=False, caption=summary_table_caption(res))
     for label, value in summary_table_rows(res):
         t.add_row(label, value)
     console.print(t)

@@ -46,7 +46,13 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
     from transitnet.network import RouteNetwork, max_load_frequencies, fleet_size
     from transitnet.sim import evaluate
 
-    city = load_city(city_name)
+    import warnings
+
+    from transitnet.errors import DataWarning
+
+    with warnings.catch_warnings():  # the city's warnings are shown in its section below, once
+        warnings.simplefilter("ignore", DataWarning)
+        city = load_city(city_name)
     if not city.existing_routes:  # checked before anything is printed or written
         raise TransitnetError(f"city {city.name} has no existing routes (no "
                               f"existing_routes.json): the demo starts from them; use a city "
@@ -62,6 +68,9 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
                         f"routes; transit centre {s['transit_center']}"))
     for w in s["warnings"]:
         console.print(labelled("warning:", "yellow", w))
+    from transitnet.cli_errors import data_warnings_shown
+
+    data_warnings_shown(s["warnings"])  # not a second time when the experiment loads the city
 
     console.rule("[bold]2. existing routes: rules")
     net = RouteNetwork.existing(city)

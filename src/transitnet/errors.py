@@ -50,3 +50,9 @@ class ExperimentInterrupted(TransitnetError):
 
     def __init__(self, message: str = "interrupted; rerun the same command to resume"):
         super().__init__(message)
+
+
+class DataWarning(UserWarning):
+    """Something in a city's own data that was repaired, not refused (e.g. a route's stops that
+    are not adjacent, expanded along the road). Python callers get an ordinary warning; the
+    command line shows each one once per command as one line `warning: …` (cli_errors)."""

@@ -23,7 +23,7 @@ from transitnet.data.city import (DEFAULT_SPEED_MPS, MAX_COORD_M, MAX_LINK_LENGT
                                   MAX_OD_VOLUME, MAX_SPEED_MPS, MIN_LINK_LENGTH_M, MIN_SPEED_MPS,
                                   City, DesignConstraints, ExistingRoute)
 from transitnet.data.json_input import read_json_file
-from transitnet.errors import DataError
+from transitnet.errors import DataError, DataWarning
 
 MUMFORD_NOMINAL_SPEED_MPS = DEFAULT_SPEED_MPS
 """Mumford instances give link times only; lengths are time × this nominal speed."""
@@ -185,7 +185,15 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
     if rpath.exists():  # a folder of that name is an error, not "no routes"
         city.existing_routes = load_existing_routes(rpath, city)
         city.source_files.append(str(rpath))
+    emit_data_warnings(city)
     return city
+
+
+def emit_data_warnings(city, stacklevel: int = 3) -> None:
+    """Say a loaded city's repaired flaws (`city.warnings`) as DataWarnings — only once it has
+    loaded: a city that is refused says only why (issue 18)."""
+    for msg in city.warnings:
+        _warnings.warn(msg, DataWarning, stacklevel=stacklevel)
 
 
 def _folder_name(folder: Path) -> str:
@@ -519,14 +527,12 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
             msg = (f"{where}route {rname!r}: stops {city.node_ids[a]} -> {city.node_ids[b]} are "
                    f"not adjacent; expanded along the shortest road path "
                    f"{' -> '.join(city.ids(gap))}")
-            city.warnings.append(msg)
-            _warnings.warn(msg, stacklevel=2)
+            city.warnings.append(msg)  # said when the whole city has loaded (emit_data_warnings)
         walk, _ = expand_stop_sequence(city, stops)
         if len(set(walk)) != len(walk):
             msg = (f"{where}route {rname!r}: the road path between its stops passes a node more "
                    f"than once")
-            city.warnings.append(msg)
-            _warnings.warn(msg, stacklevel=2)
+            city.warnings.append(msg)  # said when the whole city has loaded (emit_data_warnings)
         routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk),
                                     source=str(path) + (f", line {line}" if line else "")))
     return routes
@@ -667,9 +673,11 @@ def load_mumford(folder: str | Path, instance: str, *, name: str | None = None,
     if not (demand[offdiag] > 0).any():
         warnings.append(f"{dpath.name}: no OD pair has positive demand (a simulation would "
                         f"generate no passengers)")
-    return City(name=name or instance.lower(), node_ids=node_ids, xy=xy, link_ends=ends,
+    city = City(name=name or instance.lower(), node_ids=node_ids, xy=xy, link_ends=ends,
                 link_length=t_sec * MUMFORD_NOMINAL_SPEED_MPS,
                 link_speed=np.full(len(ends), MUMFORD_NOMINAL_SPEED_MPS), demand=demand,
                 link_names=[f"{a + 1}-{b + 1}" for a, b in ends], link_time_override=t_sec,
                 constraints=constraints or DesignConstraints(), warnings=warnings,
                 source=str(folder), source_files=[str(cpath), str(tpath), str(dpath)])
+    emit_data_warnings(city)
+    return city

@@ -72,7 +72,11 @@ def resolve_city(city) -> City:
     if isinstance(city, City):
         return city
     if isinstance(city, str):
-        return copy.deepcopy(_load_named_city(city))
+        from transitnet.data.loaders import emit_data_warnings
+
+        loaded = copy.deepcopy(_load_named_city(city))
+        emit_data_warnings(loaded)  # every caller hears of the repairs (the CLI says them once)
+        return loaded
     raise TransitnetError(f"city must be a City or a dataset name/folder, got {type(city).__name__}")
 
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from transitnet import __version__
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
-from transitnet.errors import TransitnetError
+from transitnet.errors import DataWarning, TransitnetError
 from transitnet.experiments.runner import (_check_out, _json_safe, city_fingerprint,
                                            fingerprint_changes, read_experiment_json)
 from transitnet.run_folder import check_kind, claim
@@ -152,6 +152,7 @@ def _load(name: str):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("always", DataWarning)  # the city's own: said once (cli)
         return load_city(name)
 
 

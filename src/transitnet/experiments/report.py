@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from transitnet.atomic import atomic_path
-from transitnet.sim.metrics import METRIC_LABELS, PAPER_METRICS
+from transitnet.sim.metrics import METRIC_LABELS, NO_COST_NOTE, PAPER_METRICS, has_unit_costs
 
 # (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3) and the
 # extra rows, from the one table of metric labels
@@ -161,7 +161,7 @@ def _sim_line(settings) -> str:
             parts.append(f"unit costs {sim.cost_per_vehicle_hour:g} per vehicle-hour, "
                          f"{sim.cost_per_vehicle_km:g} per vehicle-km")
         else:
-            parts.append("no unit costs (operating cost 0)")
+            parts.append("no unit costs (operating cost not shown)")
     budget = getattr(settings, "fleet_budget", None)
     if budget is None and sim is not None:
         budget = sim.fleet_budget
@@ -199,6 +199,7 @@ def _learned_lines(settings) -> list[str]:
 
 def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = None) -> str:
     agg = aggregate(rows)
+    costed = has_unit_costs(getattr(settings, "sim", None))
     inits = [i for i in ("transit_center", "random") if any(k[0] == i for k in agg)]
     inits += sorted({k[0] for k in agg} - set(inits))
     alphas = sorted({k[1] for k in agg}, key=float)
@@ -237,6 +238,8 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
             lines.append("| Metric | " + " | ".join(_label(d, settings) for d in ds) + " |")
             lines.append("|---|" + "---:|" * len(ds))
             for col, label, arrow in METRICS + EXTRA + COST:
+                if col == "operating_cost_per_h" and not costed:
+                    continue
                 cells = [_cell(agg[(init, a, d)].get(col), col) for d in ds]
                 lines.append(f"| {label} {arrow} | " + " | ".join(cells) + " |")
                 if col == "reward" and any(SEED_SPREAD in agg[(init, a, d)] for d in ds):
@@ -244,6 +247,8 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
                     lines.append(f"| {label}, designs × seeds {arrow} | " + " | ".join(cells)
                                  + " |")
             lines.append("")
+    if not costed and rows:
+        lines += [f"*{NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:]}.*", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -328,6 +333,8 @@ def _budget_order(b: str):
 def frontier_markdown(rows: list[dict], settings, budgets) -> str:
     """One table per α: every designer, start and budget, fleet against service and cost."""
     pts = frontier_points(rows)
+    costed = has_unit_costs(getattr(settings, "sim", None))
+    columns = [c for c in FRONTIER_COLUMNS if costed or c != "operating_cost_per_h"]
     alphas = sorted({k[0] for k in pts}, key=float)
     lines = [f"# Cost–service frontier: {settings.city}", "",
              f"- fleet budgets: {', '.join(str(b) for b in budgets)} (existing = the real "
@@ -336,7 +343,8 @@ def frontier_markdown(rows: list[dict], settings, budgets) -> str:
              f"budget", _sim_line(settings),
              "- ★ the real network at its own fleet (budget existing: unchanged)", ""]
     head = ("Designer", "Start", "Budget", "Fleet", "Demand served (%)", "Travel time (min)",
-            "Vehicle-km/h", "Operating cost/h", "Wait pax-h/h", "In-vehicle pax-h/h")
+            "Vehicle-km/h", *(("Operating cost/h",) if costed else ()), "Wait pax-h/h",
+            "In-vehicle pax-h/h")
     for a in alphas:
         lines += [f"## α = {a}", "", "| " + " | ".join(head) + " |",
                   "|---|---|---:" + "|---:" * (len(head) - 3) + "|"]
@@ -349,9 +357,11 @@ def frontier_markdown(rows: list[dict], settings, budgets) -> str:
             star = " ★" if k[1] == "real_world" and k[3] == "existing" else ""
             cells = [DESIGNER_LABELS.get(k[1], k[1]) + star, INIT_LABELS.get(k[2], k[2]), k[3]]
             cells += [("{:.0f}" if c == "fleet_size" else "{:.2f}").format(p[c]) if c in p
-                      else "–" for c in FRONTIER_COLUMNS]
+                      else "–" for c in columns]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    if not costed and pts:
+        lines += [f"*{NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:]}.*", ""]
     return "\n".join(lines) + "\n"
 
 

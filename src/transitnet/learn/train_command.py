@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
-from transitnet.errors import TransitnetError
+from transitnet.errors import DataWarning, TransitnetError
 from transitnet.learn.ppo import PPOConfig
 
 
@@ -48,6 +48,7 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
         raise TransitnetError(f"--episodes must be at least 1, got {episodes}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("always", DataWarning)  # the city's own: said once (cli)
         c = load_city_arg(city)
     require_demand(c)
     out_path = Path(out)

@@ -189,11 +189,14 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
     """Metrics, per-route table and figure, the map (and the real network's beside it)."""
     from transitnet.network.routes import RouteNetwork
     from transitnet.outputs.webmap import route_table
-    from transitnet.sim.metrics import METRIC_LABELS
+    from transitnet.sim.metrics import METRIC_LABELS, NO_COST_NOTE, has_unit_costs
 
     crs = getattr(city, "crs", None)
     rows = []
+    costed = has_unit_costs(sim_config)
     for k in SIM_ROWS:
+        if k == "operating_cost_per_h" and not costed:
+            continue  # no unit costs: a row of zeros says nothing (the note below says so)
         m = METRIC_LABELS[k]
         v = result.get(k)
         rows.append((f"{m.title} {m.better}", "–" if v is None else m.fmt.format(v)))
@@ -205,6 +208,9 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
             f"<b>{html_text(label)}</b>, α = {alpha:g}, {html_text(mode)} mode, seed {seed}"
             + (f", fleet budget {sim_config.fleet_budget}" if sim_config.fleet_budget else "")
             + "</p>", "<h2>Metrics</h2>", table_html(("metric", "value"), rows)]
+    if not costed:
+        secs.append(f"<p class='muted'>{html_text(NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:])}."
+                    "</p>")
     infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config)
     secs += ["<h2>Routes</h2>",
              table_html(("route", "stops", "length (km)", "one-way (min)",

@@ -234,6 +234,22 @@ PAPER_METRICS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_
 """The seven metrics of the paper (Table 1 / Figure 3), in its order."""
 
 
+NO_COST_NOTE = ("operating cost not shown: no unit costs were set "
+                "(--cost-per-vehicle-hour C, --cost-per-vehicle-km C)")
+"""Said once under a table that leaves the operating cost out (issue 18: no rows of zeros)."""
+
+
+def has_unit_costs(sim_config) -> bool:
+    """Whether an operating cost was asked for (either unit cost set)."""
+    return bool(sim_config is not None and (getattr(sim_config, "cost_per_vehicle_hour", 0)
+                                            or getattr(sim_config, "cost_per_vehicle_km", 0)))
+
+
+def summary_table_caption(result: SimulationResult) -> str | None:
+    """The note under `summary_table_rows`' table (None when nothing was left out)."""
+    return None if result.operating_cost_per_h else NO_COST_NOTE
+
+
 def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
     """(label, value) rows for a Rich table."""
     r = result
@@ -248,8 +264,8 @@ def summary_table_rows(result: SimulationResult) -> list[tuple[str, str]]:
           if r.fleet_budget is not None else ()),
         ("vehicle-hours / vehicle-km per h", f"{r.vehicle_hours_per_h:,.1f} / "
                                              f"{r.vehicle_km_per_h:,.1f}"),
-        ("operating cost per h", f"{r.operating_cost_per_h:,.2f}"
-         if r.operating_cost_per_h else "0 (no unit costs set)"),
+        *((("operating cost per h", f"{r.operating_cost_per_h:,.2f}"),)
+          if r.operating_cost_per_h else ()),  # no unit costs: a row of zeros says nothing
         ("passenger-hours per h: wait / in vehicle", f"{r.wait_pax_hours_per_h:,.1f} / "
                                                     f"{r.in_vehicle_pax_hours_per_h:,.1f}"),
         ("passengers generated", f"{r.generated:,}"),

@@ -1038,6 +1038,14 @@ def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
     manager = getattr(pool, "_executor_manager_thread", None)
     if manager is not None:
         manager.join(5.0)
+        # the pool is gone: the interpreter's exit hook must not wake its (closed) pipe, which
+        # raced into an "Exception ignored … Bad file descriptor" traceback after Ctrl-C
+        try:
+            from concurrent.futures import process as _cfp
+
+            _cfp._threads_wakeups.pop(manager, None)
+        except (ImportError, AttributeError, TypeError):
+            pass
 
 
 # ----------------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ markers, no icon fonts, no Bootstrap). Where no copy is found at all (a stripped
 `missing_scripts` says so: report.html then shows the static PNG map instead of an empty box,
 and `transitnet map` says in one line that its page needs the internet.
 Leaflet is BSD-2-Clause (© Volodymyr Agafonkin, CloudMade), jQuery MIT (© OpenJS Foundation);
-the page's footer says which copies it inlines (`LICENCES`).
+report.html's footer credits them (`LICENCES` names them in messages).
 
 **Escaping**: names come from data files (route, stop, city and file names). folium puts a
 tooltip's or popup's text raw into a JavaScript template literal, so `</script>`, `${…}` or

@@ -29,7 +29,7 @@ def test_simulate_existing_fast_json(data_dir, tmp_path):
     assert 0 < j["wait_time_min"] < 60 and 5 < j["travel_time_min"] < 120
     assert j["fleet_size"] > 16 and 0 < j["psi"] <= 1 and 0 <= j["omega"] <= 1
     assert j["edges_used"] == 135 and j["edges_shared"] == 47
-    assert 0 < j["elapsed_s"] < 5
+    assert j["elapsed_s"] > 0  # measured; how fast is for benchmarks/, not tests (issue 19)
     # only connected pairs can be served (Poisson noise aside)
     assert j["demand_served"] <= 100 * j["psi"] * 1.05
     assert not list(tmp_path.glob(".m.json.*"))  # atomic write left no temp file

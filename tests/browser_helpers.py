@@ -17,8 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from transitnet.outputs.screenshot import browser_missing, chromium_driver
-from transitnet.outputs.screenshot import open_page as _open_page
+from transitnet.outputs.screenshot import browser_missing, chromium_driver, open_page  # noqa: F401
 
 
 @contextmanager
@@ -31,10 +30,6 @@ def chromium(tmp_path: Path, size=(1300, 1000)):
         pytest.skip(why)
     with chromium_driver(tmp_path / "chromium-profile", size=size) as driver:
         yield driver
-
-
-def open_page(driver, path: Path, *, settle_s: float = 1.0) -> None:
-    _open_page(driver, path, settle_s=settle_s)
 
 
 def javascript_errors(driver) -> list[str]:

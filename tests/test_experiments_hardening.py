@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from process_helpers import foreground_signals, wait_for, wait_for_group_gone
 from transitnet.cli import app
 
 runner = CliRunner()
@@ -35,26 +36,11 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
-def _foreground_signals():
-    """Give the child the default SIGINT a program started from a terminal has: when the test
-    run itself was started in the background (`cmd &` in a script), SIGINT is inherited as
-    ignored and Python would never raise KeyboardInterrupt."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _cli_process(args, **kw):
     """`python -m transitnet.cli ARGS` as a real process."""
     return subprocess.Popen([sys.executable, "-m", "transitnet.cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ), preexec_fn=_foreground_signals, **kw)
-
-
-def _wait_for(predicate, timeout=120.0, what=""):
-    t0 = time.monotonic()
-    while not predicate():
-        if time.monotonic() - t0 > timeout:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.05)
+                            env=dict(os.environ), preexec_fn=foreground_signals, **kw)
 
 
 def _sha(path) -> str:
@@ -93,7 +79,7 @@ def test_second_run_on_a_busy_out_folder_is_refused(tmp_path, data_dir):
                               env=dict(os.environ))
     try:
         # the holder has recorded seed 0 and waits inside seed 1, holding the lock
-        _wait_for(lambda: (out / "results.csv").is_file() or holder.poll() is not None,
+        wait_for(lambda: (out / "results.csv").is_file() or holder.poll() is not None,
                   what="the first run's first row")
         assert holder.poll() is None, holder.communicate()
         before = (out / "results.csv").read_text()
@@ -342,7 +328,7 @@ def test_ctrl_c_is_one_line_and_the_rerun_resumes(tmp_path, data_dir, jobs):
             "--out", str(out)]
     proc = _cli_process(args, start_new_session=True)  # its own process group, like a terminal
     try:
-        _wait_for(lambda: (out / "results.csv").is_file() or proc.poll() is not None,
+        wait_for(lambda: (out / "results.csv").is_file() or proc.poll() is not None,
                   what="the first recorded row")
         assert proc.poll() is None, proc.communicate()
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the parent and its workers
@@ -355,14 +341,7 @@ def test_ctrl_c_is_one_line_and_the_rerun_resumes(tmp_path, data_dir, jobs):
     assert len(err.strip().splitlines()) <= 2, err
     assert "Traceback" not in err
 
-    def group_gone():  # no worker outlives the interrupted run
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            return True
-        return False
-
-    _wait_for(group_gone, timeout=10.0, what="the workers to end")
+    wait_for_group_gone(proc.pid)  # no worker outlives the interrupted run
     kept = _rows(out / "results.csv")
     assert 1 <= len(kept) < 4
     res = runner.invoke(app, args)

@@ -33,6 +33,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from process_helpers import foreground_signals, wait_for, wait_for_group_gone
 from transitnet.cli import app
 from transitnet.run_folder import LOCK_NAME
 
@@ -97,30 +98,12 @@ def _keys(path: Path) -> list[tuple]:
     return [(r["designer"], r["init"], r["alpha"], r["seed"]) for r in _rows(path)]
 
 
-def _wait_for(predicate, timeout: float, what: str, proc=None):
-    """Poll `predicate` until true; fail after `timeout` s, or when `proc` has ended first."""
-    t0 = time.monotonic()
-    while not predicate():
-        if proc is not None and proc.poll() is not None:
-            out, err = proc.communicate(timeout=30)
-            pytest.fail(f"the run ended (exit {proc.returncode}) before {what}:\n{out}\n{err}")
-        if time.monotonic() - t0 > timeout:
-            pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
-        time.sleep(0.02)
-
-
-def _foreground_signals():
-    """The child gets the default SIGINT a program started from a terminal has (a test run
-    started in the background inherits SIGINT as ignored)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _start(args, **kw) -> subprocess.Popen:
     """`python -m transitnet.cli ARGS` as a real process in its own session and process group,
     like a command a terminal starts."""
     return subprocess.Popen([sys.executable, "-m", "transitnet.cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ), preexec_fn=_foreground_signals,
+                            env=dict(os.environ), preexec_fn=foreground_signals,
                             start_new_session=True, **kw)
 
 
@@ -283,7 +266,7 @@ def test_a_second_train_while_one_runs_is_refused(tmp_path, data_dir, started):
     first = _start(args)
     started.append(first)
     # the first run holds the lock and has recorded its first update
-    _wait_for(lambda: (out / LOCK_NAME).is_file() and len(_updates_or_none(out)) >= 1,
+    wait_for(lambda: (out / LOCK_NAME).is_file() and len(_updates_or_none(out)) >= 1,
               timeout=120, what="the first training update", proc=first)
     before = (out / "metrics.csv").read_text()
     for extra in (["--resume"], []):  # a resume and a fresh start are both refused
@@ -313,7 +296,7 @@ def test_a_second_experiment_while_one_runs_is_refused(tmp_path, data_dir, start
     args = genetic(2, 1) + ["--out", str(out)]
     first = _start(args)
     started.append(first)
-    _wait_for(lambda: _n_rows(out / "results.csv") >= 1, timeout=120,
+    wait_for(lambda: _n_rows(out / "results.csv") >= 1, timeout=120,
               what="the first recorded row", proc=first)
     before_rows = _rows(out / "results.csv")[:1]
     for second in (args, RANDOM_WALK + ["--alpha", "1.0", "--out", str(out)]):
@@ -343,7 +326,7 @@ def _workers(proc: subprocess.Popen, n: int) -> dict[int, str]:
                 found[pid] = st[1]
         return len(found) >= n
 
-    _wait_for(enough, timeout=120, what=f"{n} worker processes", proc=proc)
+    wait_for(enough, timeout=120, what=f"{n} worker processes", proc=proc)
     return dict(found)
 
 
@@ -383,7 +366,7 @@ def test_kill_9_after_rows_were_recorded_keeps_them(tmp_path, data_dir, started)
         proc = _start(args)
         started.append(proc)
         workers = _workers(proc, 2)
-        _wait_for(lambda: _n_rows(out / "results.csv") >= attempt + 1, timeout=120,
+        wait_for(lambda: _n_rows(out / "results.csv") >= attempt + 1, timeout=120,
                   what="a recorded row", proc=proc)
         workers.update(_workers(proc, 2))  # a pool may replace a worker
         kept = _rows(out / "results.csv")
@@ -454,14 +437,7 @@ def _check_interrupted(proc: subprocess.Popen, err: str) -> None:
     assert lines and all(ln.startswith("error: interrupted") for ln in lines), err
     assert len(lines) == 1, err
 
-    def group_gone():  # no worker outlives the interrupted run
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            return True
-        return False
-
-    _wait_for(group_gone, timeout=10.0, what="the workers to end")
+    wait_for_group_gone(proc.pid)  # no worker outlives the interrupted run
 
 
 def _resumes(args, out: Path, designs: int) -> None:

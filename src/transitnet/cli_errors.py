@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import errno
 import functools
-from contextlib import contextmanager
 import json
 import os
 import re
 import warnings
+from contextlib import contextmanager
 
 import typer
 from rich.console import Console
@@ -107,8 +107,7 @@ def data_warnings_as_lines():
     """Within: a DataWarning (a repaired flaw of a city's data) is one line `warning: …` on
     stderr, once per command, without Python's source line, said when the command has ended
     well (`flush_data_warnings`); other libraries' UserWarnings stay silent."""
-    shown, pending = _SHOWN_DATA_WARNINGS.copy(), list(_PENDING)
-    _SHOWN_DATA_WARNINGS.clear()
+    _SHOWN_DATA_WARNINGS.clear()  # a new command (CliRunner runs several in one process)
     _PENDING.clear()
     with warnings.catch_warnings():
         original = warnings.showwarning
@@ -125,10 +124,7 @@ def data_warnings_as_lines():
         try:
             yield
         finally:
-            _SHOWN_DATA_WARNINGS.clear()
-            _SHOWN_DATA_WARNINGS.update(shown)
-            _PENDING.clear()
-            _PENDING.extend(pending)
+            _PENDING.clear()  # what was not flushed (a refused command) is not said
 
 
 def flush_data_warnings() -> None:

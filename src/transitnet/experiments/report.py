@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from transitnet.atomic import atomic_path
-from transitnet.sim.metrics import METRIC_LABELS, NO_COST_NOTE, PAPER_METRICS, has_unit_costs
+from transitnet.sim.metrics import METRIC_LABELS, NO_COST_SENTENCE, PAPER_METRICS, has_unit_costs
 
 # (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3) and the
 # extra rows, from the one table of metric labels
@@ -248,7 +248,7 @@ def summary_markdown(rows: list[dict], settings, *, elapsed_s: float | None = No
                                  + " |")
             lines.append("")
     if not costed and rows:
-        lines += [f"*{NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:]}.*", ""]
+        lines += [f"*{NO_COST_SENTENCE}*", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -361,7 +361,7 @@ def frontier_markdown(rows: list[dict], settings, budgets) -> str:
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     if not costed and pts:
-        lines += [f"*{NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:]}.*", ""]
+        lines += [f"*{NO_COST_SENTENCE}*", ""]
     return "\n".join(lines) + "\n"
 
 

@@ -189,7 +189,7 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
     """Metrics, per-route table and figure, the map (and the real network's beside it)."""
     from transitnet.network.routes import RouteNetwork
     from transitnet.outputs.webmap import route_table
-    from transitnet.sim.metrics import METRIC_LABELS, NO_COST_NOTE, has_unit_costs
+    from transitnet.sim.metrics import METRIC_LABELS, NO_COST_SENTENCE, has_unit_costs
 
     crs = getattr(city, "crs", None)
     rows = []
@@ -209,8 +209,7 @@ def simulation_sections(city, network, result: dict, *, label: str, alpha: float
             + (f", fleet budget {sim_config.fleet_budget}" if sim_config.fleet_budget else "")
             + "</p>", "<h2>Metrics</h2>", table_html(("metric", "value"), rows)]
     if not costed:
-        secs.append(f"<p class='muted'>{html_text(NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:])}."
-                    "</p>")
+        secs.append(f"<p class='muted'>{html_text(NO_COST_SENTENCE)}</p>")
     infos = route_table(city, network, alpha=alpha, seed=seed, sim_config=sim_config)
     secs += ["<h2>Routes</h2>",
              table_html(("route", "stops", "length (km)", "one-way (min)",
@@ -317,7 +316,8 @@ def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str
     if city.existing_routes:
         a = float(settings.alphas[0])
         maps.append(network_map(city, RouteNetwork.existing(city),
-                                f"the real network (α = {a:g})", alpha=a, crs=crs, label="existing", sim_config=sim_for(city, a),
+                                f"the real network (α = {a:g})", alpha=a, crs=crs,
+                                label="existing", sim_config=sim_for(city, a),
                                 collapsed_layers=True))
     for r in best_designs(rows):
         if r["designer"] == "real_world":

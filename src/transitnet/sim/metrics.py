@@ -237,6 +237,8 @@ PAPER_METRICS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_
 NO_COST_NOTE = ("operating cost not shown: no unit costs were set "
                 "(--cost-per-vehicle-hour C, --cost-per-vehicle-km C)")
 """Said once under a table that leaves the operating cost out (issue 18: no rows of zeros)."""
+NO_COST_SENTENCE = NO_COST_NOTE[0].upper() + NO_COST_NOTE[1:] + "."
+"""The same note as a sentence (under summary.md's, frontier.md's and report.html's tables)."""
 
 
 def has_unit_costs(sim_config) -> bool:

@@ -182,3 +182,19 @@ def test_the_readme_picture_of_a_report_shows_drawn_maps(data_dir, tmp_path):
     assert r.exit_code == 0, r.output
     assert screenshot.main([str(nomaps / "report.html"), str(tmp_path / "n.png")]) == 2
     assert not (tmp_path / "n.png").exists()
+
+
+def test_an_override_that_is_not_text_is_one_error_naming_the_file(data_dir, tmp_path,
+                                                                   monkeypatch):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "leaflet.js").write_bytes(b"\xff\xfe\x00 not a script")
+    (bad / "leaflet.css").write_text(".leaflet-container{}")
+    monkeypatch.setenv("TRANSITNET_LEAFLET_DIR", str(bad))
+    out = tmp_path / "m.html"
+    r = runner.invoke(app, ["map", "--city", "bloomington", "--routes", "existing",
+                            "--no-riders", "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.strip() == (f"error: {bad / 'leaflet.js'}: not UTF-8 text (byte 0), not a "
+                                f"copy of leaflet.js")
+    assert not out.exists()

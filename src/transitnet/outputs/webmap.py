@@ -21,7 +21,7 @@ markers, no icon fonts, no Bootstrap). Where no copy is found at all (a stripped
 `missing_scripts` says so: report.html then shows the static PNG map instead of an empty box,
 and `transitnet map` says in one line that its page needs the internet.
 Leaflet is BSD-2-Clause (© Volodymyr Agafonkin, CloudMade), jQuery MIT (© OpenJS Foundation);
-report.html's footer credits them (`LICENCES` names them in messages).
+report.html's footer credits them.
 
 **Escaping**: names come from data files (route, stop, city and file names). folium puts a
 tooltip's or popup's text raw into a JavaScript template literal, so `</script>`, `${…}` or
@@ -50,7 +50,8 @@ LOCAL_JS = {  # folium's name → (environment variable, XStatic module, Debian 
                "jquery.min.js", None),
 }
 """Where local copies of the two scripts a map needs are looked for (module doc)."""
-LICENCES = {"leaflet": "Leaflet (BSD-2-Clause)", "jquery": "jQuery (MIT)"}
+LIBRARY_NAMES = {"leaflet": "Leaflet", "jquery": "jQuery"}
+"""How messages name the two scripts."""
 
 
 def _xstatic_dir(module: str) -> Path | None:
@@ -309,8 +310,19 @@ def local_script(name: str) -> tuple[str, str | None] | None:
     if d is None:
         return None
     _, _, _, js, css = LOCAL_JS[name]
-    return ((d / js).read_text(encoding="utf-8"),
-            None if css is None else (d / css).read_text(encoding="utf-8"))
+    return _read_copy(d / js), None if css is None else _read_copy(d / css)
+
+
+def _read_copy(path: Path) -> str:
+    """A local copy's text; one error naming the file when it is not UTF-8 (an override
+    folder that holds something else)."""
+    from transitnet.errors import TransitnetError
+
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise TransitnetError(f"{path}: not UTF-8 text (byte {exc.start}), not a copy of "
+                              f"{path.name}") from None
 
 
 def missing_scripts() -> list[str]:
@@ -325,8 +337,7 @@ MISSING_NOTE = ("no local copy of {names} was found (pip install XStatic-Leaflet
 def missing_note() -> str | None:
     """One line saying which scripts are missing and how to get them (None: none missing)."""
     miss = missing_scripts()
-    return MISSING_NOTE.format(names=" and ".join(LICENCES[m].split(" (")[0] for m in miss)) \
-        if miss else None
+    return MISSING_NOTE.format(names=" and ".join(LIBRARY_NAMES[m] for m in miss)) if miss else None
 
 
 def _inline_images(css: str, folder: Path | None) -> str:

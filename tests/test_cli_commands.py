@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from transitnet.cli import app
-from transitnet.cli_support import sim_config_from_options
+from transitnet.cli.support import sim_config_from_options
 from transitnet.errors import TransitnetError
 from transitnet.sim import SimConfig
 

@@ -12,7 +12,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from transitnet.cli_errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, user_errors, user_path
+from transitnet.cli.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, user_errors, user_path
 from transitnet.errors import DataError, ExperimentInterrupted
 
 runner = CliRunner()

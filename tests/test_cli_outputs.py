@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from transitnet.cli import app
 from transitnet.errors import TransitnetError
-from transitnet.io_guard import refuse_overwriting_inputs
+from transitnet.cli.io_guard import refuse_overwriting_inputs
 
 runner = CliRunner()
 MANDL_ROUTES = [["12", "4"], ["5", "4", "2", "1"], ["11", "10", "7", "15", "8", "6", "3", "2"],

@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 import transitnet.experiments as experiments
 import transitnet.experiments.runner as runner_mod
 from transitnet.cli import app
-from transitnet.cli_parsing import expand_list_options
+from transitnet.cli.parsing import expand_list_options
 
 runner = CliRunner()
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -166,7 +166,6 @@ def test_negative_seed_is_refused_by_the_real_run(tmp_path):
 
 def test_expand_is_positional_only():
     """The rewriting itself: bare words follow the list option before them, and only it."""
-    from transitnet.cli import experiment_cmd  # noqa: F401 - the command is registered
     import typer.main
 
     cmd = typer.main.get_command(app).commands["experiment"]

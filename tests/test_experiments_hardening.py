@@ -336,7 +336,7 @@ def test_ctrl_c_is_one_line_and_the_rerun_resumes(tmp_path, data_dir, jobs):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, err  # the shell's code for SIGINT (transitnet.cli_errors)
+    assert proc.returncode == 130, err  # the shell's code for SIGINT (transitnet.cli.errors)
     assert "interrupted; rerun the same command to resume" in err
     assert len(err.strip().splitlines()) <= 2, err
     assert "Traceback" not in err

@@ -19,11 +19,11 @@ from typer.testing import CliRunner
 
 from transitnet import cli, cli_outputs
 from transitnet.cli import app
-from transitnet.cli_errors import report_error
+from transitnet.cli.errors import report_error
 from transitnet.data import load_city
 from transitnet.data.json_input import (MAX_INT_DIGITS, MAX_JSON_BYTES, MAX_JSON_DEPTH,
                                         parse_json_text, read_json_file)
-from transitnet.display import one_line
+from transitnet.outputs.console_text import one_line
 from transitnet.errors import DataError, TransitnetError
 
 runner = CliRunner()

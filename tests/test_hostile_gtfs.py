@@ -342,7 +342,7 @@ def test_feed_and_json_of_one_network_get_one_verdict(data_dir, bloomington, tmp
                             "--n-routes", "5", "--max-nodes", "6"])
     assert _verdict(r) == (2, "route '1': has 18 nodes; allowed 2..6")
     # the library call takes the same constraints
-    from transitnet.cli_support import design_constraints
+    from transitnet.cli.support import design_constraints
 
     with pytest.raises(RouteError, match=r"network has 16 routes; bloomington requires 5"):
         read_gtfs_network(feed, bloomington,

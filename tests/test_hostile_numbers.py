@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from transitnet.cli import app
 from transitnet.errors import TransitnetError
-from transitnet.limits import SEED_LIMIT
+from transitnet.data.limits import SEED_LIMIT
 from transitnet.sim.scenario import (TRAINING_SEED_BASE, training_seed_clash,
                                      validate_evaluation_seed, validate_seed)
 

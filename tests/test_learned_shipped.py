@@ -66,7 +66,7 @@ def test_shipped_names_resolve_and_drive_the_default_designer(shipped_dir, data_
 
 
 def test_demo_designs_with_a_shipped_policy(shipped_dir, bloomington):
-    from transitnet.demo import learned_design_step
+    from transitnet.cli.demo import learned_design_step
     from transitnet.network import RouteNetwork
     from transitnet.sim import evaluate
 

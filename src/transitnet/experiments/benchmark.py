@@ -115,7 +115,7 @@ class BenchmarkSettings:
         if self.objective not in OBJECTIVES:
             raise TransitnetError(f"--objective must be one of {', '.join(OBJECTIVES)}, got "
                                   f"{self.objective!r}")
-        from transitnet.limits import (MAX_BENCH_SEEDS, MAX_EVALUATIONS, MAX_POPULATION,
+        from transitnet.data.limits import (MAX_BENCH_SEEDS, MAX_EVALUATIONS, MAX_POPULATION,
                                        check_budget, check_count)
 
         check_count("--seeds", self.seeds, 1, MAX_BENCH_SEEDS)

@@ -40,7 +40,7 @@ def uses_learned(settings) -> bool:
 
 def check_learned_settings(settings) -> None:
     """The learned options, checked with every other setting (before anything is written)."""
-    from transitnet.limits import MAX_EPISODES, MAX_SAMPLES, check_count
+    from transitnet.data.limits import MAX_EPISODES, MAX_SAMPLES, check_count
 
     if settings.learned_samples is not None:
         check_count("--learned-samples", settings.learned_samples, 1, MAX_SAMPLES)
@@ -157,7 +157,7 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
         if not needs or Path(path).is_file():
             continue
         if console is not None:
-            from transitnet.display import plain
+            from transitnet.outputs.console_text import plain
 
             console.print(plain(f"training the policy for {city.name}, α = "
                                 f"{format_alpha(alpha)}, init {init}: {settings.train_episodes} "
@@ -183,7 +183,7 @@ def train_policy(city, settings, alpha: float, init: str, run_dir: Path, console
         from rich.console import Console
 
         console = Console(quiet=True)
-    from transitnet.learn.train_command import train_command
+    from transitnet.cli.train import train_command
 
     train_command(console, city=str(settings.city), alpha=float(alpha), init=init,
                   episodes=int(settings.train_episodes), out=str(run_dir), resume=resume,

@@ -76,7 +76,7 @@ from pathlib import Path
 import numpy as np
 
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
-from transitnet.limits import MAX_VEHICLES
+from transitnet.data.limits import MAX_VEHICLES
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import ExperimentInterrupted, TransitnetError
 from transitnet.run_folder import LOCK_NAME, check_kind, claim  # noqa: F401 - LOCK_NAME re-exported
@@ -749,7 +749,7 @@ def _check_settings(settings: ExperimentSettings) -> None:
         _scenario_check("--alpha", lambda: validate_alpha(a))
     _scenario_check("--eval-mode", lambda: validate_mode(settings.eval_mode))
     _scenario_check("SimConfig.uxsim_engine", lambda: validate_engine(settings.sim.uxsim_engine))
-    from transitnet.limits import (MAX_DESIGNS, MAX_EVALUATIONS, MAX_JOBS, MAX_POPULATION,
+    from transitnet.data.limits import (MAX_DESIGNS, MAX_EVALUATIONS, MAX_JOBS, MAX_POPULATION,
                                    check_budget, check_count)
 
     check_count("--designs", settings.n_designs, 1, MAX_DESIGNS)
@@ -855,7 +855,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
         check_resume(out / "experiment.json", fp, out)
     for line in learned.training_seed_warnings(policy_plan, settings.sim_seeds):
         if console is not None:
-            from transitnet.display import labelled
+            from transitnet.outputs.console_text import labelled
 
             console.print(labelled("warning:", "yellow", line.removeprefix("warning: ")),
                           highlight=False, soft_wrap=True)
@@ -889,7 +889,7 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
     from transitnet.atomic import atomic_write_text as write_text
     from transitnet.experiments.report import summary_markdown, write_reports
 
-    from transitnet.display import labelled, plain
+    from transitnet.outputs.console_text import labelled, plain
 
     def say(msg: str, **kw) -> None:  # paths and names are text, not markup (issue 17)
         if console is not None:

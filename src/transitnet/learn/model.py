@@ -82,9 +82,9 @@ class ModelConfig:
                                   f"choose one of {', '.join(ACTIVATIONS)}")
         if min(self.channels) < 1 or min(self.heads) < 1 or self.proj_channels < 1:
             raise TransitnetError("ModelConfig: channels, heads and proj_channels must be >= 1")
-        # stated maxima (transitnet.limits), checked before any weight is allocated: a policy
+        # stated maxima (transitnet.data.limits), checked before any weight is allocated: a policy
         # file that claims 10^6 channels is refused here, not by an allocation of terabytes
-        from transitnet.limits import (MAX_HEADS, MAX_LAYERS, MAX_PARAMETERS, MAX_WIDTH,
+        from transitnet.data.limits import (MAX_HEADS, MAX_LAYERS, MAX_PARAMETERS, MAX_WIDTH,
                                        check_count)
 
         for f in ("channels", "heads", "actor_hidden", "critic_hidden", "static_features"):

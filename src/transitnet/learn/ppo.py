@@ -48,7 +48,7 @@ from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, Model
                                     episode_progress)
 from transitnet.learn.policy_file import save_policy
 from transitnet.run_folder import holds_run_folder
-from transitnet.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
+from transitnet.data.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
                                check_count, check_seed)
 from transitnet.sim.scenario import TRAINING_SEED_BASE
 
@@ -97,7 +97,7 @@ class PPOConfig:
         if self.mask_rule not in MASK_RULES:
             raise TransitnetError(f"unknown mask rule {self.mask_rule!r}; choose one of "
                                   f"{', '.join(MASK_RULES)}")
-        # every count has a stated maximum (transitnet.limits), checked before anything is built
+        # every count has a stated maximum (transitnet.data.limits), checked before anything is built
         for name, high in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS),
                            ("update_epochs", MAX_UPDATE_EPOCHS),
                            ("minibatch_size", MAX_ROLLOUT_STEPS),

@@ -72,14 +72,14 @@ class ServiceSettings:
         if self.f_max < self.f_min:
             self._bad("f_max", f"must be >= f_min ({self.f_min})")
         if self.fleet_budget is not None:
-            from transitnet.limits import MAX_VEHICLES
+            from transitnet.data.limits import MAX_VEHICLES
 
             self._check_whole("fleet_budget", 1, MAX_VEHICLES)
         self._check_non_negative("cost_per_vehicle_hour", "cost_per_vehicle_km")
 
     # the checks subclasses (SimConfig) reuse for their own fields
     def _bad(self, field: str, why: str):
-        from transitnet.limits import shown
+        from transitnet.data.limits import shown
 
         raise self.error_type(f"{type(self).__name__}.{field} {why}, got "
                               f"{shown(getattr(self, field))}")

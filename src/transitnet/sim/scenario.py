@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numbers
 
-from transitnet.limits import SEED_LIMIT, shown
+from transitnet.data.limits import SEED_LIMIT, shown
 from transitnet.network.service import ScenarioError, validate_alpha
 
 __all__ = ["MODES", "ENGINES", "ScenarioError", "validate_scenario", "validate_alpha",
@@ -29,7 +29,7 @@ ENGINES = ("python", "cpp")
 
 
 def validate_seed(seed) -> int:
-    """A seed is a whole number 0 <= seed < 2**63 (`transitnet.limits.SEED_LIMIT`: NumPy and
+    """A seed is a whole number 0 <= seed < 2**63 (`transitnet.data.limits.SEED_LIMIT`: NumPy and
     UXsim take it; 2**63 passes Python and fails deep inside UXsim); returns it as an int."""
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) \
             or not 0 <= seed < SEED_LIMIT:

@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from transitnet.cli_errors import user_errors
+from transitnet.cli.errors import user_errors
 
 
 @user_errors
@@ -37,7 +37,7 @@ def benchmark_cmd(
     best published values, route sets (JSON + Mumford text), fronts (CSV + figure)."""
     from rich.console import Console
 
-    from transitnet.display import plain
+    from transitnet.outputs.console_text import plain
     from transitnet.experiments.benchmark import BenchmarkSettings, run_benchmark
 
     def split(s: str) -> tuple:

@@ -9,12 +9,19 @@ command's table) and, with --json, the metrics and the design's provenance.
 
 from __future__ import annotations
 
-from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
+from typing import Optional
+
+import typer
+
+from transitnet.cli.errors import user_errors
+from transitnet.cli.support import console
+
+from transitnet.cli.support import (check_output_file, check_scenario_options, load_city_arg,
                                     require_demand, sim_config_from_options, write_json_atomic)
-from transitnet.display import plain
+from transitnet.outputs.console_text import plain
 from transitnet.errors import TransitnetError
-from transitnet.io_guard import city_input_files
-from transitnet.limits import MAX_SAMPLES, check_count
+from transitnet.cli.io_guard import city_input_files
+from transitnet.data.limits import MAX_SAMPLES, check_count
 
 
 def design_command(console, *, policy: str, city: str, alpha: float, init: str, seed: int,
@@ -42,7 +49,7 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
     if training_seed_clash(loaded.meta, [sim_seed]):
         from rich.console import Console
 
-        from transitnet.display import labelled
+        from transitnet.outputs.console_text import labelled
 
         Console(stderr=True).print(labelled(
             "warning:", "yellow", f"--sim-seed {sim_seed} is the simulation seed the policy "
@@ -93,3 +100,31 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
         write_json_atomic(json_out, result)
         console.print(plain(f"wrote {json_out}"), highlight=False)
     return result
+
+
+@user_errors
+def design_cmd(policy: str = typer.Option(..., "--policy",
+                                          help="shipped policy name (e.g. bloomington-a0.3-random), "
+                                               "a policy.pt file or a training RUN_DIR"),
+               city: str = typer.Option(..., "--city", help="registry name or city folder"),
+               alpha: float = typer.Option(..., "--alpha", help="modal split α (share by bus)"),
+               init: str = typer.Option("transit_center", "--init",
+                                        help="route start: transit_center | random"),
+               seed: int = typer.Option(0, "--seed", help="design seed (random starts, samples)"),
+               samples: int = typer.Option(1, "--samples",
+                                           help="1: greedy (argmax); N > 1: best of N sampled "
+                                                "networks by the fast evaluator's R_final"),
+               out: str = typer.Option(..., "--out", help="routes JSON file to write"),
+               mode: str = typer.Option("fast", "--mode",
+                                        help="evaluation of the design: fast | uxsim"),
+               sim_seed: int = typer.Option(0, "--sim-seed", help="evaluation simulation seed"),
+               json_out: Optional[str] = typer.Option(None, "--json",
+                                                      help="write the metrics and provenance JSON here")):
+    """Design a route network with a trained policy; print Ψ, ω and the metrics."""
+    design_command(console, policy=policy, city=city, alpha=alpha, init=init, seed=seed,
+                   samples=samples, out=out, mode=mode, sim_seed=sim_seed, json_out=json_out)
+
+
+def register(app: typer.Typer) -> None:
+    """Add `design` to the main app."""
+    app.command("design")(design_cmd)

@@ -10,7 +10,7 @@ and is refused. Repeated flags (`--alpha 0.3 --alpha 1.0`) mean the same as the 
 
 `OneLineUsageErrors` is the app's group class: a usage error anywhere (a stray word, an unknown
 option, a value of the wrong type) is printed as one line `error: …`, exit code 2, like every
-other bad input (transitnet.cli_errors), instead of Click's usage box.
+other bad input (transitnet.cli.errors), instead of Click's usage box.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import re
 import typer
 from typer.core import TyperCommand, TyperGroup
 
-from transitnet.cli_errors import EXIT_BAD_INPUT, report_error
+from transitnet.cli.errors import EXIT_BAD_INPUT, report_error
 
 # Click's usage error, whether typer vendors Click or depends on it: BadParameter's base
 UsageError = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")

@@ -1,18 +1,30 @@
 """What the commands share: loading a city and a route network from the command line's words,
 the simulation settings of the fast-mode switches, the atomic JSON write, and `simulate`.
 
-Lives beside `transitnet.cli` (not in `sim/`): the simulator knows nothing of the command line.
+Lives in the command-line package (not in `sim/`): the simulator knows nothing of the command line.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
+from rich.console import Console
+
 from transitnet.atomic import atomic_path
 from transitnet.errors import RouteError, TransitnetError
-from transitnet.io_guard import city_input_files, refuse_overwriting_inputs
+from transitnet.cli.io_guard import city_input_files, refuse_overwriting_inputs
+
+console = Console()
+"""The commands' console (stdout); errors and warnings go to cli.errors' stderr console."""
+
+
+def print_json(obj) -> None:
+    """A JSON object on stdout (the --json form of a command's table)."""
+    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+
 
 LINK_TIMES_CHOICES = {"congested": "uxsim", "free": "free"}
 """`--link-times` → `SimConfig.link_times`: congested = the time-dependent table of one cached
@@ -90,7 +102,7 @@ def load_gtfs_arg(c, routes: str, constraints=None):
 
     from transitnet.outputs.gtfs import gtfs_path, read_gtfs_network
 
-    from transitnet.display import plain
+    from transitnet.outputs.console_text import plain
 
     net, report = read_gtfs_network(gtfs_path(routes), c, constraints=constraints)
     Console(stderr=True).print(plain(report.line(c)), highlight=False, soft_wrap=True)
@@ -145,7 +157,7 @@ def parse_fleet_budget(text: str):
     t = str(text).strip()
     if t == "existing":
         return t
-    from transitnet.limits import MAX_VEHICLES
+    from transitnet.data.limits import MAX_VEHICLES
 
     if t.isascii() and t.isdigit() and len(t) <= 12 and 1 <= int(t) <= MAX_VEHICLES:
         return int(t)
@@ -235,7 +247,7 @@ def simulate_command(console, *, city, routes, alpha, mode, seed, json_out, engi
         car_link_table(c, alpha, seed, cfg)
     res = evaluate(c, net, alpha=alpha, mode=mode, seed=seed, config=cfg)
     out = {"city": c.name, "routes_source": routes, **res.to_json()}
-    from transitnet.display import plain
+    from transitnet.outputs.console_text import plain
 
     t = Table(title=plain(f"{c.name}: {net.n_routes} routes from {routes}, α = {alpha:g}, {mode} "
                           f"mode, seed {seed}" + (f", fleet budget {fleet_budget}"

@@ -16,8 +16,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from transitnet.cli_errors import user_errors
-from transitnet.display import plain
+from transitnet.cli.errors import user_errors
+from transitnet.outputs.console_text import plain
 
 console = Console()
 export_app = typer.Typer(no_args_is_help=True, help="Export a route network to standard files.")
@@ -33,7 +33,7 @@ def routes_label(routes: str) -> str:
 
 
 def _inputs(c, *routes) -> list[str]:
-    from transitnet.io_guard import city_input_files
+    from transitnet.cli.io_guard import city_input_files
     from transitnet.outputs.gtfs import gtfs_path, is_gtfs_source
 
     out = city_input_files(c)
@@ -66,7 +66,7 @@ def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name 
     """Write a GTFS feed of a route network: stops, routes, one template trip per route and
     direction, stop times from link times and dwell, headways from the frequency rule the
     simulation uses, shapes along the road; checked with gtfs-kit."""
-    from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
+    from transitnet.cli.support import (check_output_file, check_scenario_options, load_city_arg,
                                         load_network_arg, service_settings_from_options)
     from transitnet.outputs.geo import check_crs_fits, city_crs
     from transitnet.outputs.gtfs import export_gtfs, parse_clock, parse_date
@@ -126,7 +126,7 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
             out: str = typer.Option(..., "--out", help="the HTML page to write")):
     """An interactive map (Leaflet): routes with popups (stops, length, frequency, vehicles,
     riders), stops, transit centre, OD demand by origin, and --compare as a second layer."""
-    from transitnet.cli_support import (check_output_file, check_scenario_options, load_city_arg,
+    from transitnet.cli.support import (check_output_file, check_scenario_options, load_city_arg,
                                         load_network_arg, require_demand,
                                         sim_config_from_options)
     from transitnet.outputs.webmap import build_map, missing_note, write_map_html
@@ -155,7 +155,7 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
 
 def check_report_path(report: str, routes: str, json_out: str | None = None) -> None:
     """`simulate --report`: a file in an existing folder, neither the routes nor --json."""
-    from transitnet.cli_support import check_output_file
+    from transitnet.cli.support import check_output_file
     from transitnet.errors import TransitnetError
 
     check_output_file(report, option="--report", inputs=_inputs(_NoCity, routes))
@@ -173,7 +173,7 @@ def simulation_report(console, report: str, result: dict, *, city, routes, alpha
                       cost_per_vehicle_hour, cost_per_vehicle_km) -> None:
     """Write `simulate --report`'s page (riders per route: a fast simulation with the same
     settings and seed)."""
-    from transitnet.cli_support import load_city_arg, load_network_arg, sim_config_from_options
+    from transitnet.cli.support import load_city_arg, load_network_arg, sim_config_from_options
     from transitnet.outputs.html_report import write_simulation_report
 
     sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,

@@ -9,14 +9,19 @@ individual commands use.
 
 from __future__ import annotations
 
+import typer
+
+from transitnet.cli.errors import user_errors
+from transitnet.cli.support import console
+
 from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
-from transitnet.cli_support import require_demand
+from transitnet.cli.support import require_demand
 from transitnet.data import load_city
-from transitnet.display import labelled, plain
+from transitnet.outputs.console_text import labelled, plain
 from transitnet.errors import TransitnetError
 from transitnet.sim.metrics import METRIC_LABELS
 
@@ -68,7 +73,7 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
                         f"routes; transit centre {s['transit_center']}"))
     for w in s["warnings"]:
         console.print(labelled("warning:", "yellow", w))
-    from transitnet.cli_errors import data_warnings_shown
+    from transitnet.cli.errors import data_warnings_shown
 
     data_warnings_shown(s["warnings"])  # not a second time when the experiment loads the city
 
@@ -145,3 +150,19 @@ def learned_design_step(console: Console, city, existing: dict) -> bool:
                                 {"existing": existing[f"α = {alpha}"],
                                  f"learned ({init} start)": res}))
     return all(p is not None for p in have.values())
+
+
+@user_errors
+def demo_cmd(city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),
+             out: str = typer.Option("runs/demo", "--out", help="folder for the demo experiment"),
+             designs: int = typer.Option(1, "--designs", help="designs per designer in the demo experiment"),
+             ga_seconds: float = typer.Option(20.0, "--ga-seconds", help="genetic-algorithm budget per design")):
+    """The main job on the home city: data, rules, simulation, a small design experiment."""
+    from pathlib import Path
+
+    run_demo(console, city, Path(out), designs=designs, ga_seconds=ga_seconds)
+
+
+def register(app: typer.Typer) -> None:
+    """Add `demo` to the main app."""
+    app.command("demo")(demo_cmd)

@@ -21,7 +21,7 @@ from contextlib import contextmanager
 import typer
 from rich.console import Console
 
-from transitnet.display import labelled
+from transitnet.outputs.console_text import labelled
 from transitnet.errors import DataWarning, ExperimentInterrupted, TransitnetError
 
 EXIT_BAD_INPUT = 2

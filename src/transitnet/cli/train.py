@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import typer
+
+from transitnet.cli.errors import user_errors
+from transitnet.cli.support import console
+
 import shlex
 import warnings
 from pathlib import Path
@@ -38,7 +43,7 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
                   minibatch_size=PPOConfig.minibatch_size, mask_rule=PPOConfig.mask_rule,
                   gamma=PPOConfig.gamma, gae_lambda=PPOConfig.gae_lambda,
                   rollout_steps=None) -> None:
-    from transitnet.cli_support import check_scenario_options, load_city_arg, require_demand
+    from transitnet.cli.support import check_scenario_options, load_city_arg, require_demand
     from transitnet.learn.ppo import train
 
     check_scenario_options(alpha=alpha, seed=seed)
@@ -95,6 +100,42 @@ def train_command(console, *, city, alpha, init, episodes, model, seed, device, 
                   f"{res.wall_time_s / 60:.1f} min: simulations {t['simulation_s']:.0f} s, "
                   f"rollout forwards {t['rollout_forward_s']:.0f} s, PPO updates "
                   f"{t['update_s']:.0f} s (this session)")
-    from transitnet.display import plain
+    from transitnet.outputs.console_text import plain
 
     console.print(plain(f"policy: {res.policy_path}"))  # a path is text, not markup
+
+
+@user_errors
+def train_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+              alpha: float = typer.Option(..., "--alpha", help="modal split α of the simulations"),
+              init: str = typer.Option(..., "--init", help="route start: transit_center | random"),
+              episodes: int = typer.Option(2000, "--episodes", help="training episodes"),
+              model: str = typer.Option("default", "--model", help="policy model: default | paper"),
+              seed: int = typer.Option(0, "--seed", help="training seed"),
+              device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
+              envs: int = typer.Option(8, "--envs", help="environments stepped together"),
+              update_epochs: int = typer.Option(8, "--update-epochs",
+                                                help="PPO epochs per update (paper: 8)"),
+              minibatch_size: int = typer.Option(16, "--minibatch-size",
+                                                 help="PPO minibatch size (paper: 16)"),
+              rollout_steps: int = typer.Option(None, "--rollout-steps",
+                                                help="transitions of all envs per update "
+                                                     "(paper: 128)"),
+              gamma: float = typer.Option(0.99, "--gamma", help="discount γ (paper: 0.99)"),
+              gae_lambda: float = typer.Option(0.95, "--gae-lambda", help="GAE λ (paper: 0.95)"),
+              mask_rule: str = typer.Option("paper", "--mask-rule",
+                                            help="paper | fresh_first (docs/model.md §15.5)"),
+              out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
+              resume: bool = typer.Option(False, "--resume",
+                                          help="continue the run in --out from its last checkpoint")):
+    """Train the GATv2 policy with PPO on the fast evaluator (paper §3.3)."""
+    train_command(console, city=city, alpha=alpha, init=init, episodes=episodes, model=model,
+                  seed=seed, device=device, envs=envs, out=out, resume=resume,
+                  update_epochs=update_epochs, minibatch_size=minibatch_size,
+                  mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda,
+                  rollout_steps=rollout_steps)
+
+
+def register(app: typer.Typer) -> None:
+    """Add `train` to the main app."""
+    app.command("train")(train_cmd)

@@ -54,8 +54,9 @@ def test_simulate_fast_mode_switches_reach_the_result(data_dir, tmp_path):
     (["--alpha", "-inf"], "--alpha: alpha must lie in (0, 1]"),
     (["--alpha", "0"], "--alpha: alpha must lie in (0, 1]"),
     (["--alpha", "0.3", "--seed", "-3"], "--seed: seed must be a whole number in 0..2^63-1, got -3"),
-    (["--alpha", "0.3", "--mode", "warp"], "--mode: mode must be one of fast, uxsim"),
-    (["--alpha", "0.3", "--link-times", "jammed"], "--link-times must be one of congested, free"),
+    (["--alpha", "0.3", "--mode", "warp"], "'--mode': 'warp' is not one of 'fast', 'uxsim'"),
+    (["--alpha", "0.3", "--link-times", "jammed"],
+     "'--link-times': 'jammed' is not one of 'congested', 'free'"),
 ])
 def test_simulate_bad_numbers_are_one_line(args, message):
     res = runner.invoke(app, ["simulate", "--city", "bloomington", "--routes", "existing", *args])

@@ -276,7 +276,7 @@ def test_a_table_that_cannot_be_read_is_one_error_and_left_alone(tmp_path, data_
     (["--designers", "genetic", "--sim-seed", "-1"], "--sim-seed: seed must be"),  # before designing
     (["--designers", "bogus"], "unknown designer"),
     (["--alpha", "1.5"], "alpha must lie in (0, 1]"),
-    (["--link-times", "jammed"], "--link-times must be one of congested, free"),
+    (["--link-times", "jammed"], "'--link-times': 'jammed' is not one of 'congested', 'free'"),
     (["--designers", "genetic", "--ga-seconds", "inf"], "every genetic budget must be finite"),
     (["--designers", "genetic", "--ga-seconds", "nan"], "--ga-seconds must be in (0, 604,800]"),
     (["--designers", "genetic", "--ga-seconds", "nan", "--ga-evaluations", "5"],

@@ -35,7 +35,7 @@ from typer.testing import CliRunner
 
 from process_helpers import foreground_signals, wait_for, wait_for_group_gone
 from transitnet.cli import app
-from transitnet.run_folder import LOCK_NAME
+from transitnet.experiments.run_folder import LOCK_NAME
 
 runner = CliRunner()
 FAST = ["--city", "mandl", "--alpha", "0.3", "--init", "random", "--eval-mode", "fast",
@@ -241,7 +241,7 @@ def test_results_and_summary_of_an_experiment_survive_a_benchmark(finished, tmp_
 def test_the_kind_noted_by_a_running_claim_is_respected(tmp_path, data_dir):
     """Before its record exists (an experiment still training its policies) a folder's kind is
     the one its lock notes: a benchmark or a training run stays out of it."""
-    from transitnet.run_folder import claim
+    from transitnet.experiments.run_folder import claim
 
     out = tmp_path / "exp"
     with claim(out, "experiment"):

@@ -49,12 +49,12 @@ def test_train_writes_a_complete_run_folder(tmp_path, data_dir):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--init", "middle"], "unknown init 'middle'"),
-    (["--model", "huge"], "unknown model 'huge'"),
+    (["--init", "middle"], "'--init': 'middle' is not one of 'transit_center', 'random'"),
+    (["--model", "huge"], "'--model': 'huge' is not one of 'default', 'paper'"),
     (["--alpha", "1.5"], "--alpha"),
     (["--envs", "0"], "--envs must be at least 1, got 0"),
     (["--episodes", "0"], "--episodes must be at least 1, got 0"),
-    (["--device", "tpu"], "device must be 'cpu' or 'cuda'"),
+    (["--device", "tpu"], "'--device': 'tpu' is not one of 'cpu', 'cuda'"),
     (["--city", "no_such_city"], "no_such_city"),
 ])
 def test_bad_options_are_one_line(tmp_path, data_dir, args, message):

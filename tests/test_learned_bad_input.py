@@ -101,7 +101,7 @@ def test_outputs_never_overwrite_inputs(tmp_path, policy, data_dir):
     (["--samples", "0"], "--samples must be in 1..100,000"),
     (["--seed", "-1"], "--seed: seed must be a whole number in 0..2^63-1"),
     (["--sim-seed", "-2"], "--sim-seed: seed must be a whole number in 0..2^63-1"),
-    (["--mode", "warp"], "--mode: mode must be one of fast, uxsim"),
+    (["--mode", "warp"], "'--mode': 'warp' is not one of 'fast', 'uxsim'"),
 ])
 def test_bad_numbers(tmp_path, policy, data_dir, extra, message):
     _fails(tmp_path, policy, message, extra=extra)

@@ -6,11 +6,12 @@ The work is `experiments.benchmark.run_benchmark`; this module parses and checks
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Literal, Optional
 
 import typer
 
 from transitnet.cli.errors import user_errors
+from transitnet.cli.options import OBJECTIVES
 
 
 @user_errors
@@ -22,7 +23,7 @@ def benchmark_cmd(
                                            "objective; NSGA-II with --objective pareto), "
                                            "learned (GATv2 route chooser trained on the "
                                            "instance within the budget; greedy + best-of-N)"),
-        objective: str = typer.Option("passenger", "--objective",
+        objective: Literal[OBJECTIVES] = typer.Option("passenger", "--objective",
                                       help="passenger (w = 1) | operator (w = 0) | pareto"),
         seeds: int = typer.Option(5, "--seeds", help="runs per instance, seeds 0..N-1"),
         budget_s: Optional[float] = typer.Option(

@@ -9,26 +9,21 @@ individual commands use.
 
 from __future__ import annotations
 
-import typer
-
-from transitnet.cli.errors import user_errors
-from transitnet.cli.support import console
-
 from pathlib import Path
 
+import typer
 from rich.console import Console
 from rich.table import Table
 
-from transitnet.cli.support import require_demand
-from transitnet.data import load_city
-from transitnet.outputs.console_text import labelled, plain
+from transitnet.cli.errors import user_errors
+from transitnet.cli.support import console, require_demand
 from transitnet.errors import TransitnetError
-from transitnet.sim.metrics import METRIC_LABELS
+from transitnet.outputs.console_text import labelled, plain
 
-METRIC_ROWS = [(METRIC_LABELS[k].label, k, METRIC_LABELS[k].fmt) for k in (
-    "service_rate", "demand_served", "wait_time_min", "transfer_rate", "travel_time_min",
-    "route_efficiency", "fleet_size", "bus_utilization", "psi", "omega", "elapsed_s")]
-"""(label, key, format) of the demo's metric table, from the one table of metric labels."""
+METRIC_KEYS = ("service_rate", "demand_served", "wait_time_min", "transfer_rate",
+               "travel_time_min", "route_efficiency", "fleet_size", "bus_utilization", "psi",
+               "omega", "elapsed_s")
+"""The rows of the demo's metric table (labels and formats: `sim.metrics.METRIC_LABELS`)."""
 
 DEMO_SEED = 1
 """The demo's simulation seed: not 0, the seed the shipped policies were trained on, so the
@@ -41,8 +36,11 @@ def metrics_table(title: str, columns: dict[str, dict]) -> Table:
     t.add_column("metric")
     for label in columns:
         t.add_column(label, justify="right")
-    for name, key, fmt in METRIC_ROWS:
-        t.add_row(name, *(fmt.format(res[key]) for res in columns.values()))
+    from transitnet.sim.metrics import METRIC_LABELS
+
+    for key in METRIC_KEYS:
+        m = METRIC_LABELS[key]
+        t.add_row(m.label, *(m.fmt.format(res[key]) for res in columns.values()))
     return t
 
 
@@ -57,6 +55,8 @@ def run_demo(console: Console, city_name: str = "bloomington", out: Path | None 
 
     with warnings.catch_warnings():  # the city's warnings are shown in its section below, once
         warnings.simplefilter("ignore", DataWarning)
+        from transitnet.data import load_city
+
         city = load_city(city_name)
     if not city.existing_routes:  # checked before anything is printed or written
         raise TransitnetError(f"city {city.name} has no existing routes (no "

@@ -9,19 +9,19 @@ command's table) and, with --json, the metrics and the design's provenance.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Literal, Optional
 
 import typer
 
 from transitnet.cli.errors import user_errors
-from transitnet.cli.support import console
-
-from transitnet.cli.support import (check_output_file, check_scenario_options, load_city_arg,
-                                    require_demand, sim_config_from_options, write_json_atomic)
-from transitnet.outputs.console_text import plain
-from transitnet.errors import TransitnetError
+from transitnet.cli.options import INITS, MODES
 from transitnet.cli.io_guard import city_input_files
+from transitnet.cli.support import (check_output_file, check_scenario_options, console,
+                                    load_city_arg, require_demand, sim_config_from_options,
+                                    write_json_atomic)
 from transitnet.data.limits import MAX_SAMPLES, check_count
+from transitnet.errors import TransitnetError
+from transitnet.outputs.console_text import plain
 
 
 def design_command(console, *, policy: str, city: str, alpha: float, init: str, seed: int,
@@ -108,14 +108,14 @@ def design_cmd(policy: str = typer.Option(..., "--policy",
                                                "a policy.pt file or a training RUN_DIR"),
                city: str = typer.Option(..., "--city", help="registry name or city folder"),
                alpha: float = typer.Option(..., "--alpha", help="modal split α (share by bus)"),
-               init: str = typer.Option("transit_center", "--init",
+               init: Literal[INITS] = typer.Option("transit_center", "--init",
                                         help="route start: transit_center | random"),
                seed: int = typer.Option(0, "--seed", help="design seed (random starts, samples)"),
                samples: int = typer.Option(1, "--samples",
                                            help="1: greedy (argmax); N > 1: best of N sampled "
                                                 "networks by the fast evaluator's R_final"),
                out: str = typer.Option(..., "--out", help="routes JSON file to write"),
-               mode: str = typer.Option("fast", "--mode",
+               mode: Literal[MODES] = typer.Option("fast", "--mode",
                                         help="evaluation of the design: fast | uxsim"),
                sim_seed: int = typer.Option(0, "--sim-seed", help="evaluation simulation seed"),
                json_out: Optional[str] = typer.Option(None, "--json",

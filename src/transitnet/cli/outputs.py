@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from transitnet.cli.errors import user_errors
+from transitnet.cli.options import BusQueueing, City, FleetBudget, LinkTimes, Routes, UxsimSteps
 from transitnet.outputs.console_text import plain
 
 console = Console()
@@ -45,14 +46,11 @@ def _inputs(c, *routes) -> list[str]:
 
 @export_app.command("gtfs")
 @user_errors
-def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
-                    routes: str = typer.Option(..., "--routes",
-                                               help="routes JSON file, a GTFS feed, or 'existing'"),
+def export_gtfs_cmd(city: City,
+                    routes: Routes,
                     alpha: float = typer.Option(..., "--alpha",
                                                 help="modal split α of the frequencies"),
-                    fleet_budget: Optional[int] = typer.Option(
-                        None, "--fleet-budget", help="most vehicles the network may run "
-                        "(default: no budget)"),
+                    fleet_budget: FleetBudget = None,
                     crs: Optional[str] = typer.Option(
                         None, "--crs", help="CRS of the city's x/y, e.g. EPSG:32616 (default: "
                         "the city's metadata)"),
@@ -108,17 +106,18 @@ def export_gtfs_cmd(city: str = typer.Option(..., "--city", help="registry name 
 
 
 @user_errors
-def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
-            routes: str = typer.Option(..., "--routes",
-                                       help="routes JSON file, a GTFS feed, or 'existing'"),
+def map_cmd(city: City,
+            routes: Routes,
             compare: Optional[str] = typer.Option(
                 None, "--compare", help="a second network (file, feed or 'existing'), drawn "
                 "as a toggleable layer"),
             alpha: float = typer.Option(0.3, "--alpha", help="modal split α of the frequencies "
                                                              "and the riders' simulation"),
             seed: int = typer.Option(0, "--seed", help="seed of the riders' fast simulation"),
-            fleet_budget: Optional[int] = typer.Option(None, "--fleet-budget",
-                                                       help="most vehicles a network may run"),
+            fleet_budget: FleetBudget = None,
+            link_times: LinkTimes = "congested",
+            bus_queueing: BusQueueing = True,
+            uxsim_steps: UxsimSteps = True,
             crs: Optional[str] = typer.Option(None, "--crs", help="CRS of the city's x/y "
                                               "(default: the city's; none: plain x/y)"),
             riders: bool = typer.Option(True, "--riders/--no-riders",
@@ -132,7 +131,8 @@ def map_cmd(city: str = typer.Option(..., "--city", help="registry name or city 
     from transitnet.outputs.webmap import build_map, missing_note, write_map_html
 
     check_scenario_options(alpha=alpha, seed=seed)
-    sim = sim_config_from_options(fleet_budget=fleet_budget)
+    sim = sim_config_from_options(fleet_budget=fleet_budget, link_times=link_times,
+                                  bus_queueing=bus_queueing, uxsim_steps=uxsim_steps)
     c = load_city_arg(city)
     if riders:
         require_demand(c)

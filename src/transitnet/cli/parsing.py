@@ -91,5 +91,6 @@ class OneLineUsageErrors(TyperGroup):
             return super().invoke(ctx)
         except UsageError as exc:
             where = exc.ctx.command_path if exc.ctx is not None else ctx.command_path
-            report_error(f"{exc.format_message()} (see '{where} --help')")
+            message = exc.format_message().replace("Value error, ", "")  # Typer's Literal check
+            report_error(f"{message} (see '{where} --help')")
             raise typer.Exit(code=EXIT_BAD_INPUT) from None

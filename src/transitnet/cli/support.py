@@ -41,10 +41,17 @@ def load_city_arg(city: str, *, allow_disconnected: bool = False):
 
 
 def require_demand(c) -> None:
-    """An evaluation of a city without demand would report zeros (or NaN) as if measured."""
-    if not (c.demand > 0).any():
-        raise TransitnetError(f"city {c.name} has no demand (no OD pair with a positive volume "
-                              f"in {c.source or 'its data'}): nothing to evaluate")
+    """`data.city.require_demand` (imported when used: the command line starts fast)."""
+    from transitnet.data.city import require_demand as check
+
+    check(c)
+
+
+def check_scenario_options(**options) -> None:
+    """`sim.scenario.check_scenario_options` (imported when used)."""
+    from transitnet.sim.scenario import check_scenario_options as check
+
+    check(**options)
 
 
 def design_constraints(c, n_routes=None, min_nodes=None, max_nodes=None):
@@ -107,26 +114,6 @@ def load_gtfs_arg(c, routes: str, constraints=None):
     net, report = read_gtfs_network(gtfs_path(routes), c, constraints=constraints)
     Console(stderr=True).print(plain(report.line(c)), highlight=False, soft_wrap=True)
     return net
-
-
-def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python",
-                           seed_option: str = "--seed", evaluation: bool = True) -> None:
-    """The one scenario rule (`sim.scenario`), its messages prefixed with the option that
-    carried the value (`seed_option`: the name the command gives its seed). `evaluation`: the
-    seed is a simulation seed of an evaluation, so the training range (2^62..) is refused; a
-    design seed (random starts, samples) only has to be a seed."""
-    from transitnet.sim.scenario import (validate_alpha, validate_engine,
-                                         validate_evaluation_seed, validate_mode, validate_seed)
-
-    for option, check, value in (("--alpha", validate_alpha, alpha),
-                                 (seed_option, validate_evaluation_seed if evaluation
-                                  else validate_seed, seed),
-                                 ("--mode", validate_mode, mode),
-                                 ("--engine", validate_engine, engine)):
-        try:
-            check(value)
-        except TransitnetError as exc:
-            raise TransitnetError(f"{option}: {exc}") from None
 
 
 BUDGET_OPTIONS = {"fleet_budget": "--fleet-budget",

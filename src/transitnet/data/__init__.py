@@ -1,8 +1,19 @@
-"""City data: the `City` model, loaders for the supported formats, validation and the registry."""
+"""City data: the `City` model, loaders for the supported formats, validation, the registry,
+and the stated limits of every user-given number (`data.limits`).
 
-from transitnet.data.city import City, DesignConstraints, ExistingRoute
-from transitnet.data.loaders import load_city_folder, load_mumford
-from transitnet.data.registry import load_city, DATASETS
+The names below are imported when first used, so that `data.limits` (which the command line
+reads at start-up) loads without NumPy, SciPy and pandas.
+"""
 
-__all__ = ["City", "DesignConstraints", "ExistingRoute", "load_city_folder", "load_mumford",
-           "load_city", "DATASETS"]
+_EXPORTS = {"City": "city", "DesignConstraints": "city", "ExistingRoute": "city",
+            "load_city_folder": "loaders", "load_mumford": "loaders", "load_city": "registry",
+            "DATASETS": "registry"}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(f"transitnet.data.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from transitnet.errors import plain_value
+from transitnet.errors import TransitnetError, plain_value
 
 DEFAULT_SPEED_MPS = 13.89
 """Free-flow speed used when links.csv has no speed column (docs/model.md §2)."""
@@ -275,3 +275,10 @@ class City:
                     self.__dict__.pop(name, None)
         self.__dict__["_content_key_seen"] = key
         return key
+
+
+def require_demand(c) -> None:
+    """An evaluation of a city without demand would report zeros (or NaN) as if measured."""
+    if not (c.demand > 0).any():
+        raise TransitnetError(f"city {c.name} has no demand (no OD pair with a positive volume "
+                              f"in {c.source or 'its data'}): nothing to evaluate")

@@ -7,7 +7,14 @@ design file, a resume only against the same inputs (experiment.json fingerprints
 and every setting a row depends on), a damaged results.csv checked row by row.
 """
 
-from transitnet.experiments.runner import (ALL_DESIGNERS, ExperimentSettings, plan_jobs,
-                                           run_experiment)
-
 __all__ = ["ALL_DESIGNERS", "ExperimentSettings", "plan_jobs", "run_experiment"]
+
+
+def __getattr__(name):
+    """The runner's names, imported when first used: `experiments.run_folder` and
+    `experiments.training` load without the designers behind the runner."""
+    if name in __all__:
+        from transitnet.experiments import runner
+
+        return getattr(runner, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

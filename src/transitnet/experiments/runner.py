@@ -79,7 +79,7 @@ from transitnet.atomic import atomic_write_text, remove_stale_temp_files
 from transitnet.data.limits import MAX_VEHICLES
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import ExperimentInterrupted, TransitnetError
-from transitnet.run_folder import LOCK_NAME, check_kind, claim  # noqa: F401 - LOCK_NAME re-exported
+from transitnet.experiments.run_folder import LOCK_NAME, check_kind, claim  # noqa: F401 - LOCK_NAME re-exported
 from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
@@ -663,7 +663,7 @@ def _init_worker(parent_pid: int) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from transitnet.run_folder import forget_locks_in_child
+    from transitnet.experiments.run_folder import forget_locks_in_child
 
     forget_locks_in_child()
     die_with_parent(parent_pid)

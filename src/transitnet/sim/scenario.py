@@ -17,11 +17,12 @@ from __future__ import annotations
 import numbers
 
 from transitnet.data.limits import SEED_LIMIT, shown
+from transitnet.errors import TransitnetError
 from transitnet.network.service import ScenarioError, validate_alpha
 
 __all__ = ["MODES", "ENGINES", "ScenarioError", "validate_scenario", "validate_alpha",
            "validate_seed", "validate_mode", "validate_engine", "TRAINING_SEED_BASE",
-           "validate_evaluation_seed", "training_seed_clash"]  # validate_alpha: network's rule
+           "validate_evaluation_seed", "training_seed_clash", "check_scenario_options"]  # validate_alpha: network's rule
 MODES = ("fast", "uxsim")
 """Simulation modes of `evaluate`."""
 ENGINES = ("python", "cpp")
@@ -83,3 +84,20 @@ def validate_scenario(alpha, seed=0, mode: str = "fast", engine: str = "python"
     one-line message naming the value.
     """
     return validate_alpha(alpha), validate_seed(seed), validate_mode(mode), validate_engine(engine)
+
+
+def check_scenario_options(*, alpha, seed=0, mode="fast", engine="python",
+                           seed_option: str = "--seed", evaluation: bool = True) -> None:
+    """The one scenario rule, its messages prefixed with the option that
+    carried the value (`seed_option`: the name the command gives its seed). `evaluation`: the
+    seed is a simulation seed of an evaluation, so the training range (2^62..) is refused; a
+    design seed (random starts, samples) only has to be a seed."""
+    for option, check, value in (("--alpha", validate_alpha, alpha),
+                                 (seed_option, validate_evaluation_seed if evaluation
+                                  else validate_seed, seed),
+                                 ("--mode", validate_mode, mode),
+                                 ("--engine", validate_engine, engine)):
+        try:
+            check(value)
+        except TransitnetError as exc:
+            raise TransitnetError(f"{option}: {exc}") from None

@@ -1,0 +1,122 @@
+"""`transitnet experiment`: every designer × configuration × seed, evaluated, with the summary,
+figures and report of one experiment folder (or a cost–service frontier over fleet budgets)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Literal, Optional
+
+import typer
+
+from transitnet.cli.errors import user_errors
+from transitnet.cli.options import MODES
+from transitnet.cli.parsing import ListOptionsCommand
+from transitnet.cli.options import (BusQueueing, CostPerVehicleHour, CostPerVehicleKm, LinkTimes,
+                                    UxsimSteps)
+from transitnet.cli.support import console
+from transitnet.errors import TransitnetError
+
+
+@user_errors
+def experiment_cmd(
+        city: str = typer.Option("bloomington", "--city", help="registry name or city folder"),
+        alpha: list[str] = typer.Option(["0.3", "1.0"], "--alpha", help="modal split(s): --alpha 0.3 1.0 or --alpha 0.3 --alpha 1.0"),
+        init: list[str] = typer.Option(["transit_center", "random"], "--init",
+                                       help="route start(s): --init transit_center random (or repeated: "
+                                            "--init transit_center --init random)"),
+        designs: int = typer.Option(5, "--designs", help="designs per designer and configuration (seeds 0..N-1)"),
+        designers: str = typer.Option("real_world,random_walk,greedy_demand,greedy_shortest,genetic",
+                                      "--designers", help="comma-separated designer names"),
+        eval_mode: Literal[MODES] = typer.Option("uxsim", "--eval-mode", help="evaluation simulation: uxsim or fast"),
+        sim_seed: list[str] = typer.Option(["0"], "--sim-seed", help="simulation seed(s), the same for every design: --sim-seed 1 2 3 or "
+            "--sim-seed 1 --sim-seed 2 --sim-seed 3"),
+        ga_seconds: Optional[float] = typer.Option(
+            None, "--ga-seconds", help="genetic-algorithm time budget per design (s); default 60, "
+            "or no time limit when --ga-evaluations is given (designs that repeat exactly)"),
+        ga_evaluations: Optional[int] = typer.Option(None, "--ga-evaluations",
+                                                     help="genetic-algorithm simulation budget per design"),
+        jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes"),
+        maps: bool = typer.Option(True, "--maps/--no-maps", help="draw a map of every design"),
+        link_times: LinkTimes = "congested",
+        bus_queueing: BusQueueing = True,
+        uxsim_steps: UxsimSteps = True,
+        fleet_budget: Optional[list[str]] = typer.Option(
+            None, "--fleet-budget", help="fleet budget(s) of every design and evaluation: N "
+            "vehicles or 'existing' (the real network's fleet at each α); several "
+            "(--fleet-budget 30 49 70 100) run one experiment each in OUT/budget_<B>/ and "
+            "draw the cost–service frontier (OUT/frontier.md, frontier.png)"),
+        cost_per_vehicle_hour: CostPerVehicleHour = 0.0,
+        cost_per_vehicle_km: CostPerVehicleKm = 0.0,
+        policy: Optional[str] = typer.Option(
+            None, "--policy", help="learned designers: one policy for every configuration (a "
+            "shipped name such as bloomington-a0.3-random, a policy.pt or a RUN_DIR)"),
+        policies: Optional[str] = typer.Option(
+            None, "--policies", help="learned designers: a folder of training runs, "
+            "DIR/<city>-a<α>-<init>/policy.pt (default: the shipped policies)"),
+        train_episodes: Optional[int] = typer.Option(
+            None, "--train-episodes", help="train each missing policy for N episodes first "
+            "(into --policies DIR, or OUT/policies)"),
+        learned_samples: Optional[int] = typer.Option(
+            None, "--learned-samples", help="N of learned_best_of_n (N × K fast simulations per "
+            "design; N = ⌊E / K⌋ matches a genetic budget of --ga-evaluations E)"),
+        out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
+    """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
+
+    List options (--alpha, --init, --sim-seed, --fleet-budget) take several values after the
+    flag or the flag repeated; every value belongs to the option written before it.
+
+    The fast-mode switches apply to the evaluation and to the genetic designer's objective; like
+    every setting a row depends on they are recorded in experiment.json, and a resume with other
+    values is refused. So does the fleet budget: the designers optimise under it."""
+    from transitnet.experiments import ExperimentSettings, run_experiment
+    from transitnet.cli.support import parse_fleet_budget, sim_config_from_options
+
+    sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
+                                  uxsim_steps=uxsim_steps,
+                                  cost_per_vehicle_hour=cost_per_vehicle_hour,
+                                  cost_per_vehicle_km=cost_per_vehicle_km)
+
+    # list options arrive whole (cli_parsing.ListOptionsCommand reads `--alpha 0.3 1.0` by
+    # position); --init and --fleet-budget also take comma-separated values
+    alphas = [_list_value("--alpha", a, float) for a in alpha]
+    seeds = [_list_value("--sim-seed", x, int) for x in sim_seed]
+    inits = [i for v in init for i in v.split(",") if i]
+    budgets = [b for v in (fleet_budget or []) for b in v.split(",") if b]
+    if ga_seconds is None:  # an evaluation budget alone must not be cut short by the clock
+        ga_seconds = 60.0 if ga_evaluations is None else float("inf")
+    settings = ExperimentSettings(
+        city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
+        n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
+        eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
+        ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
+        policy=policy, policies=policies, train_episodes=train_episodes,
+        learned_samples=learned_samples)
+    budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
+    from pathlib import Path
+
+    if len(budgets) > 1:  # the cost–service frontier
+        from transitnet.experiments.runner import run_frontier
+
+        run_frontier(out, settings, budgets, console=console)
+        sys.stdout.write((Path(out) / "frontier.md").read_text())
+        return
+    if budgets:
+        from dataclasses import replace
+
+        settings = replace(settings, fleet_budget=budgets[0])
+    run_experiment(out, settings, console=console)
+    sys.stdout.write((Path(out) / "summary.md").read_text())
+
+
+def _list_value(option: str, text: str, kind):
+    """One value of a list option as `kind` (float or int), or one line naming it."""
+    try:
+        return kind(text.strip()) if kind is float else int(text.strip(), 10)
+    except ValueError:
+        what = "a number" if kind is float else "a whole number"
+        raise TransitnetError(f"{option}: {text[:40]!r} is not {what}") from None
+
+
+def register(app: typer.Typer) -> None:
+    """Add `experiment` to the main app (list options read by position: cli.parsing)."""
+    app.command("experiment", cls=ListOptionsCommand)(experiment_cmd)

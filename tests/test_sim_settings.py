@@ -20,7 +20,7 @@ from transitnet.sim.passengers import (DemandTooLargeError, car_platoons, expect
 from transitnet.sim.uxworld import build_world
 
 # the module (the name transitnet.sim.evaluate is the function)
-evaluate_module = import_module("transitnet.sim.evaluate")
+passengers_module = import_module("transitnet.sim.passengers")
 SHORT = dict(horizon_s=3000.0, demand_start_s=300.0, demand_end_s=2500.0)
 
 
@@ -162,12 +162,12 @@ def test_content_key_follows_the_content():
 def test_trips_cache_is_bounded():
     cfg = SimConfig(**SHORT)
     city, _ = _line()
-    for seed in range(evaluate_module._TRIPS_CACHE_MAX + 5):
-        evaluate_module.trips_for(city, seed, cfg)
-    assert len(evaluate_module._TRIPS_CACHE) == evaluate_module._TRIPS_CACHE_MAX
+    for seed in range(passengers_module._TRIPS_CACHE_MAX + 5):
+        passengers_module.trips_for(city, seed, cfg)
+    assert len(passengers_module._TRIPS_CACHE) == passengers_module._TRIPS_CACHE_MAX
     # the most recent entries are the ones kept
-    key = (city.content_key(), evaluate_module._TRIPS_CACHE_MAX + 4, 300.0, 2500.0)
-    assert key in evaluate_module._TRIPS_CACHE
+    key = (city.content_key(), passengers_module._TRIPS_CACHE_MAX + 4, 300.0, 2500.0)
+    assert key in passengers_module._TRIPS_CACHE
 
 
 def test_link_table_memory_cache_is_bounded(tmp_path, monkeypatch):

@@ -79,8 +79,7 @@ def unconnected_by_existing(city, config: SimConfig) -> np.ndarray:
 
 def car_only_platoons(city, alpha: float, seed: int, config: SimConfig):
     """The car platoons of the car-only run (`config.link_table_cars`, see the module doc)."""
-    from transitnet.sim.evaluate import trips_for
-    from transitnet.sim.passengers import car_platoons
+    from transitnet.sim.passengers import car_platoons, trips_for
 
     trips = trips_for(city, seed, config)
     car = trips.u_mode >= alpha

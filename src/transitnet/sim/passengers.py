@@ -11,6 +11,7 @@ more pairs are a superset of those of one that connects fewer.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,3 +126,26 @@ def car_platoons(trips: Trips, car: np.ndarray, delta_n: int) -> CarPlatoons:
     keep = car & (trips.u_platoon < 1.0 / delta_n)
     return CarPlatoons(origin=trips.origin[keep], dest=trips.dest[keep], t=trips.t[keep],
                        intended_cars=int(car.sum()), delta_n=int(delta_n))
+
+
+_TRIPS_CACHE: OrderedDict = OrderedDict()
+_TRIPS_CACHE_MAX = 16
+
+
+def trips_for(city, seed: int, config: SimConfig, *, city_key: str | None = None) -> Trips:
+    """Trips of (city, seed, window), memoised (the design loop evaluates many networks with
+    the same trips). Keyed by the city's *content* (`City.content_key`; `city_key` when the
+    caller has just computed it), not its identity, so a changed demand (`city.demand *= 3`)
+    or another city at a reused address gets its own trips; the least recently used entry goes
+    when the cache is full."""
+    key = (city.content_key() if city_key is None else city_key, int(seed),
+           float(config.demand_start_s), float(config.demand_end_s))
+    hit = _TRIPS_CACHE.get(key)
+    if hit is not None:
+        _TRIPS_CACHE.move_to_end(key)
+        return hit
+    trips = generate_trips(city, seed, config)
+    _TRIPS_CACHE[key] = trips
+    while len(_TRIPS_CACHE) > _TRIPS_CACHE_MAX:
+        _TRIPS_CACHE.popitem(last=False)
+    return trips

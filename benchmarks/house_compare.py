@@ -102,7 +102,13 @@ def _entry_point() -> str:
     return str(exe) if exe.exists() else shutil.which("transitnet") or "transitnet"
 
 
+_PACKAGE_PATH = re.compile(r"/[^\s'\"]*?/src/transitnet/")
+"""The checkout's path in a message (the shipped policies' files): before and after differ."""
+
+
 def _clean(obj):
+    if isinstance(obj, str):
+        return _PACKAGE_PATH.sub("<src>/transitnet/", obj)
     if isinstance(obj, dict):
         if isinstance(obj.get("history"), list):  # [wall s, evaluations, value] per point
             obj = dict(obj, history=[h[1:] if isinstance(h, list) else h
@@ -134,6 +140,7 @@ def _clean_text(text: str) -> str:
     """Wall times masked in prose ("in 3.2 s"), in time lines and in the time columns of
     Markdown tables; folium's random element ids masked; everything else kept."""
     out, header = [], None
+    text = _PACKAGE_PATH.sub("<src>/transitnet/", text)
     for line in _RANDOM_ID.sub(r"\1_<id>", text).split("\n"):
         cells = line.strip().strip("|").split("|") if line.lstrip().startswith("|") else None
         if cells is None:

@@ -230,7 +230,7 @@ def test_experiment_cli_bad_budgets(tmp_path, data_dir):
 
 
 def test_summary_states_the_ga_budget():
-    from transitnet.experiments.report import summary_markdown
+    from transitnet.experiments.reports import summary_markdown
     from transitnet.experiments.runner import ExperimentSettings
 
     s = summary_markdown([], ExperimentSettings(ga_seconds=float("inf"), ga_evaluations=40))
@@ -241,7 +241,7 @@ def test_summary_states_the_ga_budget():
 
 def test_summary_names_only_the_designers_it_ran():
     """No real-world or genetic line in the header of an experiment without those designers."""
-    from transitnet.experiments.report import summary_markdown
+    from transitnet.experiments.reports import summary_markdown
     from transitnet.experiments.runner import ExperimentSettings
 
     s = summary_markdown([], ExperimentSettings(designers=("random_walk", "learned")))

@@ -208,7 +208,7 @@ def test_city_fingerprint_of_an_in_memory_city_hashes_its_content(bloomington):
     """A City that knows no source files is fingerprinted by content."""
     import copy
 
-    from transitnet.experiments.runner import city_fingerprint, fingerprint_changes
+    from transitnet.experiments.run_folder import city_fingerprint, fingerprint_changes
 
     city = copy.copy(bloomington)
     city.source = ""

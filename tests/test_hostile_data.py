@@ -316,14 +316,14 @@ def test_a_file_over_the_size_limit_is_refused_before_reading(tmp_path, data_dir
 @pytest.mark.parametrize("text", [DEEP, '{"city": "x", "city": "y"}', '{"a": NaN}',
                                   '{"seed": ' + "7" * 5000 + "}", '{"seed": 1e999}', "[1, 2]"])
 def test_a_hostile_experiment_json_is_one_line_and_nothing_is_run(tmp_path, data_dir, text):
-    from transitnet.experiments.runner import read_experiment_json
+    from transitnet.experiments.run_folder import read_record
 
     out = tmp_path / "exp"
     out.mkdir()
     meta = out / "experiment.json"
     meta.write_text(text)
     with pytest.raises(TransitnetError) as info:
-        read_experiment_json(meta)
+        read_record(meta)
     assert str(info.value).startswith(f"{meta}") and "another --out folder" in str(info.value)
     msg = one_error_line(runner.invoke(app, ["experiment", "--city", "mandl", "--alpha", "0.3",
                                              "--init", "random", "--designs", "1",

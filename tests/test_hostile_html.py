@@ -22,8 +22,8 @@ from transitnet.data.city import City
 from transitnet.network import RouteNetwork
 from transitnet.network.routes import Route
 from transitnet.outputs.escape import html_text, js_string, markdown_html
-from transitnet.outputs.html_report import (map_iframe, route_figure, summary_section,
-                                            write_simulation_report)
+from transitnet.experiments.reports import summary_section
+from transitnet.outputs.html_page import map_iframe, route_figure, write_simulation_report
 from transitnet.outputs.webmap import build_map, page_html, route_table
 from transitnet.sim import SimConfig
 

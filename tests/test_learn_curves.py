@@ -1,12 +1,14 @@
-"""The learning-curve figure of several runs (`python -m transitnet.learn.curves`)."""
+"""The learning-curve figure of several runs (`transitnet curves`)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from transitnet.cli import app
 from transitnet.errors import TransitnetError
-from transitnet.learn.curves import main, plot_runs, smooth
+from transitnet.learn.curves import plot_runs, smooth
 
 
 def _run(folder, returns):
@@ -46,6 +48,6 @@ def test_missing_or_broken_metrics_are_one_message(tmp_path, capsys):
     (bad / "metrics.csv").write_text("update,episodes\n1,8\n")
     with pytest.raises(TransitnetError, match="missing columns"):
         plot_runs([bad], tmp_path / "x.png")
-    assert main([str(bad), "--out", str(tmp_path / "x.png")]) == 2
-    assert "missing columns" in capsys.readouterr().err
+    r = CliRunner().invoke(app, ["curves", str(bad), "--out", str(tmp_path / "x.png")])
+    assert r.exit_code == 2 and "missing columns" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "x.png").exists()

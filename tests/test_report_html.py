@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from browser_helpers import check_map_drawn, chromium, javascript_errors, open_page
 from transitnet.cli import app
 from transitnet.experiments import ExperimentSettings, run_experiment
-from transitnet.outputs.html_report import invocation
+from transitnet.outputs.html_page import invocation
 
 runner = CliRunner()
 
@@ -144,7 +144,7 @@ def test_learning_curves_of_the_policies_used(data_dir, tmp_path):
     from dataclasses import replace
 
     from transitnet.data import load_city
-    from transitnet.outputs.html_report import experiment_sections, learning_curves
+    from transitnet.experiments.reports import experiment_sections, learning_curves
 
     run = tmp_path / "runs" / "bloomington-a0.3-random"
     run.mkdir(parents=True)

@@ -174,7 +174,7 @@ def simulation_report(console, report: str, result: dict, *, city, routes, alpha
     """Write `simulate --report`'s page (riders per route: a fast simulation with the same
     settings and seed)."""
     from transitnet.cli.support import load_city_arg, load_network_arg, sim_config_from_options
-    from transitnet.outputs.html_report import write_simulation_report
+    from transitnet.outputs.html_page import write_simulation_report
 
     sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
                                   uxsim_steps=uxsim_steps, fleet_budget=fleet_budget,

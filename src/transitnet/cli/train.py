@@ -52,6 +52,19 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
                  gae_lambda=gae_lambda)
 
 
+@user_errors
+def curves_cmd(runs: list[str] = typer.Argument(..., help="RUN_DIRs of `transitnet train`"),
+               out: str = typer.Option(..., "--out", help="PNG to write"),
+               title: str = typer.Option("", "--title", help="figure title")):
+    """Learning curves of several training runs in one figure (return and R_final against
+    episodes, smoothed)."""
+    from transitnet.learn.curves import plot_runs
+    from transitnet.outputs.console_text import plain
+
+    console.print(plain(f"wrote {plot_runs(runs, out, title=title)}"))
+
+
 def register(app: typer.Typer) -> None:
-    """Add `train` to the main app."""
+    """Add `train` and `curves` to the main app."""
     app.command("train")(train_cmd)
+    app.command("curves")(curves_cmd)

@@ -39,9 +39,9 @@ import numpy as np
 from transitnet import __version__
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
 from transitnet.errors import DataWarning, TransitnetError
-from transitnet.experiments.runner import (_check_out, _json_safe, city_fingerprint,
-                                           fingerprint_changes, read_experiment_json)
-from transitnet.run_folder import check_kind, claim
+from transitnet.experiments.run_folder import (check_kind, check_out_folder, city_fingerprint,
+                                               claim, fingerprint_changes, json_safe,
+                                               read_record, refuse_changes)
 
 INSTANCES = ("mandl", "mumford0", "mumford1", "mumford2", "mumford3")
 OBJECTIVES = {"passenger": 1.0, "operator": 0.0, "pareto": None}
@@ -158,18 +158,18 @@ def _load(name: str):
 
 def fingerprint(settings: BenchmarkSettings, cities: dict) -> dict:
     fp = {"kind": "transitnet benchmark", "version": __version__,
-          "settings": _json_safe(asdict(settings)),
-          "search": _json_safe(asdict(settings.search_config(settings.objective))),
+          "settings": json_safe(asdict(settings)),
+          "search": json_safe(asdict(settings.search_config(settings.objective))),
           "data": {n: city_fingerprint(c, n) for n, c in cities.items()}}
     if any(d.startswith("learned") for d in settings.designers):
         from transitnet.learn.static_policy import StaticPolicyConfig
 
-        fp["learned"] = _json_safe(asdict(StaticPolicyConfig()))
+        fp["learned"] = json_safe(asdict(StaticPolicyConfig()))
     return fp
 
 
 def check_fingerprint(meta: Path, fp: dict, out: Path) -> None:
-    old = read_experiment_json(meta)
+    old = read_record(meta)
     if old.get("kind") != fp["kind"]:
         raise TransitnetError(f"{meta}: not a transitnet benchmark record; use another --out "
                               f"folder")
@@ -180,9 +180,7 @@ def check_fingerprint(meta: Path, fp: dict, out: Path) -> None:
     changes += fingerprint_changes({k: v for k, v in old.items() if k != "data"},
                                    json.loads(json.dumps({k: v for k, v in fp.items()
                                                           if k != "data"})))
-    if changes:
-        raise TransitnetError(f"{out} holds a different benchmark ({'; '.join(changes)}); use "
-                              f"another --out folder")
+    refuse_changes(out, changes, "a different benchmark")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -328,7 +326,7 @@ def run_one(out: Path, settings: BenchmarkSettings, city, instance: str, designe
                    history=[[round(t, 3), e, f] for t, e, f in res.history])
     rec["wall_s"] = time.perf_counter() - t0
     (out / "runs").mkdir(exist_ok=True)
-    atomic_write_text(out / "runs" / f"{key}.json", json.dumps(_json_safe(rec), indent=1) + "\n")
+    atomic_write_text(out / "runs" / f"{key}.json", json.dumps(json_safe(rec), indent=1) + "\n")
     return rec
 
 
@@ -466,22 +464,17 @@ def pareto_reference(instance: str):
 
 
 def hypervolume(front: list[dict], ref) -> float:
-    pts = sorted((p["cost"]["att_min"], p["cost"]["route_time_min"]) for p in front)
-    hv, prev = 0.0, ref[1]
-    for cp, co in pts:
-        if cp < ref[0] and co < prev:
-            hv += (ref[0] - cp) * (prev - co)
-            prev = co
-    return hv
+    """`designers.nsga.hypervolume` (pymoo's) of a front as the records hold it."""
+    from transitnet.designers.nsga import hypervolume as points_hypervolume
+
+    return points_hypervolume([(p["cost"]["att_min"], p["cost"]["route_time_min"])
+                               for p in front], ref)
 
 
 def front_figure(out: Path, instance: str, records: list[dict]) -> None:
-    import matplotlib
+    from transitnet.outputs.figures import new_figure, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = new_figure(figsize=(6.4, 4.6))
     for r in records:
         pts = sorted((p["cost"]["att_min"], p["cost"]["route_time_min"]) for p in r["front"])
         ax.plot([p[0] for p in pts], [p[1] for p in pts], ".-", ms=3, lw=0.8,
@@ -505,25 +498,18 @@ def front_figure(out: Path, instance: str, records: list[dict]) -> None:
     fig.tight_layout()
     path = out / "fronts" / f"{instance}.png"
     path.parent.mkdir(exist_ok=True)
-    from transitnet.atomic import atomic_path
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
+    save_png(fig, path, dpi=120, tight=False)
 
 
 def learning_curve_figure(out: Path, records: list[dict]) -> None:
     """`DIR/learning_curves.png`: the learned designers' training curves (mean objective of
     each update's batch of episodes against episodes), one line per instance and seed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from transitnet.outputs.figures import new_figure, save_png
 
     rs = [r for r in records if r.get("curve")]
     if not rs:
         return
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = new_figure(figsize=(6.4, 4.2))
     for r in rs:
         e = [p[0] for p in r["curve"]]
         f = np.asarray([p[1] for p in r["curve"]])
@@ -535,11 +521,7 @@ def learning_curve_figure(out: Path, records: list[dict]) -> None:
     ax.set_title("learned route chooser: REINFORCE on the instance")
     ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
-    from transitnet.atomic import atomic_path
-
-    with atomic_path(out / "learning_curves.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
+    save_png(fig, out / "learning_curves.png", dpi=120, tight=False)
 
 
 def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) -> None:
@@ -565,7 +547,7 @@ def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) ->
 def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print) -> list[dict]:
     """Run (or resume) the benchmark into `out_dir`; returns the run records in plan order."""
     out = Path(out_dir)
-    _check_out(out)
+    check_out_folder(out)
     check_kind(out, "benchmark")  # an experiment's or training run's folder is not touched
     cities = {i: _load(i) for i in settings.instances}
     for c in cities.values():

@@ -12,17 +12,25 @@
   holder's last descriptor closes (process end, `kill -9` included), so a lock held by no live
   process is simply taken. Forked workers close their copy (`forget_locks_in_child`): the lock
   means exactly "the run's own process is alive", never "some leftover child is".
+- **A resume only against the same inputs.** Each kind records what its results depend on
+  (`city_fingerprint`: SHA-256 of the city's files and content; settings; versions) and a rerun
+  compares it with `fingerprint_changes`, refusing with the list of what changed
+  (`refuse_changes`) — one diff for experiment, benchmark and train.
 - **A refused run leaves nothing behind.** When the claimed block fails before anything but the
   lock file was written, the lock file and the folders the claim made are removed again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import os
 import socket
 from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
 
 from transitnet.errors import TransitnetError
 
@@ -35,7 +43,7 @@ KINDS = {
 }
 """kind -> (what the messages call it, the files that record it)."""
 FRONTIER_PREFIX = "budget_"
-"""A frontier's per-budget experiments: DIR/budget_<B>/ (see experiments.runner.budget_folder)."""
+"""A frontier's per-budget experiments: DIR/budget_<B>/ (`budget_folder`)."""
 
 _HELD: set[int] = set()
 """Descriptors of the locks this process holds (closed by `forget_locks_in_child`)."""
@@ -227,3 +235,180 @@ def holds_run_folder(kind: str, arg: str = "out_dir"):
         return run
 
     return wrap
+
+
+# ----------------------------------------------------------------------------------------------
+# the folder's layout, its inputs' fingerprints and what changed since a recorded run
+# ----------------------------------------------------------------------------------------------
+def design_name(key: tuple) -> str:
+    """The stem of an experiment's design file: designer__init__a<α>__s<seed>."""
+    designer, alpha, init, seed = key
+    return f"{designer}__{init}__a{alpha}__s{seed}"
+
+
+def budget_folder(out: Path, budget) -> Path:
+    """The sub-experiment of one budget: DIR/budget_<B> (DIR/budget_existing)."""
+    return Path(out) / f"{FRONTIER_PREFIX}{budget}"
+
+
+def sha256_file(path) -> str:
+    """SHA-256 of a file's bytes (streamed: a large file is not read whole)."""
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def sha256_parts(*parts) -> str:
+    """SHA-256 of arrays / JSON-able values, shapes and dtypes included."""
+    h = hashlib.sha256()
+    for p in parts:
+        if isinstance(p, np.ndarray) or (p is not None and hasattr(p, "__array__")):
+            a = np.ascontiguousarray(p)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        else:
+            h.update(json.dumps(p, sort_keys=True, default=str).encode())
+        h.update(b"\x00")
+    return h.hexdigest()
+
+
+def city_source_files(city, name: str) -> list[Path]:
+    """The data files `city` was loaded from (city folder files or the Mumford instance's
+    text files); empty when unknown (a City built in memory)."""
+    folder = Path(city.source) if getattr(city, "source", "") else None
+    if folder is None or not folder.is_dir():
+        return []
+    if (folder / "nodes.csv").is_file():
+        names = ["city.json", "nodes.csv", "links.csv", "demand.csv", "existing_routes.json"]
+    else:
+        from transitnet.data.registry import DATASETS
+
+        ds = DATASETS.get(str(name).lower())
+        instance = getattr(ds, "instance", None)
+        if not instance:
+            return []
+        names = [f"{instance}{part}.txt" for part in ("Coords", "TravelTimes", "Demand")]
+    return [folder / n for n in names if (folder / n).is_file()]
+
+
+def city_fingerprint(city, name: str) -> dict:
+    """SHA-256 of every data file the city came from, and of its content (what the runs use:
+    a registry's metadata or an in-memory City are covered by the content hashes)."""
+    routes = [[r.name, list(map(int, r.stops)), list(map(int, r.path))]
+              for r in city.existing_routes]
+    cons = city.constraints
+    return {
+        "name": str(name),
+        "source": str(getattr(city, "source", "")),
+        "files": {p.name: sha256_file(p) for p in city_source_files(city, name)},
+        "content": {
+            "nodes": sha256_parts(list(city.node_ids), np.asarray(city.xy, dtype=float)),
+            "links": sha256_parts(np.asarray(city.link_ends, dtype=np.int64),
+                                   np.asarray(city.link_length, dtype=float),
+                                   np.asarray(city.link_speed, dtype=float),
+                                   None if city.link_time_override is None
+                                   else np.asarray(city.link_time_override, dtype=float),
+                                   list(city.link_names)),
+            "demand": sha256_parts(np.asarray(city.demand, dtype=float)),
+            "existing_routes": sha256_parts(routes),
+            "metadata": sha256_parts(city.name, city.transit_center,
+                                      [cons.n_routes, cons.min_nodes, cons.max_nodes]),
+        },
+    }
+
+
+def json_safe(obj):
+    """Plain JSON values: tuples as lists, non-finite floats as null, other objects as text."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    return str(obj)
+
+
+def _short(v) -> str:
+    return f"{v[:8]}…" if isinstance(v, str) and len(v) == 64 else json.dumps(v)
+
+
+def flatten(d, prefix="") -> dict:
+    """A nested dict as one level of dotted keys ({"a": {"b": 1}} -> {"a.b": 1})."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+_ABSENT = object()
+
+
+def fingerprint_changes(old: dict, new: dict) -> list[str]:
+    """What differs between two fingerprints, in words ("city data changed: demand.csv sha256
+    ab12… → cd34…", "ga_budget.evaluations: 12 → 13")."""
+    changes = []
+    oc, nc = old.get("city", {}), new.get("city", {})
+    if isinstance(oc, dict) and isinstance(nc, dict):
+        of, nf = oc.get("files", {}) or {}, nc.get("files", {}) or {}
+        ocon, ncon = oc.get("content", {}) or {}, nc.get("content", {}) or {}
+        if isinstance(of, dict) and isinstance(ocon, dict):
+            for f in sorted(set(of) | set(nf)):
+                a, b = of.get(f), nf.get(f)
+                if a != b:
+                    changes.append(f"city data changed: {f} sha256 "
+                                   f"{_short(a) if a else '(no file)'} → "
+                                   f"{_short(b) if b else '(no file)'}")
+            if not changes:  # the files say nothing (or agree): report the content itself
+                for part in sorted(set(ocon) | set(ncon)):
+                    a, b = ocon.get(part), ncon.get(part)
+                    if a != b:
+                        changes.append(f"city data changed: {part} sha256 "
+                                       f"{_short(a) if a else '(none)'} → "
+                                       f"{_short(b) if b else '(none)'}")
+            old = {k: v for k, v in old.items() if k != "city"}
+            new = {k: v for k, v in new.items() if k != "city"}
+            old["city"] = {"name": oc.get("name")}
+            new["city"] = {"name": nc.get("name")}
+    fo, fn = flatten(old), flatten(new)
+    for k in list(dict.fromkeys(list(fn) + list(fo))):
+        a, b = fo.get(k, _ABSENT), fn.get(k, _ABSENT)
+        if a != b:
+            changes.append(f"{k}: {'(absent)' if a is _ABSENT else _short(a)} (there) → "
+                           f"{'(absent)' if b is _ABSENT else _short(b)} (now)")
+    return changes
+
+
+def read_record(path: Path) -> dict:
+    """A run's recorded fingerprint (experiment.json, benchmark.json); any damage is one clear
+    error naming the file."""
+    from transitnet.data.json_input import read_json_file
+    from transitnet.errors import DataError
+
+    try:  # the one bounded reader: size, nesting, numbers, NaN, duplicate keys (issue 17)
+        obj, _ = read_json_file(path, expect=dict, own_record=True)
+    except DataError as exc:
+        raise TransitnetError(f"{exc}; not an experiment record of transitnet (damaged?), use "
+                              f"another --out folder") from None
+    return obj
+
+
+def refuse_changes(out, changes: list[str], what: str) -> None:
+    """The one refusal of a resume against other inputs: what changed, in words."""
+    if changes:
+        raise TransitnetError(f"{out} holds {what} ({'; '.join(changes)}); use another --out "
+                              f"folder")
+
+
+def check_out_folder(out: Path) -> None:
+    """`--out` must be (or be creatable as) a folder: one clear error otherwise."""
+    if out.exists() and not out.is_dir():
+        raise TransitnetError(f"--out {out}: is a file, not a folder")
+    p = out
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise TransitnetError(f"--out {out}: {p} is a file, so no folder can be made under it")

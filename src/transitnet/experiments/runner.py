@@ -63,7 +63,6 @@ constraints (K, L_min, L_max) stops the run with a clear error before it is save
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
@@ -73,13 +72,15 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
 
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
 from transitnet.data.limits import MAX_VEHICLES
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import ExperimentInterrupted, TransitnetError
-from transitnet.experiments.run_folder import LOCK_NAME, check_kind, claim  # noqa: F401 - LOCK_NAME re-exported
+from transitnet.experiments.run_folder import (budget_folder, check_kind, check_out_folder,
+                                               city_fingerprint, claim, design_name,
+                                               fingerprint_changes, json_safe, read_record,
+                                               refuse_changes, sha256_file)
 from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
@@ -193,7 +194,7 @@ class ExperimentSettings:
                               "evaluations": self.ga_evaluations,
                               "population": self.ga_population},
                 # and on every other tuning value of the genetic algorithm
-                "ga_config": _json_safe({k: v for k, v in asdict(self.genetic_config()).items()
+                "ga_config": json_safe({k: v for k, v in asdict(self.genetic_config()).items()
                                          if k not in ("time_budget_s", "max_evaluations",
                                                       "population")}),
                 "sim_config": sim,
@@ -229,162 +230,12 @@ def _fmt_alpha(a) -> str:
     return repr(float(a))
 
 
-def _design_name(key: tuple) -> str:
-    designer, alpha, init, seed = key
-    return f"{designer}__{init}__a{alpha}__s{seed}"
-
-
 # ----------------------------------------------------------------------------------------------
 # fingerprints
 # ----------------------------------------------------------------------------------------------
-def _sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _sha256_parts(*parts) -> str:
-    """SHA-256 of arrays / JSON-able values, shapes and dtypes included."""
-    h = hashlib.sha256()
-    for p in parts:
-        if isinstance(p, np.ndarray) or (p is not None and hasattr(p, "__array__")):
-            a = np.ascontiguousarray(p)
-            h.update(f"{a.dtype.str}{a.shape}".encode())
-            h.update(a.tobytes())
-        else:
-            h.update(json.dumps(p, sort_keys=True, default=str).encode())
-        h.update(b"\x00")
-    return h.hexdigest()
-
-
-def city_source_files(city, name: str) -> list[Path]:
-    """The data files `city` was loaded from (city folder files or the Mumford instance's
-    text files); empty when unknown (a City built in memory)."""
-    folder = Path(city.source) if getattr(city, "source", "") else None
-    if folder is None or not folder.is_dir():
-        return []
-    if (folder / "nodes.csv").is_file():
-        names = ["city.json", "nodes.csv", "links.csv", "demand.csv", "existing_routes.json"]
-    else:
-        from transitnet.data.registry import DATASETS
-
-        ds = DATASETS.get(str(name).lower())
-        instance = getattr(ds, "instance", None)
-        if not instance:
-            return []
-        names = [f"{instance}{part}.txt" for part in ("Coords", "TravelTimes", "Demand")]
-    return [folder / n for n in names if (folder / n).is_file()]
-
-
-def city_fingerprint(city, name: str) -> dict:
-    """SHA-256 of every data file the city came from, and of its content (what the runs use:
-    a registry's metadata or an in-memory City are covered by the content hashes)."""
-    routes = [[r.name, list(map(int, r.stops)), list(map(int, r.path))]
-              for r in city.existing_routes]
-    cons = city.constraints
-    return {
-        "name": str(name),
-        "source": str(getattr(city, "source", "")),
-        "files": {p.name: _sha256_file(p) for p in city_source_files(city, name)},
-        "content": {
-            "nodes": _sha256_parts(list(city.node_ids), np.asarray(city.xy, dtype=float)),
-            "links": _sha256_parts(np.asarray(city.link_ends, dtype=np.int64),
-                                   np.asarray(city.link_length, dtype=float),
-                                   np.asarray(city.link_speed, dtype=float),
-                                   None if city.link_time_override is None
-                                   else np.asarray(city.link_time_override, dtype=float),
-                                   list(city.link_names)),
-            "demand": _sha256_parts(np.asarray(city.demand, dtype=float)),
-            "existing_routes": _sha256_parts(routes),
-            "metadata": _sha256_parts(city.name, city.transit_center,
-                                      [cons.n_routes, cons.min_nodes, cons.max_nodes]),
-        },
-    }
-
-
-def _json_safe(obj):
-    """Plain JSON values: tuples as lists, non-finite floats as null, other objects as text."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    return str(obj)
-
-
-def _short(v) -> str:
-    return f"{v[:8]}…" if isinstance(v, str) and len(v) == 64 else json.dumps(v)
-
-
-def _flat(d, prefix="") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict) and v:
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-_ABSENT = object()
-
-
-def fingerprint_changes(old: dict, new: dict) -> list[str]:
-    """What differs between two fingerprints, in words ("city data changed: demand.csv sha256
-    ab12… → cd34…", "ga_budget.evaluations: 12 → 13")."""
-    changes = []
-    oc, nc = old.get("city", {}), new.get("city", {})
-    if isinstance(oc, dict) and isinstance(nc, dict):
-        of, nf = oc.get("files", {}) or {}, nc.get("files", {}) or {}
-        ocon, ncon = oc.get("content", {}) or {}, nc.get("content", {}) or {}
-        if isinstance(of, dict) and isinstance(ocon, dict):
-            for f in sorted(set(of) | set(nf)):
-                a, b = of.get(f), nf.get(f)
-                if a != b:
-                    changes.append(f"city data changed: {f} sha256 "
-                                   f"{_short(a) if a else '(no file)'} → "
-                                   f"{_short(b) if b else '(no file)'}")
-            if not changes:  # the files say nothing (or agree): report the content itself
-                for part in sorted(set(ocon) | set(ncon)):
-                    a, b = ocon.get(part), ncon.get(part)
-                    if a != b:
-                        changes.append(f"city data changed: {part} sha256 "
-                                       f"{_short(a) if a else '(none)'} → "
-                                       f"{_short(b) if b else '(none)'}")
-            old = {k: v for k, v in old.items() if k != "city"}
-            new = {k: v for k, v in new.items() if k != "city"}
-            old["city"] = {"name": oc.get("name")}
-            new["city"] = {"name": nc.get("name")}
-    fo, fn = _flat(old), _flat(new)
-    for k in list(dict.fromkeys(list(fn) + list(fo))):
-        a, b = fo.get(k, _ABSENT), fn.get(k, _ABSENT)
-        if a != b:
-            changes.append(f"{k}: {'(absent)' if a is _ABSENT else _short(a)} (there) → "
-                           f"{'(absent)' if b is _ABSENT else _short(b)} (now)")
-    return changes
-
-
-def read_experiment_json(path: Path) -> dict:
-    """The recorded fingerprint; any damage is one clear error naming the file."""
-    from transitnet.data.json_input import read_json_file
-    from transitnet.errors import DataError
-
-    try:  # the one bounded reader: size, nesting, numbers, NaN, duplicate keys (issue 17)
-        obj, _ = read_json_file(path, expect=dict, own_record=True)
-    except DataError as exc:
-        raise TransitnetError(f"{exc}; not an experiment record of transitnet (damaged?), use "
-                              f"another --out folder") from None
-    return obj
-
-
 def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
     """Refuse a resume whose inputs differ from the recorded ones, saying what changed."""
-    old = read_experiment_json(meta_path)
+    old = read_record(meta_path)
     # absent: no budget; learned: compared entry by entry below
     missing = [k for k in fp if k not in old and k not in ("fleet_budget", "learned")]
     if missing:
@@ -397,9 +248,7 @@ def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
                                   json.loads(json.dumps({k: v for k, v in fp.items()
                                                          if k != "learned"})))
     changes += learned_changes(old.get("learned"), fp.get("learned"))
-    if changes:
-        raise TransitnetError(f"{out} holds results of a different experiment "
-                              f"({'; '.join(changes)}); use another --out folder")
+    refuse_changes(out, changes, "results of a different experiment")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -478,11 +327,11 @@ def read_results(path: Path, out: Path | None = None) -> tuple[list[dict], list[
                             f"{', '.join(map(str, lines_of[key]))}")
             continue
         if out is not None:
-            dpath = Path(out) / "designs" / f"{_design_name(key)}.json"
+            dpath = Path(out) / "designs" / f"{design_name(key)}.json"
             if not dpath.is_file():
                 problems.append(f"{path}, line {line}: its design file {dpath} is missing")
                 continue
-            if _sha256_file(dpath) != row[DESIGN_HASH_COLUMN]:
+            if sha256_file(dpath) != row[DESIGN_HASH_COLUMN]:
                 problems.append(f"{path}, line {line}: its design file {dpath} is not the one "
                                 f"the row was computed from (sha256 differs)")
                 continue
@@ -618,7 +467,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
             r = cfg_d.resolved(city)
             net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
         net.save_routes_json(path)
-    design_sha = _sha256_file(path)
+    design_sha = sha256_file(path)
     net = load_routes_json(path, city, check=check)  # evaluate what was saved
     if check:
         r = cfg_d.resolved(city)
@@ -642,7 +491,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     row["eval_s"] = eval_s
     row[DESIGN_HASH_COLUMN] = design_sha
     if settings.maps:
-        from transitnet.experiments.report import plot_map
+        from transitnet.outputs.figures import plot_map
 
         title = (f"{job.designer} · init {job.init} · α = {_fmt_alpha(job.alpha)} · seed {job.seed}"
                  f" · R_final {row['reward']:.2f}")
@@ -809,17 +658,6 @@ def _scenario_check(option: str, check) -> None:
         raise TransitnetError(f"{option}: {exc}") from None
 
 
-def _check_out(out: Path) -> None:
-    """`--out` must be (or be creatable as) a folder: one clear error otherwise."""
-    if out.exists() and not out.is_dir():
-        raise TransitnetError(f"--out {out}: is a file, not a folder")
-    p = out
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    if p.exists() and not p.is_dir():
-        raise TransitnetError(f"--out {out}: {p} is a file, so no folder can be made under it")
-
-
 def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, console=None,
                    **overrides) -> list[dict]:
     """Run (or resume) the experiment into `out_dir`; returns the rows of this run's plan.
@@ -837,7 +675,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
     _check_settings(settings)
     settings = replace(settings, sim_seeds=tuple(int(s) for s in settings.sim_seeds))
     out = Path(out_dir)
-    _check_out(out)
+    check_out_folder(out)
     check_kind(out, "experiment")  # a benchmark's or training run's folder is not touched
     city = resolve_city(settings.city)
     if "real_world" in settings.designers and not city.existing_routes:
@@ -878,7 +716,7 @@ def _record_new_learned_entries(meta_path: Path, fp: dict) -> None:
 
     if "learned" not in fp:
         return
-    old = read_experiment_json(meta_path)
+    old = read_record(meta_path)
     merged = merged_learned(old.get("learned"), fp["learned"])
     if merged != old.get("learned"):
         atomic_write_text(meta_path, json.dumps({**old, "learned": merged}, indent=1,
@@ -887,7 +725,7 @@ def _record_new_learned_entries(meta_path: Path, fp: dict) -> None:
 
 def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console) -> list[dict]:
     from transitnet.atomic import atomic_write_text as write_text
-    from transitnet.experiments.report import summary_markdown, write_reports
+    from transitnet.experiments.reports import summary_markdown, write_reports
 
     from transitnet.outputs.console_text import labelled, plain
 
@@ -962,7 +800,7 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
         say(f"{len(rows) - len(mine)} row(s) of results.csv lie outside this run's plan: "
             f"kept, not summarised", highlight=False)
     write_reports(out, mine, settings, elapsed_s=elapsed)
-    from transitnet.outputs.html_report import write_experiment_report  # issue 11: report.html
+    from transitnet.experiments.reports import write_experiment_report  # issue 11: report.html
 
     write_experiment_report(out, mine, settings, city)
     return mine
@@ -1051,11 +889,6 @@ def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
 # ----------------------------------------------------------------------------------------------
 # the cost–service frontier: one experiment per fleet budget
 # ----------------------------------------------------------------------------------------------
-def budget_folder(out: Path, budget) -> Path:
-    """The sub-experiment of one budget: DIR/budget_<B> (DIR/budget_existing)."""
-    return Path(out) / f"budget_{budget}"
-
-
 def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None) -> list[dict]:
     """Run (or resume) one experiment per fleet budget, each in `budget_folder(out, B)` with
     every guarantee of `run_experiment`, then write the frontier of all of them into DIR:
@@ -1065,7 +898,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     the budgets, the real network's own point comes from budget_existing, run with the
     real-world designer alone (one evaluation per α)."""
     from transitnet.atomic import atomic_write_text as write_text
-    from transitnet.experiments.report import frontier_markdown, plot_frontier
+    from transitnet.experiments.reports import frontier_markdown, plot_frontier
 
     budgets = list(dict.fromkeys(budgets))
     if len(budgets) < 1:
@@ -1073,7 +906,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     base = replace(settings, fleet_budget=None)
     _check_settings(base)
     out = Path(out_dir)
-    _check_out(out)
+    check_out_folder(out)
     check_kind(out, "frontier")
     from transitnet.env.design_env import resolve_city
 
@@ -1104,7 +937,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
         write_rows(out / "frontier.csv", all_rows)
         write_text(out / "frontier.md", frontier_markdown(all_rows, settings, budgets))
         plot_frontier(all_rows, out / "frontier.png", city=settings.city)
-        from transitnet.outputs.html_report import write_frontier_report  # issue 11
+        from transitnet.experiments.reports import write_frontier_report  # issue 11
 
         write_frontier_report(out, [b for b, _ in runs])
     return all_rows

@@ -4,7 +4,7 @@
 runs in one figure, one colour per run, from their `metrics.csv` — the README's figure of the four
 Bloomington policies is made by::
 
-    python -m transitnet.learn.curves RUN_DIR [RUN_DIR ...] --out docs/img/learning_curves.png
+    transitnet curves RUN_DIR [RUN_DIR ...] --out docs/img/learning_curves.png
 
 Both smooth with a trailing moving average over about 1/50 of the rows (the raw rows drawn
 faintly behind), since one metrics row averages only the last few episodes.
@@ -12,14 +12,12 @@ faintly behind), since one metrics row averages only the last few episodes.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from transitnet.atomic import atomic_path
 from transitnet.errors import TransitnetError
+from transitnet.outputs.figures import new_figure, save_png
 
 PANELS = (("return", "episode return"), ("r_final", "R_final (fast evaluator)"))
 
@@ -37,25 +35,17 @@ def smooth(values, window: int) -> np.ndarray:
 
 
 def _figure(n_panels: int):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, n_panels, figsize=(10, 3.6))
-    return plt, fig, axes
+    return new_figure(1, n_panels, figsize=(10, 3.6))
 
 
-def _save(plt, fig, path: Path) -> None:
+def _save(fig, path: Path) -> None:
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
+    save_png(fig, path, dpi=120, tight=False)
 
 
 def write_curve(path: Path, rows: list[dict], title: str = "") -> None:
     """One run's curves from its metrics rows."""
-    plt, fig, axes = _figure(len(PANELS))
+    fig, axes = _figure(len(PANELS))
     eps = [r["episodes"] for r in rows]
     window = max(1, len(rows) // 50)
     for ax, (key, label) in zip(axes, PANELS):
@@ -66,7 +56,7 @@ def write_curve(path: Path, rows: list[dict], title: str = "") -> None:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    _save(plt, fig, Path(path))
+    _save(fig, Path(path))
 
 
 def read_metrics(run_dir) -> "pd.DataFrame":  # noqa: F821 - pandas imported lazily
@@ -91,7 +81,7 @@ def plot_runs(run_dirs, out, *, title: str = "") -> Path:
     runs = [(Path(d).name, read_metrics(d)) for d in run_dirs]
     if not runs:
         raise TransitnetError("plot_runs: no run folder given")
-    plt, fig, axes = _figure(len(PANELS))
+    fig, axes = _figure(len(PANELS))
     for i, (name, df) in enumerate(runs):
         window = max(1, len(df) // 50)
         for ax, (key, _label) in zip(axes, PANELS):
@@ -104,25 +94,5 @@ def plot_runs(run_dirs, out, *, title: str = "") -> Path:
     if title:
         fig.suptitle(title)
     out = Path(out)
-    _save(plt, fig, out)
+    _save(fig, out)
     return out
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m transitnet.learn.curves",
-                                 description="learning curves of several training runs in one figure")
-    ap.add_argument("runs", nargs="+", help="RUN_DIRs of `transitnet train`")
-    ap.add_argument("--out", required=True, help="PNG to write")
-    ap.add_argument("--title", default="")
-    args = ap.parse_args(argv)
-    try:
-        path = plot_runs(args.runs, args.out, title=args.title)
-    except TransitnetError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -1,16 +1,12 @@
-"""report.html: one self-contained page of a simulation (`transitnet simulate --report`) or an
-experiment (`transitnet experiment`, written at the end of every run).
+"""Self-contained HTML pages: the building blocks of every report.html, and the page of a
+simulation (`transitnet simulate --report`); an experiment's page is `experiments.reports`.
 
 Self-contained: the figures are PNGs embedded as base64 data, the interactive maps are
 folium pages embedded as `<iframe srcdoc>` (Leaflet inlined where a local copy exists, see
 `transitnet.outputs.webmap`), the tables are HTML. The page can be mailed or opened from disk;
 only a map's basemap tiles need the network.
 
-An experiment's page holds: the summary tables (summary.md, rendered with python-markdown),
-the bar charts (bars.png, bars_<init>.png), the learning curves of the policies it used where
-their training run has a `curve.png`, the cost–service frontier where there is one
-(`write_frontier_report`), and the interactive maps of the best design (highest R_final) of
-every designer beside the real network. Every page ends with the command that produced it.
+Every page ends with the command that produced it.
 
 Names from data (city, route, file names) are escaped for where they land
 (`transitnet.outputs.escape`); a map runs in `<iframe sandbox="allow-scripts">`: its script
@@ -21,7 +17,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import os
 import shlex
 import sys
@@ -68,9 +63,10 @@ def png_tag(source, alt: str) -> str:
 
 
 def fig_png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=100, bbox_inches="tight", format="png")
-    return buf.getvalue()
+    """A figure as the PNG bytes of a page (`outputs.figures.png_bytes`)."""
+    from transitnet.outputs.figures import png_bytes
+
+    return png_bytes(fig)
 
 
 def map_iframe(folium_map, caption: str) -> str:
@@ -92,15 +88,9 @@ def network_map(city, network, caption: str, **build) -> str:
     note = missing_note()
     if note is None:
         return map_iframe(build_map(city, network, **build), caption)
-    from transitnet.experiments.report import map_figure
+    from transitnet.outputs.figures import map_figure
 
-    fig = map_figure(city, network, title=caption)
-    try:
-        png = fig_png(fig)
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+    png = fig_png(map_figure(city, network, title=caption))
     return (f"<figure class='static-map'><figcaption>{html_text(caption)}</figcaption>"
             f"{png_tag(png, 'map: ' + caption)}<p class='muted'>static map: the interactive "
             f"one is not drawn because {html_text(note)}</p></figure>")
@@ -160,13 +150,12 @@ SIM_ROWS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
 
 def route_figure(infos, title: str) -> bytes:
     """Riders and vehicles per route, two bar panels."""
-    from transitnet.experiments.report import _mpl
+    from transitnet.outputs.figures import colormap, new_figure
 
-    plt = _mpl()
     names = [i.name for i in infos]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6))
+    fig, axes = new_figure(1, 2, figsize=(12, 3.6))
     x = np.arange(len(infos))
-    cmap = plt.get_cmap("tab20")
+    cmap = colormap("tab20")
     colours = [cmap(k % 20) for k in range(len(infos))]
     axes[0].bar(x, [i.riders or 0 for i in infos], color=colours)
     axes[0].set_title("riders per route (boardings in the simulation)", fontsize=10)
@@ -179,9 +168,7 @@ def route_figure(infos, title: str) -> bytes:
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(title, fontsize=11, parse_math=False)
     fig.tight_layout()
-    data = fig_png(fig)
-    plt.close(fig)
-    return data
+    return fig_png(fig)
 
 
 def simulation_sections(city, network, result: dict, *, label: str, alpha: float, mode: str,
@@ -237,138 +224,3 @@ def write_simulation_report(path, city, network, result: dict, *, label: str, al
                                seed=seed, sim_config=sim_config)
     write_page(path, f"transitnet simulation: {city.name}, {label}", secs,
                command or invocation())
-
-
-# ----------------------------------------------------------------------------------------------
-# an experiment
-# ----------------------------------------------------------------------------------------------
-def _f(v) -> float:
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return float("nan")
-
-
-def best_designs(rows: list[dict]) -> list[dict]:
-    """The row of the highest R_final of every designer, in the report's designer order."""
-    from transitnet.experiments.report import _order
-
-    best: dict[str, dict] = {}
-    for r in rows:
-        v = _f(r.get("reward"))
-        if v == v and (r["designer"] not in best or v > _f(best[r["designer"]]["reward"])):
-            best[r["designer"]] = r
-    return [best[d] for d in _order(best)]
-
-
-def learning_curves(settings) -> list[Path]:
-    """curve.png of every training run behind the experiment's learned designers."""
-    out = []
-    for _, _, path in getattr(settings, "learned_policy_files", ()) or ():
-        p = Path(path)
-        curve = (p if p.is_dir() else p.parent) / "curve.png"
-        if curve.is_file() and curve not in out:
-            out.append(curve)
-    return out
-
-
-def summary_section(md: Path) -> list[str]:
-    """A summary .md as the page's Summary section (its own top heading dropped); [] if absent."""
-    if not md.is_file():
-        return []
-    text = md.read_text(encoding="utf-8")
-    return ["<h2>Summary</h2>",
-            markdown_html(text.split("\n", 1)[1] if text.startswith("# ") else text)]
-
-
-def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str]:
-    from transitnet.experiments.report import DESIGNER_LABELS, INIT_LABELS
-    from transitnet.experiments.runner import _design_name
-    from transitnet.network.routes import RouteNetwork, load_routes_json
-
-    out = Path(out)
-    secs = []
-    secs += summary_section(out / "summary.md")
-    figs = [(out / "bars.png", "bar charts of the seven metrics")]
-    figs += [(p, f"bar charts, {INIT_LABELS.get(p.stem[5:], p.stem[5:])}")
-             for p in sorted(out.glob("bars_*.png"))]
-    seen: set[bytes] = set()  # bars.png is one of the bars_<init>.png: show it once
-    unique = []
-    for p, alt in figs:
-        data = p.read_bytes() if p.is_file() else None
-        if data is not None and data not in seen:
-            seen.add(data)
-            unique.append((p, alt))
-    figs = unique
-    if figs:
-        secs.append("<h2>Figures</h2>")
-        secs += [f"<h3>{html_text(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
-    curves = learning_curves(settings)
-    if curves:
-        secs.append("<h2>Learning curves</h2>")
-        secs += [f"<h3>{html_text(p.parent.name)}</h3>{png_tag(p, 'learning curve')}"
-                 for p in curves]
-    crs = getattr(city, "crs", None)
-    maps = []
-    sim_for = settings.sim_at
-    if not getattr(settings, "maps", True):  # --no-maps: no maps here either
-        return secs
-    if city.existing_routes:
-        a = float(settings.alphas[0])
-        maps.append(network_map(city, RouteNetwork.existing(city),
-                                f"the real network (α = {a:g})", alpha=a, crs=crs,
-                                label="existing", sim_config=sim_for(city, a),
-                                collapsed_layers=True))
-    for r in best_designs(rows):
-        if r["designer"] == "real_world":
-            continue
-        a = float(r["alpha"])
-        path = out / "designs" / f"{_design_name((r['designer'], r['alpha'], r['init'], r['seed']))}.json"
-        if not path.is_file():
-            continue
-        net = load_routes_json(path, city, check=False)
-        label = DESIGNER_LABELS.get(r["designer"], r["designer"])
-        cap = (f"best {label}: {INIT_LABELS.get(r['init'], r['init'])}, α = {a:g}, seed "
-               f"{r['seed']}, R_final {_f(r['reward']):.2f}")
-        maps.append(network_map(city, net, cap, alpha=a, crs=crs, label=label,
-                                sim_config=sim_for(city, a), collapsed_layers=True))
-    if maps:
-        secs += ["<h2>Maps: the best design of every designer beside the real network</h2>"
-                 "<p class='muted'>Best = highest R_final of the designer's rows; riders from a "
-                 "fast simulation (seed 0) at the design's α. Click a route for its popup.</p>",
-                 f"<div class='maps'>{''.join(maps)}</div>"]
-    return secs
-
-
-def write_experiment_report(out, rows: list[dict], settings, city, *,
-                            command: str | None = None) -> Path:
-    """DIR/report.html of an experiment (called by the runner at the end of a run)."""
-    path = Path(out) / "report.html"
-    write_page(path, f"transitnet experiment: {settings.city}",
-               experiment_sections(Path(out), rows, settings, city), command or invocation())
-    return path
-
-
-def write_frontier_report(out, budgets, command: str | None = None) -> Path:
-    """DIR/report.html of a frontier run: frontier.md, frontier.png and links to the budget
-    experiments' own reports."""
-    from transitnet.experiments.runner import budget_folder
-
-    out = Path(out)
-    secs = []
-    secs += summary_section(out / "frontier.md")
-    if (out / "frontier.png").is_file():
-        secs += ["<h2>Cost–service frontier</h2>",
-                 png_tag(out / "frontier.png", "cost–service frontier")]
-    links = []
-    for b in budgets:
-        rep = budget_folder(out, b) / "report.html"
-        if rep.is_file():
-            rel = rep.relative_to(out).as_posix()
-            links.append(f"<li><a href='{html_text(rel)}'>fleet budget {html_text(b)}"
-                         f"</a></li>")
-    if links:
-        secs += ["<h2>The experiment of every budget</h2><ul>" + "".join(links) + "</ul>"]
-    path = out / "report.html"
-    write_page(path, "transitnet cost–service frontier", secs, command or invocation())
-    return path

@@ -1,6 +1,8 @@
-"""Reports of an experiment: summary.md (paper Table 1 / Figure 3 layout), bars.png, maps.
+"""Every report of an experiment folder: summary.md (paper Table 1 / Figure 3 layout), bars.png,
+the frontier's frontier.md/png, and report.html (the page of an experiment or a frontier, built
+from `outputs.html_page`'s blocks). Per-design maps are `outputs.figures.plot_map`.
 
-All figures use matplotlib's Agg backend (no display needed) and are written atomically.
+Figures: matplotlib's object API (`outputs.figures`), written atomically.
 """
 
 from __future__ import annotations
@@ -11,7 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from transitnet.atomic import atomic_path
+from transitnet.experiments.run_folder import budget_folder, design_name
+from transitnet.outputs.escape import html_text
+from transitnet.outputs.figures import colormap, new_figure, save_png
+from transitnet.outputs.html_page import (invocation, markdown_html, network_map, png_tag,
+                                          write_page)
 from transitnet.sim.metrics import METRIC_LABELS, NO_COST_SENTENCE, PAPER_METRICS, has_unit_costs
 
 # (column, label, direction) of the seven metrics of the paper (Table 1 / Figure 3) and the
@@ -28,63 +34,6 @@ DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
                    "genetic": "Genetic", "learned": "Learned",
                    "learned_best_of_n": "Learned best-of-N"}
 INIT_LABELS = {"transit_center": "transit centre start", "random": "random start"}
-
-
-def _mpl():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save_fig(fig, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-
-
-# ----------------------------------------------------------------------------------------------
-# maps (paper Figure 2 style)
-# ----------------------------------------------------------------------------------------------
-def plot_map(city, network, path, *, title: str = "") -> None:
-    """Base network in grey, each route in its own colour, the transit centre marked."""
-    plt = _mpl()
-    fig = map_figure(city, network, title=title)
-    _save_fig(fig, path)
-    plt.close(fig)
-
-
-def map_figure(city, network, *, title: str = ""):
-    """The figure of `plot_map` (also report.html's static map where no Leaflet copy exists)."""
-    plt = _mpl()
-    from matplotlib.collections import LineCollection
-
-    xy = np.asarray(city.xy, dtype=float) / 1000.0
-    fig, ax = plt.subplots(figsize=(7, 7))
-    segs = xy[np.asarray(city.link_ends)]
-    ax.add_collection(LineCollection(segs, colors="#c8c8c8", linewidths=1.0, zorder=1))
-    ax.scatter(xy[:, 0], xy[:, 1], s=8, color="#a0a0a0", zorder=2)
-    cmap = plt.get_cmap("tab20")
-    routes = list(network.routes)
-    for k, r in enumerate(routes):
-        p = xy[list(r.nodes)]
-        ax.plot(p[:, 0], p[:, 1], color=cmap(k % 20), linewidth=2.2, alpha=0.85, zorder=3,
-                solid_capstyle="round", label=r.name or f"route {k + 1}")
-        ax.scatter(p[[0, -1], 0], p[[0, -1], 1], s=18, color=cmap(k % 20), zorder=4)
-    if city.transit_center is not None:
-        c = xy[city.transit_center]
-        ax.scatter([c[0]], [c[1]], marker="*", s=320, color="black", edgecolor="white",
-                   linewidth=1.2, zorder=5, label="transit centre")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    sub = (f"{len(routes)} routes · {network.nodes_covered} nodes · {network.edges_used} edges"
-           f" ({network.edges_shared} shared)")
-    ax.set_title(f"{title}\n{sub}" if title else sub, fontsize=9)
-    if len(routes) <= 20:
-        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    return fig
 
 
 # ----------------------------------------------------------------------------------------------
@@ -258,11 +207,10 @@ def plot_bars(rows: list[dict], path, *, init: str) -> bool:
     keys = [k for k in agg if k[0] == init]
     if not keys:
         return False
-    plt = _mpl()
     alphas = sorted({k[1] for k in keys}, key=float)
     ds = _order({k[2] for k in keys})
-    fig, axes = plt.subplots(2, 4, figsize=(16, 7))
-    cmap = plt.get_cmap("tab10")
+    fig, axes = new_figure(2, 4, figsize=(16, 7))
+    cmap = colormap("tab10")
     width = 0.8 / max(len(ds), 1)
     for ax, (col, label, arrow) in zip(axes.flat, METRICS + [EXTRA[0]]):
         for j, d in enumerate(ds):
@@ -281,8 +229,7 @@ def plot_bars(rows: list[dict], path, *, init: str) -> bool:
     axes.flat[0].legend(fontsize=8, loc="lower left")
     fig.suptitle(f"Designs with {INIT_LABELS.get(init, init)} (mean ± std over designs)")
     fig.tight_layout()
-    _save_fig(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
     return True
 
 
@@ -371,10 +318,9 @@ def plot_frontier(rows: list[dict], path, *, city: str = "") -> bool:
     pts = frontier_points(rows)
     if not pts:
         return False
-    plt = _mpl()
     alphas = sorted({k[0] for k in pts}, key=float)
-    fig, axes = plt.subplots(len(alphas), 2, figsize=(12, 4.2 * len(alphas)), squeeze=False)
-    cmap = plt.get_cmap("tab10")
+    fig, axes = new_figure(len(alphas), 2, figsize=(12, 4.2 * len(alphas)), squeeze=False)
+    cmap = colormap("tab10")
     designers = _order({k[1] for k in pts})
     styles = {"transit_center": "-", "random": "--"}
     for i, a in enumerate(alphas):
@@ -408,6 +354,127 @@ def plot_frontier(rows: list[dict], path, *, city: str = "") -> bool:
         axes[i, 0].legend(fontsize=7, loc="best")
     fig.suptitle(f"Cost–service frontier{': ' + city if city else ''}")
     fig.tight_layout()
-    _save_fig(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
     return True
+
+
+# ----------------------------------------------------------------------------------------------
+# report.html of an experiment and of a frontier
+# ----------------------------------------------------------------------------------------------
+def best_designs(rows: list[dict]) -> list[dict]:
+    """The row of the highest R_final of every designer, in the report's designer order."""
+    best: dict[str, dict] = {}
+    for r in rows:
+        v = _f(r.get("reward"))
+        if v == v and (r["designer"] not in best or v > _f(best[r["designer"]]["reward"])):
+            best[r["designer"]] = r
+    return [best[d] for d in _order(best)]
+
+
+def learning_curves(settings) -> list[Path]:
+    """curve.png of every training run behind the experiment's learned designers."""
+    out = []
+    for _, _, path in getattr(settings, "learned_policy_files", ()) or ():
+        p = Path(path)
+        curve = (p if p.is_dir() else p.parent) / "curve.png"
+        if curve.is_file() and curve not in out:
+            out.append(curve)
+    return out
+
+
+def summary_section(md: Path) -> list[str]:
+    """A summary .md as the page's Summary section (its own top heading dropped); [] if absent."""
+    if not md.is_file():
+        return []
+    text = md.read_text(encoding="utf-8")
+    return ["<h2>Summary</h2>",
+            markdown_html(text.split("\n", 1)[1] if text.startswith("# ") else text)]
+
+
+def experiment_sections(out: Path, rows: list[dict], settings, city) -> list[str]:
+    from transitnet.network.routes import RouteNetwork, load_routes_json
+
+    out = Path(out)
+    secs = []
+    secs += summary_section(out / "summary.md")
+    figs = [(out / "bars.png", "bar charts of the seven metrics")]
+    figs += [(p, f"bar charts, {INIT_LABELS.get(p.stem[5:], p.stem[5:])}")
+             for p in sorted(out.glob("bars_*.png"))]
+    seen: set[bytes] = set()  # bars.png is one of the bars_<init>.png: show it once
+    unique = []
+    for p, alt in figs:
+        data = p.read_bytes() if p.is_file() else None
+        if data is not None and data not in seen:
+            seen.add(data)
+            unique.append((p, alt))
+    figs = unique
+    if figs:
+        secs.append("<h2>Figures</h2>")
+        secs += [f"<h3>{html_text(alt)}</h3>{png_tag(p, alt)}" for p, alt in figs]
+    curves = learning_curves(settings)
+    if curves:
+        secs.append("<h2>Learning curves</h2>")
+        secs += [f"<h3>{html_text(p.parent.name)}</h3>{png_tag(p, 'learning curve')}"
+                 for p in curves]
+    crs = getattr(city, "crs", None)
+    maps = []
+    sim_for = settings.sim_at
+    if not getattr(settings, "maps", True):  # --no-maps: no maps here either
+        return secs
+    if city.existing_routes:
+        a = float(settings.alphas[0])
+        maps.append(network_map(city, RouteNetwork.existing(city),
+                                f"the real network (α = {a:g})", alpha=a, crs=crs,
+                                label="existing", sim_config=sim_for(city, a),
+                                collapsed_layers=True))
+    for r in best_designs(rows):
+        if r["designer"] == "real_world":
+            continue
+        a = float(r["alpha"])
+        path = out / "designs" / f"{design_name((r['designer'], r['alpha'], r['init'], r['seed']))}.json"
+        if not path.is_file():
+            continue
+        net = load_routes_json(path, city, check=False)
+        label = DESIGNER_LABELS.get(r["designer"], r["designer"])
+        cap = (f"best {label}: {INIT_LABELS.get(r['init'], r['init'])}, α = {a:g}, seed "
+               f"{r['seed']}, R_final {_f(r['reward']):.2f}")
+        maps.append(network_map(city, net, cap, alpha=a, crs=crs, label=label,
+                                sim_config=sim_for(city, a), collapsed_layers=True))
+    if maps:
+        secs += ["<h2>Maps: the best design of every designer beside the real network</h2>"
+                 "<p class='muted'>Best = highest R_final of the designer's rows; riders from a "
+                 "fast simulation (seed 0) at the design's α. Click a route for its popup.</p>",
+                 f"<div class='maps'>{''.join(maps)}</div>"]
+    return secs
+
+
+def write_experiment_report(out, rows: list[dict], settings, city, *,
+                            command: str | None = None) -> Path:
+    """DIR/report.html of an experiment (called by the runner at the end of a run)."""
+    path = Path(out) / "report.html"
+    write_page(path, f"transitnet experiment: {settings.city}",
+               experiment_sections(Path(out), rows, settings, city), command or invocation())
+    return path
+
+
+def write_frontier_report(out, budgets, command: str | None = None) -> Path:
+    """DIR/report.html of a frontier run: frontier.md, frontier.png and links to the budget
+    experiments' own reports."""
+    out = Path(out)
+    secs = []
+    secs += summary_section(out / "frontier.md")
+    if (out / "frontier.png").is_file():
+        secs += ["<h2>Cost–service frontier</h2>",
+                 png_tag(out / "frontier.png", "cost–service frontier")]
+    links = []
+    for b in budgets:
+        rep = budget_folder(out, b) / "report.html"
+        if rep.is_file():
+            rel = rep.relative_to(out).as_posix()
+            links.append(f"<li><a href='{html_text(rel)}'>fleet budget {html_text(b)}"
+                         f"</a></li>")
+    if links:
+        secs += ["<h2>The experiment of every budget</h2><ul>" + "".join(links) + "</ul>"]
+    path = out / "report.html"
+    write_page(path, "transitnet cost–service frontier", secs, command or invocation())
+    return path

@@ -9,6 +9,8 @@ the right column; a random walk from node 5 mostly wanders through nodes without
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import torch
 
 from transitnet.data.city import City, DesignConstraints
 from transitnet.env import RouteDesignEnv
@@ -55,3 +57,13 @@ def random_policy_returns(city, *, init: str, alpha: float, episodes: int, seed:
         finals.append(env.reward_config.final(info["psi"], info["sigma"], info["tau"],
                                               info["omega"]))
     return np.array(returns), np.array(finals)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread for the test, as the commands set it (`transitnet train` calls
+    `torch.set_num_threads(1)`; the trainer itself leaves the thread count alone)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -4,10 +4,13 @@ by a clear margin (fixed seeds; the margin is ~3x on the return, checked over se
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from learn_helpers import corridor_city, random_policy_returns
+from learn_helpers import corridor_city, one_torch_thread, random_policy_returns  # noqa: F401
 from transitnet.learn.decode import design_with_policy
 from transitnet.learn.ppo import PPOConfig, train
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # as the commands run it
 
 
 def test_trained_greedy_policy_beats_random(tmp_path):

@@ -149,6 +149,24 @@ def test_dense_log_softmax_equals_segment_version():
     assert torch.allclose(seg[mask.reshape(-1)], dense[mask], atol=1e-5)
 
 
+def test_the_learner_reads_the_env_through_public_attributes():
+    """psi / omega (the progress input), edge_index / edge_attr (the graph) and simulation_s
+    (the trainer's time split): no private attribute, nothing patched."""
+    env = RouteDesignEnv(hand_city(2, 3), init="random", alpha=1.0)
+    obs, info = env.reset(seed=0)
+    assert np.array_equal(env.edge_index, obs["edge_index"])
+    assert np.array_equal(env.edge_attr, obs["edge_attr"])
+    assert (env.psi, env.omega) == (info["psi"], info["omega"]) and env.simulation_s == 0.0
+    g = CityGraph.from_env(env)
+    assert torch.equal(g.edge_index, torch.from_numpy(obs["edge_index"]))
+    while True:
+        obs, _, term, _, info = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+        if info["route_ended"]:
+            break
+    assert env.simulation_s > 0.0 and (env.psi, env.omega) == (info["psi"], info["omega"])
+    assert "_simulate" not in vars(env)
+
+
 def test_time_aware_critic_sees_progress_and_actor_does_not():
     from dataclasses import replace
 
@@ -162,7 +180,7 @@ def test_time_aware_critic_sees_progress_and_actor_does_not():
     obs, *_ = env.step(int(np.flatnonzero(obs["action_mask"])[0]))
     routes_done, nodes, psi, omega = episode_progress(env)
     assert (routes_done, nodes) == (0.0, 2 / 4)
-    assert (psi, omega) == (env._coverage.value, env._overlap.value) and 0 < psi <= 1
+    assert (psi, omega) == (env.psi, env.omega) and 0 < psi <= 1
     g = CityGraph.from_env(env)
     x = torch.from_numpy(obs["x"])
     l0, v0 = g.forward(m, x, 1, progress=torch.tensor([[0.0, 0.5, psi, omega]]))

@@ -9,12 +9,15 @@ import pytest
 import torch
 
 from env_helpers import hand_city
+from learn_helpers import one_torch_thread  # noqa: F401  (fixture)
 from transitnet.errors import TransitnetError
 from transitnet.learn import load_policy
 from transitnet.learn.ppo import PPOConfig, train
 
 CFG = PPOConfig(city="grid6", alpha=1.0, init="random", episodes=24, n_envs=2, rollout_steps=8,
                 minibatch_size=4, update_epochs=2, checkpoint_every=3, seed=7)
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # as the commands run it
 
 
 def _run(out, cfg=CFG, **kw):
@@ -81,3 +84,12 @@ def test_corrupt_checkpoint_is_one_message(tmp_path):
     (tmp_path / "r" / "checkpoint.pt").write_bytes(b"cut short")
     with pytest.raises(TransitnetError, match="checkpoint.pt: unreadable checkpoint"):
         _run(tmp_path / "r", resume=True)
+
+
+def test_training_leaves_the_thread_count_to_its_caller(tmp_path):
+    """`torch.set_num_threads(1)` is the command's call (`transitnet train`), not a side effect
+    of the library; the time split comes from the envs' own clocks (nothing is patched)."""
+    torch.set_num_threads(2)  # the fixture puts it back
+    res = _run(tmp_path / "t", stop_after_updates=2)
+    assert torch.get_num_threads() == 2
+    assert res.timings["simulation_s"] > 0 and res.timings["env_step_s"] > 0

@@ -9,7 +9,8 @@ import json
 import pytest
 
 from transitnet.learn.policy_file import load_policy
-from transitnet.learn.shipped import SHIPPED_DIR, resolve_policy, shipped_names
+from transitnet.learn.ppo import PPO_PRESETS
+from transitnet.learn.shipped import SHIPPED_DIR, SHIPPED_PRESET, resolve_policy, shipped_names
 
 NAMES = [f"bloomington-a{a}-{i}" for a in ("0.3", "1.0") for i in ("transit_center", "random")]
 
@@ -31,7 +32,9 @@ def test_shipped_policy_records_how_it_was_trained(name):
                  "--episodes 2000", "--seed 0", "--rollout-steps 1024"):
         assert part in command
     ppo = pol.meta["ppo"]
-    assert (ppo["rollout_steps"], ppo["update_epochs"], ppo["minibatch_size"]) == (1024, 4, 64)
+    shape = PPO_PRESETS[SHIPPED_PRESET]  # the one table of batch shapes: rollout 1024, mb 64, 4 ep
+    assert {k: ppo[k] for k in shape} == shape == {"rollout_steps": 1024, "minibatch_size": 64,
+                                                   "update_epochs": 4}
     assert ppo["mask_rule"] == "paper"
     assert (folder / "policy.pt").stat().st_size < 2_000_000  # a few hundred kB, not MB
 

@@ -8,9 +8,11 @@
   simulations than the genetic designer's budget of E evaluations per design, choose
   N = ⌊E / K⌋ (Bloomington, K = 16: E = 500 → N = 31).
 
-Which policy (`transitnet.learn.shipped.policy_for`): `DesignConfig.policy` (a shipped name, a
-policy.pt or a RUN_DIR) for every configuration, else `DesignConfig.policies` (DIR/<city>-a<α>-
-<init>/policy.pt), else the policy shipped for the city, α and init — a clear error otherwise.
+Which policy: `DesignConfig.policy` (a shipped name, a policy.pt or a RUN_DIR) for every
+configuration, else `DesignConfig.policies` (DIR/<city>-a<α>-<init>/policy.pt), else the policy
+shipped for the city, α and init — a clear error otherwise. One call does all of it:
+`transitnet.learn.shipped.open_policy` (resolve, hash, load, check the city, fit the
+constraints).
 
 Simulations that select among samples use the genetic designer's rule for its fitness seed
 (`ga.fitness_seed_offset + design seed`), never the seed the experiments evaluate with, so
@@ -19,79 +21,33 @@ best-of-N is judged out of sample like the genetic designer.
 
 from __future__ import annotations
 
-import copy
-import zipfile
-from functools import lru_cache
-from pathlib import Path
-
-from transitnet.data.city import City, DesignConstraints
+from transitnet.data.city import City
 from transitnet.designers.base import DesignConfig, register
 from transitnet.errors import TransitnetError
 
 
-@lru_cache(maxsize=8)
-def _load(path: str, sha256: str):
-    from transitnet.learn.policy_file import load_policy
-
-    return load_policy(path)
-
-
 def load_policy_file(path):
-    """The LoadedPolicy at `path` (cached per file content; PolicyError is one line)."""
-    from transitnet.learn.policy_file import PolicyError
-    from transitnet.learn.shipped import policy_sha256
+    """(LoadedPolicy, SHA-256) of a policy file: `learn.shipped.read_policy`, the loading step
+    of `open_policy` (for callers that check a file before the city is read)."""
+    from transitnet.learn.shipped import read_policy
 
-    try:
-        sha = policy_sha256(path)
-    except FileNotFoundError:
-        raise PolicyError(f"{path}: policy file not found") from None
-    except IsADirectoryError:
-        raise PolicyError(f"{path}: is a folder, not a policy file") from None
-    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive with its index at the end
-        size = Path(path).stat().st_size
-        raise PolicyError(f"{path}: not a policy file ({'empty' if size == 0 else f'{size} bytes'}"
-                          f", not the archive torch.save writes: damaged, cut short or another "
-                          f"kind of file)")
-    return _load(str(path), sha), sha
-
-
-def resolve_config_policy(city: City, config: DesignConfig):
-    """The policy file a learned design of `city` with `config` uses (see module docstring)."""
-    from transitnet.learn.shipped import policy_for
-
-    return policy_for(city.name, config.alpha, config.init, policy=config.policy,
-                      policies_dir=config.policies)
-
-
-def _with_constraints(city: City, config: DesignConfig) -> City:
-    """The city with K, L_min, L_max of `config` (the environment reads the city's)."""
-    r = config.resolved(city)
-    cons = DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes)
-    if cons == city.constraints:
-        return city
-    c = copy.copy(city)
-    c.constraints = cons
-    return c
-
-
-def check_city_readable(city: City) -> None:
-    """A city the policy can read: nodes with road links (the graph the GNN walks)."""
-    if city.n_nodes < 2 or city.n_links < 1:
-        raise TransitnetError(f"city {city.name}: a policy needs a road graph with links, got "
-                              f"{city.n_nodes} node(s) and {city.n_links} link(s)")
+    return read_policy(path)
 
 
 def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int = 1,
                    policy_path=None):
     """(RouteNetwork, info) of one learned design; info adds policy, policy_sha256 and
-    sim_seed (the selection simulations' seed) to `design_with_policy`'s info."""
+    sim_seed (the selection simulations' seed) to `design_with_policy`'s info. `policy_path`
+    (a policy.pt) overrides the configuration's policy."""
     from transitnet.learn.decode import design_with_policy
+    from transitnet.learn.shipped import open_policy
 
-    path = policy_path if policy_path is not None else resolve_config_policy(city, config)
-    policy, sha = load_policy_file(path)
-    check_city_readable(city)
+    r = config.resolved(city)
+    opened = open_policy(policy_path if policy_path is not None else config.policy, city=city,
+                         alpha=config.alpha, init=config.init, policies_dir=config.policies,
+                         constraints=(r.n_routes, r.min_nodes, r.max_nodes))
     sim_seed = int(config.ga.fitness_seed_offset) + int(seed)
-    net, info = design_with_policy(policy, _with_constraints(city, config), alpha=config.alpha,
+    net, info = design_with_policy(opened.loaded, opened.city, alpha=config.alpha,
                                    init=config.init, seed=int(seed), samples=int(samples),
                                    sim_config=config.sim_config, reward_config=config.reward,
                                    sim_seed=sim_seed)
@@ -99,7 +55,7 @@ def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int 
         from transitnet.network.routes import RouteNetwork
 
         net = RouteNetwork(city, net.routes)
-    info.update(policy=str(path), policy_sha256=sha, sim_seed=sim_seed)
+    info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
     return net, info
 
 

@@ -36,6 +36,7 @@ road link, and a transit centre without one is rejected at construction.
 from __future__ import annotations
 
 import copy
+import time
 import warnings
 from functools import lru_cache
 
@@ -146,6 +147,7 @@ class RouteDesignEnv(gym.Env):
         self._overlap = None
         self._started = False
         self.last_sim = None  # SimulationResult of the latest route end
+        self.simulation_s = 0.0  # wall time of every route-end simulation so far (timings)
 
     # ----- helpers ---------------------------------------------------------------------------
     @property
@@ -156,6 +158,26 @@ class RouteDesignEnv(gym.Env):
     @property
     def current_route(self) -> list[int]:
         return list(self.builder.current)
+
+    @property
+    def psi(self) -> float:
+        """Ψ (demand coverage) of the routes so far, the route under construction included."""
+        return float(self._coverage.value)
+
+    @property
+    def omega(self) -> float:
+        """ω (route overlap) of the routes so far, the route under construction included."""
+        return float(self._overlap.value)
+
+    @property
+    def edge_index(self) -> np.ndarray:
+        """The directed edge list (2 × 2m int64) of every observation (read-only by contract)."""
+        return self._edge_index
+
+    @property
+    def edge_attr(self) -> np.ndarray:
+        """The edge features (2m × 2 float32) of every observation (read-only by contract)."""
+        return self._edge_attr
 
     def action_masks(self) -> np.ndarray:
         """Current mask as bool (the sb3-contrib MaskablePPO convention)."""
@@ -243,7 +265,9 @@ class RouteDesignEnv(gym.Env):
             self._overlap.end_route()
             psi, omega = float(self._coverage.value), float(self._overlap.value)
             penalty = cfg.short_penalty(len(finished), self.max_nodes)
+            t0 = time.perf_counter()
             sigma, tau = self._simulate()
+            self.simulation_s += time.perf_counter() - t0
             reward = cfg.final(psi, sigma, tau, omega) - penalty
             self.features.complete_route(finished)
             if next_start is not None:

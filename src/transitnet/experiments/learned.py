@@ -123,9 +123,9 @@ def training_seed_warnings(plan: dict, sim_seeds) -> list[str]:
         if not Path(path).is_file():
             continue  # trained by this run: in the training range, disjoint by construction
         try:
-            from transitnet.designers.learned import load_policy_file
+            from transitnet.learn.shipped import open_policy
 
-            meta = load_policy_file(path)[0].meta
+            meta = open_policy(path).meta
         except PolicyError:
             continue  # reported where the policy is used
         clash = training_seed_clash(meta, sim_seeds)
@@ -141,11 +141,11 @@ def check_policy_files(plan: dict) -> None:
     """Read every policy file of `plan` that exists (those still to be trained are checked by
     their training's options), so a damaged or foreign file is one error before the experiment
     writes anything, not after experiment.json has claimed the folder for that command."""
-    from transitnet.designers.learned import load_policy_file  # what the designs will read
+    from transitnet.learn.shipped import open_policy  # the door the designs go through
 
     for path, _ in plan.values():
         if Path(path).is_file():
-            load_policy_file(path)
+            open_policy(path)
 
 
 def train_missing(plan: dict, settings, city, console=None) -> None:
@@ -168,11 +168,11 @@ def train_missing(plan: dict, settings, city, console=None) -> None:
 
 
 TRAIN_DEFAULTS = {"model": "default", "seed": 0, "device": "cpu", "envs": 8,
-                  "update_epochs": 4, "minibatch_size": 64, "rollout_steps": 1024}
-"""The `transitnet train` options of the trainings an experiment runs (seed 0 and the shipped
-policies' PPO batch shape, `PPO_PRESETS["long_rollout"]`, which learns where the paper's shape
+                  "preset": "long_rollout"}
+"""The `transitnet train` options of the trainings an experiment runs: seed 0 and the shipped
+policies' PPO batch shape (`PPO_PRESETS["long_rollout"]`, which learns where the paper's shape
 does not, docs/model.md §15.5): each one is exactly `transitnet train --city C --alpha A --init I
---episodes N --update-epochs 4 --minibatch-size 64 --rollout-steps 1024 ...`."""
+--episodes N --preset long_rollout ...`."""
 
 
 def train_policy(city, settings, alpha: float, init: str, run_dir: Path, console=None) -> None:
@@ -183,11 +183,11 @@ def train_policy(city, settings, alpha: float, init: str, run_dir: Path, console
         from rich.console import Console
 
         console = Console(quiet=True)
-    from transitnet.cli.train import train_command
+    from transitnet.experiments.training import run_training
 
-    train_command(console, city=str(settings.city), alpha=float(alpha), init=init,
-                  episodes=int(settings.train_episodes), out=str(run_dir), resume=resume,
-                  **TRAIN_DEFAULTS)
+    run_training(console, city=str(settings.city), alpha=float(alpha), init=init,
+                 episodes=int(settings.train_episodes), out=str(run_dir), resume=resume,
+                 **TRAIN_DEFAULTS)
 
 
 def learned_fingerprint(settings, plan: dict) -> dict:

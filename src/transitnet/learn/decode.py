@@ -16,6 +16,7 @@ from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
 from transitnet.learn.graphs import CityGraph
 from transitnet.learn.model import ActorCritic, masked_log_softmax_per_graph
+from transitnet.learn.ppo_math import gumbel_argmax
 
 CHUNK = 64  # episodes per batched forward (memory stays small for any N)
 
@@ -53,8 +54,7 @@ def _run_episodes(model, envs, seeds, graph: CityGraph, greedy: bool, gen, devic
             if greedy:
                 act = logp.argmax(dim=1)
             else:
-                u = torch.rand(logp.shape, generator=gen, device="cpu").to(device)
-                act = (logp - torch.log(-torch.log(u.clamp_min(1e-20)))).argmax(dim=1)
+                act = gumbel_argmax(logp, gen)
         act = act.cpu().numpy()
         for i, env in enumerate(envs):
             if done[i]:

@@ -40,7 +40,7 @@ class CityGraph:
 
     @classmethod
     def from_env(cls, env, device="cpu") -> "CityGraph":
-        return cls(env._edge_index, env._edge_attr, env.city.n_nodes, device)
+        return cls(env.edge_index, env.edge_attr, env.city.n_nodes, device)
 
     def stacked(self, b: int):
         """(edge_index, edge_attr, batch) of b copies of the graph, on the device (cached)."""

@@ -26,6 +26,7 @@ from torch_geometric.nn import GATv2Conv, global_max_pool, global_mean_pool
 from torch_geometric.utils import scatter
 
 from transitnet.errors import TransitnetError
+from transitnet.learn.ppo_math import running_moments
 
 N_PROGRESS = 4  # (routes done / K, nodes of the current route / L_max, Ψ, ω): `episode_progress`
 MASKED_LOGIT = -1.0e9
@@ -235,25 +236,18 @@ class ActorCritic(nn.Module):
 
     @torch.no_grad()
     def update_input_stats(self, x) -> None:
-        """Fold node-feature rows x (..., F) into the running mean/variance (parallel Welford,
-        float64 accumulation)."""
+        """Fold node-feature rows x (..., F) into the running mean/variance
+        (`ppo_math.running_moments`, float64 accumulation)."""
         if not self.cfg.normalize_inputs or x.numel() == 0:
             return
         x = x.detach().to(torch.float64).reshape(-1, x.shape[-1])
         b_count = x.shape[0]
         b_mean, b_var = x.mean(0), x.var(0, unbiased=False)
-        count = self.input_count.item()
-        mean, var = self.input_mean.double(), self.input_var.double()
-        if count == 0:
-            mean, var = b_mean, b_var
-        else:
-            tot = count + b_count
-            delta = b_mean - mean
-            mean = mean + delta * b_count / tot
-            var = (var * count + b_var * b_count + delta ** 2 * count * b_count / tot) / tot
+        mean, var, count = running_moments(self.input_mean.double(), self.input_var.double(),
+                                           self.input_count.item(), b_mean, b_var, b_count)
         self.input_mean.copy_(mean.to(self.input_mean.device, torch.float32))
         self.input_var.copy_(var.to(self.input_var.device, torch.float32))
-        self.input_count.fill_(count + b_count)
+        self.input_count.fill_(count)
 
     def normalize(self, x):
         if not self.cfg.normalize_inputs:
@@ -349,7 +343,7 @@ def episode_progress(env) -> tuple[float, float, float, float]:
     """The critic's progress input for a `RouteDesignEnv`: (routes done / K, nodes / L_max, Ψ, ω)."""
     b = env.builder
     return (len(b.routes) / b.n_routes, len(b.current) / b.max_nodes,
-            float(env._coverage.value), float(env._overlap.value))
+            env.psi, env.omega)
 
 
 def n_parameters(model: nn.Module) -> int:

@@ -6,12 +6,14 @@ The loop (`train`):
    into one batch (the graph structure is fixed, only features and masks change: see `graphs`)
    and one policy forward gives every env its action (sampled from the masked per-graph
    softmax with a seeded generator). A masked action is an error (asserted).
-2. Rewards are normalised online, in this one place (`RewardNormalizer`: divided by the running
-   std of the discounted return, as Gymnasium's `NormalizeReward`; the environment gives raw
-   rewards). An env whose episode ends is reset at once with the next seed of its own sequence.
-3. Every `rollout_steps` transitions (all envs together): GAE(γ, λ) advantages, then
-   `update_epochs` passes of clipped-surrogate PPO over shuffled minibatches, with
-   per-minibatch advantage normalisation, value loss, entropy bonus and gradient clipping.
+2. Rewards are normalised online, in this one place (`ppo_math.RewardNormalizer`: divided by
+   the running std of the discounted return, in the order of Stable-Baselines3's
+   `VecNormalize`; the environment gives raw rewards). An env whose episode ends is reset at
+   once with the next seed of its own sequence.
+3. Every `rollout_steps` transitions (all envs together): GAE(γ, λ) advantages
+   (`ppo_math.compute_gae`), then `update_epochs` passes of clipped-surrogate PPO over shuffled
+   minibatches (`ppo_math.ppo_loss`), with per-minibatch advantage normalisation, value loss,
+   entropy bonus and gradient clipping.
 4. One metrics row per update (CSV + TensorBoard), an atomic checkpoint every
    `checkpoint_every` updates, `policy.pt` and `curve.png` at the end.
 
@@ -19,7 +21,11 @@ Exact resume: a checkpoint is taken at an update boundary and holds the model, t
 the reward normaliser, the sampling generator, torch's global RNG (dropout) and, for every env,
 the seed and the actions of its unfinished episode. On resume each env is reset with that seed
 and the actions are replayed (the environment is deterministic given both), so the resumed run
-continues bit for bit like the uninterrupted one (CPU, one torch thread).
+continues bit for bit like the uninterrupted one (CPU, one torch thread: the commands call
+`torch.set_num_threads(1)`; the library leaves the thread count to its caller).
+
+The arithmetic (normaliser, GAE, losses, sampler) lives in `ppo_math`; `train` below wires it
+to the environments, the model and the run folder.
 """
 
 from __future__ import annotations
@@ -47,7 +53,9 @@ from transitnet.learn.graphs import CityGraph
 from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, ModelConfig,
                                     episode_progress)
 from transitnet.learn.policy_file import save_policy
-from transitnet.run_folder import holds_run_folder
+from transitnet.learn.ppo_math import (RewardNormalizer, compute_gae, explained_variance,
+                                       gumbel_argmax, policy_terms, ppo_loss)
+from transitnet.experiments.run_folder import holds_run_folder
 from transitnet.data.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
                                check_count, check_seed)
 from transitnet.sim.scenario import TRAINING_SEED_BASE
@@ -63,7 +71,8 @@ class PPOConfig:
     with the paper's batch shape (128 transitions, 8 epochs of minibatch 16: 64 Adam steps per
     128 samples) the approx. KL per update is 0.03-0.1 and the clip fraction 0.2-0.4; 4 epochs
     of minibatch 32 or 1,024 transitions with 4 epochs of minibatch 256 are calmer and 3-4x
-    cheaper per episode (`PPO_PRESETS`).
+    cheaper per episode. The shipped policies were trained with `PPO_PRESETS["long_rollout"]`;
+    the defaults stay the paper's (they are recorded in every run's config.json).
     """
 
     city: str = "bloomington"
@@ -138,7 +147,7 @@ class PPOConfig:
         return cls(**{**PPO_PRESETS[name], **overrides})
 
 
-PPO_PRESETS = {
+PPO_PRESETS = {  # the one table of batch shapes: commands, messages and experiments read it
     "paper": {"rollout_steps": 128, "minibatch_size": 16, "update_epochs": 8},  # the defaults
     "fast": {"rollout_steps": 128, "minibatch_size": 32, "update_epochs": 4},
     "large_batch": {"rollout_steps": 1024, "minibatch_size": 256, "update_epochs": 4},
@@ -149,70 +158,20 @@ PPO_PRESETS = {
 }
 
 
-class RunningMeanStd:
-    """Running mean and variance of a scalar stream (parallel/Welford update, float64)."""
-
-    def __init__(self):
-        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
-
-    def update(self, x: np.ndarray) -> None:
-        x = np.asarray(x, dtype=np.float64)
-        b_mean, b_var, b_count = float(x.mean()), float(x.var()), x.size
-        delta = b_mean - self.mean
-        tot = self.count + b_count
-        self.mean += delta * b_count / tot
-        m2 = self.var * self.count + b_var * b_count + delta ** 2 * self.count * b_count / tot
-        self.var, self.count = m2 / tot, tot
-
-
-class RewardNormalizer:
-    """r / std(discounted return), the return tracked per env and reset at episode ends."""
-
-    def __init__(self, n_envs: int, gamma: float, enabled: bool = True):
-        self.gamma, self.enabled = gamma, enabled
-        self.returns = np.zeros(n_envs)
-        self.rms = RunningMeanStd()
-
-    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
-        if not self.enabled:
-            return rewards.astype(np.float32)
-        self.returns = self.returns * self.gamma + rewards
-        self.rms.update(self.returns)
-        self.returns[dones] = 0.0
-        return (rewards / math.sqrt(self.rms.var + 1e-8)).astype(np.float32)
-
-    def state(self) -> dict:
-        return {"returns": self.returns.tolist(), "mean": self.rms.mean, "var": self.rms.var,
-                "count": self.rms.count}
-
-    def load(self, s: dict) -> None:
-        self.returns = np.array(s["returns"], dtype=np.float64)
-        self.rms.mean, self.rms.var, self.rms.count = s["mean"], s["var"], s["count"]
-
-
 def ppo_losses(model, graph, cfg: "PPOConfig", device, x, mask, prog, act, old_logp, adv, ret):
-    """The clipped PPO loss of one minibatch (k states): (loss, policy loss, value loss,
-    entropy, ratio, log ratio). Before any gradient step the ratio is exactly 1: the rollout
-    and the update run the same (eval-mode) model."""
+    """The clipped PPO loss of one minibatch (k states) under the current model: a
+    `ppo_math.PPOLoss` (loss, policy loss, value loss, entropy, ratio, log ratio). Before any
+    gradient step the ratio is exactly 1: the rollout and the update run the same (eval-mode)
+    model."""
     k, n, n_feat = x.shape
     mask_mb = mask.to(device)
     logits, new_value = graph.forward(model, x.view(k * n, n_feat).to(device), k,
                                       mask=mask_mb.view(k * n), progress=prog.to(device))
     logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
-    new_logp = logp_all.gather(1, act.to(device)[:, None]).squeeze(1)
-    p_all = logp_all.exp()
-    entropy = -(torch.where(mask_mb, p_all * logp_all, torch.zeros_like(p_all))).sum(1)
-    log_ratio = new_logp - old_logp.to(device)
-    ratio = log_ratio.exp()
-    adv = adv.to(device)
-    if cfg.norm_adv and k > 1:
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    pg_loss = torch.max(-adv * ratio,
-                        -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-    v_loss = 0.5 * ((new_value - ret.to(device)) ** 2).mean()
-    ent = entropy.mean()
-    loss = pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss
-    return loss, pg_loss, v_loss, ent, ratio, log_ratio
+    new_logp, entropy = policy_terms(logp_all, mask_mb, act.to(device))
+    return ppo_loss(new_logp, old_logp.to(device), entropy, new_value, adv.to(device),
+                    ret.to(device), clip_coef=cfg.clip_coef, ent_coef=cfg.ent_coef,
+                    vf_coef=cfg.vf_coef, norm_adv=cfg.norm_adv)
 
 
 ROLLOUT_MEMORY_LIMIT = 8 << 30
@@ -319,8 +278,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     """Train a policy; see the module docstring. `city` overrides `cfg.city` (a City object,
     e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
     called after every update. `stop_after_updates` ends the run early after that many updates
-    in total, as if it had been killed right after its last checkpoint (for the resume test)."""
-    torch.set_num_threads(1)
+    in total, as if it had been killed right after its last checkpoint (for the resume test).
+    Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`)."""
     out = Path(out_dir)
     reward = reward or RewardConfig()
     model_cfg = ModelConfig.named(cfg.model)
@@ -330,9 +289,111 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     city_obj = resolve_city(city if city is not None else cfg.city)
     _check_rollout_memory(cfg, city_obj)
     config = run_config(cfg, model_cfg, reward, cfg.city, {"city_fingerprint": _city_fingerprint(city_obj)})
-    config_path, ckpt_path = out / "config.json", out / "checkpoint.pt"
+    ckpt_path = out / "checkpoint.pt"
+    _open_run_folder(out, config, command, resume)
 
-    # ----- the run folder: a new run, or the continuation of the same configuration ---------
+    # ----- seeding, model, optimiser, envs ---------------------------------------------------
+    torch.manual_seed(cfg.seed)
+    model = ActorCritic(model_cfg).to(device)
+    optimizer = _adam(model, cfg.learning_rate)
+    gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
+    slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
+                                    sim_seed=cfg.sim_seed, reward=reward,
+                                    mask_rule=cfg.mask_rule), i, cfg.seed)
+             for i in range(cfg.n_envs)]
+    graph = CityGraph.from_env(slots[0].env, device)
+    normalizer = RewardNormalizer(cfg.n_envs, cfg.gamma, cfg.norm_reward)
+    recent: deque = deque(maxlen=cfg.metrics_window)  # finished episodes' stats
+    if resume and ckpt_path.exists():
+        update, global_step, episodes_done, wall_offset = _load_checkpoint(
+            ckpt_path, model, optimizer, gen, normalizer, slots, recent)
+        rows = _read_metrics(out / "metrics.csv", update)
+    else:
+        update, global_step, episodes_done, wall_offset = 0, 0, 0, 0.0
+        rows: list[dict] = []
+        for slot in slots:
+            slot.reset()
+        # input statistics start from the first states (then: every rollout, after its update,
+        # so a rollout and its update see the same normalisation)
+        model.update_input_stats(torch.from_numpy(np.stack([s.obs["x"] for s in slots])))
+    _write_metrics(out / "metrics.csv", rows)
+    writer = _tensorboard(out, update + 1) if tensorboard else None
+
+    buf = Rollout(cfg.rollout_steps // cfg.n_envs, cfg.n_envs, graph.n_nodes,
+                  slots[0].env.observation_space["x"].shape[1])
+    timings = {"rollout_forward_s": 0.0, "env_step_s": 0.0, "simulation_s": 0.0,
+               "update_s": 0.0}
+    sim_before = sum(s.env.simulation_s for s in slots)  # not the replays of a resume
+    t_start = time.perf_counter()
+
+    while episodes_done < cfg.episodes:
+        if stop_after_updates is not None and update >= stop_after_updates:
+            break
+        # 1. rollout: n_envs × steps_per_env transitions; 2. GAE advantages (bootstrapped from
+        # the value of the next observation); 3. the PPO update; 4. metrics, checkpoint
+        finished, static_emb = _collect_rollout(model, graph, slots, gen, normalizer, reward,
+                                                recent, buf, device, timings)
+        episodes_done += finished
+        global_step += buf.T * buf.B
+        next_value = _bootstrap_value(model, graph, slots, static_emb, device)
+        advantages = compute_gae(buf.rew, buf.val, buf.done, next_value, cfg.gamma,
+                                 cfg.gae_lambda)
+        t0 = time.perf_counter()
+        stats, b_ret, b_val = _ppo_update(model, optimizer, graph, cfg, device, gen, buf,
+                                          advantages, advantages + buf.val)
+        timings["update_s"] += time.perf_counter() - t0
+        update += 1
+
+        row = metrics_row(update, episodes_done, global_step, recent, stats,
+                          explained_variance(b_val, b_ret),
+                          wall_offset + time.perf_counter() - t_start)
+        rows.append(row)
+        _append_metric(out / "metrics.csv", row)
+        if writer is not None:
+            for key in METRIC_FIELDS[3:]:
+                if not math.isnan(row[key]):
+                    writer.add_scalar(f"train/{key}", row[key], update)
+        done = episodes_done >= cfg.episodes
+        if update % cfg.checkpoint_every == 0 or done:
+            _save_checkpoint(ckpt_path, model, optimizer, gen, normalizer, slots, recent, update,
+                             global_step, episodes_done, row["wall_time_s"])
+        if progress is not None:
+            progress(row, done)
+
+    if writer is not None:
+        writer.close()
+    timings["simulation_s"] = sum(s.env.simulation_s for s in slots) - sim_before
+    timings["env_step_s"] -= timings["simulation_s"]  # env steps without their simulations
+    policy_path = out / "policy.pt"
+    if episodes_done >= cfg.episodes:
+        meta = {"city": cfg.city, "alpha": cfg.alpha, "init": cfg.init, "episodes": episodes_done,
+                "updates": update, "steps": global_step, "seed": cfg.seed, "model": cfg.model,
+                "command": command, "ppo": cfg.to_dict(), "reward": reward.to_dict()}
+        save_policy(policy_path, model, model_cfg, meta)
+        write_curve(out / "curve.png", rows, title=f"{cfg.city} α={cfg.alpha} {cfg.init}")
+    return TrainResult(out, policy_path, update, episodes_done, global_step,
+                       wall_offset + time.perf_counter() - t_start, timings, model)
+
+
+# ----- the steps of `train` ------------------------------------------------------------------
+class Rollout:
+    """The buffers of one rollout: T steps of B envs on a city of n nodes (n_feat features)."""
+
+    def __init__(self, T: int, B: int, n: int, n_feat: int):
+        self.T, self.B, self.n, self.n_feat = T, B, n, n_feat
+        self.x = torch.zeros((T, B, n, n_feat), dtype=torch.float32)
+        self.mask = torch.zeros((T, B, n), dtype=torch.bool)
+        self.prog = torch.zeros((T, B, N_PROGRESS))  # the critic's progress input (if it uses it)
+        self.act = torch.zeros((T, B), dtype=torch.int64)
+        self.logp = torch.zeros((T, B))
+        self.val = torch.zeros((T, B))
+        self.rew = torch.zeros((T, B))  # normalised
+        self.done = torch.zeros((T, B))  # 1 where the step ended its episode
+
+
+def _open_run_folder(out: Path, config: dict, command: str | None, resume: bool) -> None:
+    """A new run (config.json written), or the continuation of the same configuration."""
+    config_path = out / "config.json"
     if resume:
         if not config_path.exists():
             raise TransitnetError(f"{out}: nothing to resume (no config.json); run without --resume")
@@ -353,240 +414,164 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             raise TransitnetError(f"{out}: --resume with a different configuration ("
                                   f"{'; '.join(diff[:4])}{'; ...' if len(diff) > 4 else ''}); "
                                   f"resume with the original options or use another --out")
-    elif config_path.exists() or ckpt_path.exists():
+    elif config_path.exists() or (out / "checkpoint.pt").exists():
         raise TransitnetError(f"{out}: already holds a training run; use --resume to continue it "
                               f"or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     if not resume or not config_path.exists():
         atomic_write_text(config_path, json.dumps({"run": config, "command": command}, indent=2) + "\n")
 
-    # ----- seeding, model, optimiser, envs ---------------------------------------------------
-    torch.manual_seed(cfg.seed)
-    model = ActorCritic(model_cfg).to(device)
-    # fused Adam: one kernel for all parameters (measured 6x cheaper per step than the loop here)
+
+def _adam(model: nn.Module, learning_rate: float):
+    """Adam, fused where torch has it (one kernel for all parameters: measured 6x cheaper per
+    step than the loop here)."""
     try:
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5, fused=True)
+        return torch.optim.Adam(model.parameters(), lr=learning_rate, eps=1e-5, fused=True)
     except (RuntimeError, TypeError):  # a torch without fused Adam on this device
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, eps=1e-5)
-    gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
-    slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
-                                    sim_seed=cfg.sim_seed, reward=reward,
-                                    mask_rule=cfg.mask_rule), i, cfg.seed)
-             for i in range(cfg.n_envs)]
-    graph = CityGraph.from_env(slots[0].env, device)
-    n, n_feat, n_envs = graph.n_nodes, slots[0].env.observation_space["x"].shape[1], cfg.n_envs
-    normalizer = RewardNormalizer(n_envs, cfg.gamma, cfg.norm_reward)
-    recent: deque = deque(maxlen=cfg.metrics_window)  # finished episodes' stats
-    update, global_step, episodes_done, wall_offset = 0, 0, 0, 0.0
-    rows: list[dict] = []
-    if resume and ckpt_path.exists():
-        try:
-            ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is one message
-            raise TransitnetError(f"{ckpt_path}: unreadable checkpoint ({type(exc).__name__}); "
-                                  f"delete it to train this run from the start") from None
-        model.load_state_dict(ck["model"])
-        optimizer.load_state_dict(ck["optimizer"])
-        gen.set_state(ck["generator"])
-        torch.set_rng_state(ck["torch_rng"])
-        normalizer.load(ck["normalizer"])
-        for slot, s in zip(slots, ck["envs"]):
-            slot.replay(s["episode"], s["actions"], s["ep_return"])
-        recent.extend(ck["recent"])
-        update, global_step = ck["update"], ck["global_step"]
-        episodes_done, wall_offset = ck["episodes_done"], ck["wall_time_s"]
-        rows = _read_metrics(out / "metrics.csv", update)
-    else:
-        for slot in slots:
-            slot.reset()
-        # input statistics start from the first states (then: every rollout, after its update,
-        # so a rollout and its update see the same normalisation)
-        model.update_input_stats(torch.from_numpy(np.stack([s.obs["x"] for s in slots])))
-    _write_metrics(out / "metrics.csv", rows)
-    writer = _tensorboard(out, update + 1) if tensorboard else None
+        return torch.optim.Adam(model.parameters(), lr=learning_rate, eps=1e-5)
 
-    steps_per_env = cfg.rollout_steps // n_envs
-    T, B = steps_per_env, n_envs
-    buf_x = torch.zeros((T, B, n, n_feat), dtype=torch.float32)
-    buf_mask = torch.zeros((T, B, n), dtype=torch.bool)
-    buf_prog = torch.zeros((T, B, N_PROGRESS))  # the critic's progress input (if it uses it)
-    buf_act = torch.zeros((T, B), dtype=torch.int64)
-    buf_logp = torch.zeros((T, B))
-    buf_val = torch.zeros((T, B))
-    buf_rew = torch.zeros((T, B))
-    buf_done = torch.zeros((T, B))  # 1 where the step ended its episode
-    timings = {"rollout_forward_s": 0.0, "env_step_s": 0.0, "simulation_s": 0.0,
-               "update_s": 0.0}
-    sim_time = _SimTimer(slots)
-    t_start = time.perf_counter()
 
-    while episodes_done < cfg.episodes:
-        if stop_after_updates is not None and update >= stop_after_updates:
-            break
-        # ----- 1. rollout: n_envs × steps_per_env transitions ---------------------------------
-        model.eval()
-        static_emb = None  # the static GATv2 embedding: parameters are fixed during a rollout
-        for t in range(T):
-            x_np = np.stack([s.obs["x"] for s in slots])
-            m_np = np.stack([s.obs["action_mask"] for s in slots]).astype(bool)
-            x, mask = torch.from_numpy(x_np), torch.from_numpy(m_np)
-            prog = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
-            t0 = time.perf_counter()
-            with torch.no_grad():
-                xd, md = x.view(B * n, n_feat).to(device), mask.to(device)
-                if model_cfg.split and static_emb is None:
-                    static_emb = model.static_embedding(xd[:n], graph)
-                logits, value = graph.forward(model, xd, B, mask=md.view(B * n),
-                                              static_embedding=static_emb,
-                                              progress=prog.to(device))
-                logp_all = masked_log_softmax_dense(logits.view(B, n), md).cpu()
-                gumbel = -torch.log(-torch.log(torch.rand((B, n), generator=gen).clamp_min(1e-20)))
-                action = (logp_all + gumbel).argmax(dim=1)
-            timings["rollout_forward_s"] += time.perf_counter() - t0
-            assert bool(mask[torch.arange(B), action].all()), "sampled a masked action"
-            buf_x[t], buf_mask[t], buf_act[t], buf_prog[t] = x, mask, action, prog
-            buf_logp[t] = logp_all.gather(1, action[:, None]).squeeze(1)
-            buf_val[t] = value.cpu()
-            t0 = time.perf_counter()
-            rewards, dones = np.zeros(B), np.zeros(B, dtype=bool)
-            for i, slot in enumerate(slots):
-                a = int(action[i])
-                slot.obs, r, term, trunc, info = slot.env.step(a)
-                slot.actions.append(a)
-                slot.ep_return += r
-                rewards[i], dones[i] = r, term or trunc
-                if dones[i]:
-                    recent.append({"return": slot.ep_return,
-                                   "r_final": reward.final(info["psi"], info["sigma"], info["tau"],
-                                                           info["omega"]),
-                                   "psi": info["psi"], "omega": info["omega"],
-                                   "sigma": info["sigma"], "tau": info["tau"]})
-                    episodes_done += 1
-                    slot.episode += 1
-                    slot.reset()
-            timings["env_step_s"] += time.perf_counter() - t0
-            buf_rew[t] = torch.from_numpy(normalizer(rewards, dones))
-            buf_done[t] = torch.from_numpy(dones.astype(np.float32))
-            global_step += B
+def _load_checkpoint(path: Path, model, optimizer, gen, normalizer, slots, recent):
+    """Restore a checkpoint into the run's objects (envs replayed); returns (update,
+    global_step, episodes_done, wall_time_s)."""
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is one message
+        raise TransitnetError(f"{path}: unreadable checkpoint ({type(exc).__name__}); "
+                              f"delete it to train this run from the start") from None
+    model.load_state_dict(ck["model"])
+    optimizer.load_state_dict(ck["optimizer"])
+    gen.set_state(ck["generator"])
+    torch.set_rng_state(ck["torch_rng"])
+    normalizer.load(ck["normalizer"])
+    for slot, s in zip(slots, ck["envs"]):
+        slot.replay(s["episode"], s["actions"], s["ep_return"])
+    recent.extend(ck["recent"])
+    return ck["update"], ck["global_step"], ck["episodes_done"], ck["wall_time_s"]
 
-        # ----- 2. GAE advantages (bootstrapped from the value of the next observation) --------
-        with torch.no_grad():
-            x_next = torch.from_numpy(np.stack([s.obs["x"] for s in slots]))
-            prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
-            _, next_value = graph.forward(model, x_next.view(B * n, n_feat).to(device), B,
-                                          static_embedding=static_emb,
-                                          progress=prog_next.to(device))
-            next_value = next_value.cpu()
-        advantages = torch.zeros((T, B))
-        last_gae = torch.zeros(B)
-        for t in reversed(range(T)):
-            nonterminal = 1.0 - buf_done[t]
-            v_next = next_value if t == T - 1 else buf_val[t + 1]
-            delta = buf_rew[t] + cfg.gamma * v_next * nonterminal - buf_val[t]
-            last_gae = delta + cfg.gamma * cfg.gae_lambda * nonterminal * last_gae
-            advantages[t] = last_gae
-        returns = advantages + buf_val
 
-        # ----- 3. PPO update --------------------------------------------------------------------
+def _episode_stats(ep_return: float, info: dict, reward: RewardConfig) -> dict:
+    """What the metrics keep of a finished episode (its last step's info)."""
+    return {"return": ep_return,
+            "r_final": reward.final(info["psi"], info["sigma"], info["tau"], info["omega"]),
+            "psi": info["psi"], "omega": info["omega"], "sigma": info["sigma"],
+            "tau": info["tau"]}
+
+
+def _collect_rollout(model, graph, slots, gen, normalizer, reward, recent, buf: Rollout, device,
+                     timings) -> tuple[int, torch.Tensor | None]:
+    """Fill `buf` with T steps of every env (sampled from the eval-mode model, rewards
+    normalised; a finished episode goes to `recent` and its env is reset). Returns (episodes
+    finished, the static embedding of the split model, reused for the bootstrap value)."""
+    T, B, n, n_feat = buf.T, buf.B, buf.n, buf.n_feat
+    model.eval()
+    static_emb = None  # the static GATv2 embedding: parameters are fixed during a rollout
+    finished = 0
+    for t in range(T):
+        x_np = np.stack([s.obs["x"] for s in slots])
+        m_np = np.stack([s.obs["action_mask"] for s in slots]).astype(bool)
+        x, mask = torch.from_numpy(x_np), torch.from_numpy(m_np)
+        prog = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
         t0 = time.perf_counter()
-        # the update runs the model in eval mode, as the rollout did: with dropout on here (the
-        # paper config) the old and new log-probabilities came from different functions and the
-        # ratio was not 1 before the first step (mean |r - 1| ≈ 0.03), so the clip acted on
-        # dropout noise; the default model has no dropout, so nothing changes for it
-        model.eval()
-        N = T * B
-        b_x, b_mask, b_prog = buf_x.view(N, n, n_feat), buf_mask.view(N, n), buf_prog.view(N, -1)
-        b_act, b_logp = buf_act.view(N), buf_logp.view(N)
-        b_adv, b_ret, b_val = advantages.view(N), returns.view(N), buf_val.view(N)
-        stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
-                 "clip_fraction": []}
-        mb = cfg.minibatch_size
-        for _epoch in range(cfg.update_epochs):
-            perm = torch.randperm(N, generator=gen)
-            for start in range(0, N, mb):
-                idx = perm[start:start + mb]
-                loss, pg_loss, v_loss, ent, ratio, log_ratio = ppo_losses(
-                    model, graph, cfg, device, b_x[idx], b_mask[idx], b_prog[idx], b_act[idx],
-                    b_logp[idx], b_adv[idx], b_ret[idx])
-                optimizer.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
-                optimizer.step()
-                with torch.no_grad():
-                    stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
-                    stats["clip_fraction"].append(float(((ratio - 1).abs() > cfg.clip_coef)
-                                                        .float().mean()))
-                stats["policy_loss"].append(pg_loss.item())
-                stats["value_loss"].append(v_loss.item())
-                stats["entropy"].append(ent.item())
-        model.update_input_stats(b_x)
-        timings["update_s"] += time.perf_counter() - t0
-        update += 1
+        with torch.no_grad():
+            xd, md = x.view(B * n, n_feat).to(device), mask.to(device)
+            if model.cfg.split and static_emb is None:
+                static_emb = model.static_embedding(xd[:n], graph)
+            logits, value = graph.forward(model, xd, B, mask=md.view(B * n),
+                                          static_embedding=static_emb,
+                                          progress=prog.to(device))
+            logp_all = masked_log_softmax_dense(logits.view(B, n), md).cpu()
+            action = gumbel_argmax(logp_all, gen)
+        timings["rollout_forward_s"] += time.perf_counter() - t0
+        assert bool(mask[torch.arange(B), action].all()), "sampled a masked action"
+        buf.x[t], buf.mask[t], buf.act[t], buf.prog[t] = x, mask, action, prog
+        buf.logp[t] = logp_all.gather(1, action[:, None]).squeeze(1)
+        buf.val[t] = value.cpu()
+        t0 = time.perf_counter()
+        rewards, dones = np.zeros(B), np.zeros(B, dtype=bool)
+        for i, slot in enumerate(slots):
+            a = int(action[i])
+            slot.obs, r, term, trunc, info = slot.env.step(a)
+            slot.actions.append(a)
+            slot.ep_return += r
+            rewards[i], dones[i] = r, term or trunc
+            if dones[i]:
+                recent.append(_episode_stats(slot.ep_return, info, reward))
+                finished += 1
+                slot.episode += 1
+                slot.reset()
+        timings["env_step_s"] += time.perf_counter() - t0
+        buf.rew[t] = torch.from_numpy(normalizer(rewards, dones))
+        buf.done[t] = torch.from_numpy(dones.astype(np.float32))
+    return finished, static_emb
 
-        # ----- 4. metrics, checkpoint -----------------------------------------------------------
-        var_y = float(b_ret.var())
-        row = {"update": update, "episodes": episodes_done, "steps": global_step}
-        for key in ("return", "r_final", "psi", "omega", "sigma", "tau"):
-            row[key] = float(np.mean([e[key] for e in recent])) if recent else float("nan")
-        for key, vals in stats.items():
-            row[key] = float(np.mean(vals))
-        row["explained_variance"] = (float("nan") if var_y == 0
-                                     else 1.0 - float((b_ret - b_val).var()) / var_y)
-        row["wall_time_s"] = wall_offset + time.perf_counter() - t_start
-        rows.append(row)
-        _append_metric(out / "metrics.csv", row)
-        if writer is not None:
-            for key in METRIC_FIELDS[3:]:
-                if not math.isnan(row[key]):
-                    writer.add_scalar(f"train/{key}", row[key], update)
-        done = episodes_done >= cfg.episodes
-        if update % cfg.checkpoint_every == 0 or done:
-            _save_checkpoint(ckpt_path, model, optimizer, gen, normalizer, slots, recent, update,
-                             global_step, episodes_done, row["wall_time_s"])
-        if progress is not None:
-            progress(row, done)
 
-    if writer is not None:
-        writer.close()
-    timings["simulation_s"] = sim_time.total
-    timings["env_step_s"] -= sim_time.total  # env steps without their simulations
-    policy_path = out / "policy.pt"
-    if episodes_done >= cfg.episodes:
-        meta = {"city": cfg.city, "alpha": cfg.alpha, "init": cfg.init, "episodes": episodes_done,
-                "updates": update, "steps": global_step, "seed": cfg.seed, "model": cfg.model,
-                "command": command, "ppo": cfg.to_dict(), "reward": reward.to_dict()}
-        save_policy(policy_path, model, model_cfg, meta)
-        write_curve(out / "curve.png", rows, title=f"{cfg.city} α={cfg.alpha} {cfg.init}")
-    sim_time.restore()
-    return TrainResult(out, policy_path, update, episodes_done, global_step,
-                       wall_offset + time.perf_counter() - t_start, timings, model)
+def _bootstrap_value(model, graph, slots, static_emb, device) -> torch.Tensor:
+    """The critic's value (B,) of every env's current observation (after the rollout)."""
+    B, n = len(slots), graph.n_nodes
+    with torch.no_grad():
+        x_next = torch.from_numpy(np.stack([s.obs["x"] for s in slots]))
+        prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
+        _, next_value = graph.forward(model, x_next.view(B * n, -1).to(device), B,
+                                      static_embedding=static_emb,
+                                      progress=prog_next.to(device))
+        return next_value.cpu()
+
+
+def _ppo_update(model, optimizer, graph, cfg: PPOConfig, device, gen, buf: Rollout, advantages,
+                returns):
+    """`update_epochs` passes over shuffled minibatches of the rollout, then the model's input
+    statistics take in the rollout's states. Returns (the per-minibatch stats, the flat
+    returns, the flat values)."""
+    # the update runs the model in eval mode, as the rollout did: with dropout on here (the
+    # paper config) the old and new log-probabilities came from different functions and the
+    # ratio was not 1 before the first step (mean |r - 1| ≈ 0.03), so the clip acted on
+    # dropout noise; the default model has no dropout, so nothing changes for it
+    model.eval()
+    N, n, n_feat = buf.T * buf.B, buf.n, buf.n_feat
+    b_x, b_mask, b_prog = buf.x.view(N, n, n_feat), buf.mask.view(N, n), buf.prog.view(N, -1)
+    b_act, b_logp = buf.act.view(N), buf.logp.view(N)
+    b_adv, b_ret, b_val = advantages.view(N), returns.view(N), buf.val.view(N)
+    stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
+             "clip_fraction": []}
+    mb = cfg.minibatch_size
+    for _epoch in range(cfg.update_epochs):
+        perm = torch.randperm(N, generator=gen)
+        for start in range(0, N, mb):
+            idx = perm[start:start + mb]
+            loss, pg_loss, v_loss, ent, ratio, log_ratio = ppo_losses(
+                model, graph, cfg, device, b_x[idx], b_mask[idx], b_prog[idx], b_act[idx],
+                b_logp[idx], b_adv[idx], b_ret[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            with torch.no_grad():
+                stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
+                stats["clip_fraction"].append(float(((ratio - 1).abs() > cfg.clip_coef)
+                                                    .float().mean()))
+            stats["policy_loss"].append(pg_loss.item())
+            stats["value_loss"].append(v_loss.item())
+            stats["entropy"].append(ent.item())
+    model.update_input_stats(b_x)
+    return stats, b_ret, b_val
+
+
+def metrics_row(update: int, episodes: int, steps: int, recent, stats: dict,
+                explained_var: float, wall_time_s: float) -> dict:
+    """One row of metrics.csv: the means of the last finished episodes (`recent`; NaN before
+    the first) and of the update's per-minibatch stats."""
+    row = {"update": update, "episodes": episodes, "steps": steps}
+    for key in ("return", "r_final", "psi", "omega", "sigma", "tau"):
+        row[key] = float(np.mean([e[key] for e in recent])) if recent else float("nan")
+    for key, vals in stats.items():
+        row[key] = float(np.mean(vals))
+    row["explained_variance"] = explained_var
+    row["wall_time_s"] = wall_time_s
+    return row
 
 
 # ----- helpers -------------------------------------------------------------------------------
-class _SimTimer:
-    """Adds up the time the envs spend in route-end simulations (for the time split)."""
-
-    def __init__(self, slots):
-        self.total = 0.0
-        self._saved = []
-        for slot in slots:
-            env = slot.env
-            orig = env._simulate
-            self._saved.append((env, orig))
-
-            def timed(orig=orig):
-                t0 = time.perf_counter()
-                try:
-                    return orig()
-                finally:
-                    self.total += time.perf_counter() - t0
-            env._simulate = timed
-
-    def restore(self):
-        for env, _orig in self._saved:
-            env.__dict__.pop("_simulate", None)
-
-
 def _city_fingerprint(city) -> str:
     import hashlib
 

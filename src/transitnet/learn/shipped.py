@@ -3,6 +3,10 @@
 Every command that takes a policy (`design --policy`, `experiment --policy/--policies`, the
 `learned` designers) resolves it here, so a name means the same file everywhere.
 
+**The one door** is `open_policy`: a name or path (or a city, α and init, by the precedence of
+`policy_for`) in, an `OpenedPolicy` out — the file resolved, hashed (SHA-256), loaded (cached
+per file content) and, given a city, checked against it and fitted to the design constraints.
+
 **Shipped policies** live in the package, one folder per policy::
 
     transitnet/learn/policies/<name>/policy.pt     the trained policy (learn.policy_file format)
@@ -21,9 +25,13 @@ i.e. DIR holds one `transitnet train --out DIR/<name>` run per configuration.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import os
 import re
+import zipfile
+from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 from transitnet.errors import TransitnetError
@@ -69,10 +77,15 @@ def _shipped_list() -> str:
             else "no policies are shipped in this installation yet")
 
 
+SHIPPED_PRESET = "long_rollout"
+"""The row of `learn.ppo.PPO_PRESETS` (the batch shape) the shipped policies were trained with."""
+
+
 def how_to_train(city: str, alpha, init: str) -> str:
-    """The command that trains the missing policy (for error messages)."""
+    """The command that trains the missing policy (for error messages), with the shipped
+    policies' batch shape."""
     return (f"transitnet train --city {city} --alpha {format_alpha(alpha)} --init {init} "
-            f"--update-epochs 4 --minibatch-size 64 --rollout-steps 1024 --out RUN_DIR")
+            f"--preset {SHIPPED_PRESET} --out RUN_DIR")
 
 
 def resolve_policy(name_or_path, *, option: str = "--policy") -> Path:
@@ -145,6 +158,88 @@ def policy_sha256(path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+@lru_cache(maxsize=8)
+def _load(path: str, sha256: str):
+    from transitnet.learn.policy_file import load_policy
+
+    return load_policy(path)
+
+
+def read_policy(path):
+    """(LoadedPolicy, SHA-256) of the policy file at `path`, loaded once per file content;
+    a missing, foreign or damaged file is one `PolicyError` naming it."""
+    from transitnet.learn.policy_file import PolicyError
+
+    try:
+        sha = policy_sha256(path)
+    except FileNotFoundError:
+        raise PolicyError(f"{path}: policy file not found") from None
+    except IsADirectoryError:
+        raise PolicyError(f"{path}: is a folder, not a policy file") from None
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive with its index at the end
+        size = Path(path).stat().st_size
+        raise PolicyError(f"{path}: not a policy file ({'empty' if size == 0 else f'{size} bytes'}"
+                          f", not the archive torch.save writes: damaged, cut short or another "
+                          f"kind of file)")
+    return _load(str(path), sha), sha
+
+
+@dataclass(frozen=True)
+class OpenedPolicy:
+    """A policy ready to design with: what `open_policy` returns."""
+
+    loaded: object  # learn.policy_file.LoadedPolicy (model in eval mode, config, meta)
+    path: Path  # the policy.pt it was read from
+    sha256: str
+    city: object = None  # the City it was checked against, with the constraints asked for
+
+    @property
+    def meta(self) -> dict:
+        return self.loaded.meta
+
+
+def check_city_readable(city) -> None:
+    """A city the policy can read: nodes with road links (the graph the GNN walks)."""
+    if city.n_nodes < 2 or city.n_links < 1:
+        raise TransitnetError(f"city {city.name}: a policy needs a road graph with links, got "
+                              f"{city.n_nodes} node(s) and {city.n_links} link(s)")
+
+
+def open_policy(policy=None, *, city=None, alpha=None, init=None, policies_dir=None,
+                constraints=None) -> OpenedPolicy:
+    """The one door to a policy: resolve, hash, load, check the city, fit the constraints.
+
+    `policy` is a `--policy` word (shipped name, policy.pt or RUN_DIR; `resolve_policy`). Without
+    it the policy of (`city`, `alpha`, `init`) is looked up by `policy_for`'s precedence
+    (`policies_dir`, then the shipped set). `city` (a City) is checked to be readable by a
+    policy; `constraints` ((K, L_min, L_max) or a DesignConstraints) then give
+    `OpenedPolicy.city`, the city with those design constraints (the city itself when they are
+    its own; the environment reads K, L_min, L_max from the city). Errors come in that order:
+    an unknown name, an unreadable file, a city without a road graph."""
+    if policy is not None:
+        path = resolve_policy(policy)
+    else:
+        path = policy_for(city.name, alpha, init, policies_dir=policies_dir)
+    loaded, sha = read_policy(path)
+    fitted = None
+    if city is not None:
+        check_city_readable(city)
+        fitted = city if constraints is None else _with_constraints(city, constraints)
+    return OpenedPolicy(loaded, Path(path), sha, fitted)
+
+
+def _with_constraints(city, constraints):
+    from transitnet.data.city import DesignConstraints
+
+    cons = (constraints if isinstance(constraints, DesignConstraints)
+            else DesignConstraints(*constraints))
+    if cons == city.constraints:
+        return city
+    c = copy.copy(city)
+    c.constraints = cons
+    return c
 
 
 SHIPPED_FILES = (POLICY_FILE, "config.json", "command.txt")

@@ -247,11 +247,14 @@ def finish(prob: StaticProblem, space, acts):
 class ChooserTrainer:
     """The route chooser of one instance and its REINFORCE training (one `update()` = one
     batch of episodes), plus what designers ask of a trained chooser: greedy and sampled sets,
-    and replacement routes for one slot of a set (`propose`, the GA's learned mutation)."""
+    and replacement routes for one slot of a set (`propose`, the GA's learned mutation).
+
+    Its ops are small: one torch thread per process is fastest (BENCHMARKS.md), which the
+    command sets (`torch.set_num_threads(1)`), not this class.
+    """
 
     def __init__(self, city: City, constraints: DesignConstraints, weight: float, seed: int,
                  policy_cfg: StaticPolicyConfig, pool, space):
-        torch.set_num_threads(1)  # small ops: one thread per process (BENCHMARKS.md)
         torch.manual_seed(seed)
         self.cfg = policy_cfg
         self.gen = torch.Generator().manual_seed(seed)

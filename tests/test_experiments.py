@@ -231,7 +231,7 @@ def test_experiment_cli_bad_budgets(tmp_path, data_dir):
 
 def test_summary_states_the_ga_budget():
     from transitnet.experiments.reports import summary_markdown
-    from transitnet.experiments.runner import ExperimentSettings
+    from transitnet.experiments.grid import ExperimentSettings
 
     s = summary_markdown([], ExperimentSettings(ga_seconds=float("inf"), ga_evaluations=40))
     assert "genetic budget: 40 simulations per design" in s
@@ -242,7 +242,7 @@ def test_summary_states_the_ga_budget():
 def test_summary_names_only_the_designers_it_ran():
     """No real-world or genetic line in the header of an experiment without those designers."""
     from transitnet.experiments.reports import summary_markdown
-    from transitnet.experiments.runner import ExperimentSettings
+    from transitnet.experiments.grid import ExperimentSettings
 
     s = summary_markdown([], ExperimentSettings(designers=("random_walk", "learned")))
     assert "genetic budget" not in s and "real-world: the existing routes" not in s

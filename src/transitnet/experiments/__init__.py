@@ -14,7 +14,8 @@ def __getattr__(name):
     """The runner's names, imported when first used: `experiments.run_folder` and
     `experiments.training` load without the designers behind the runner."""
     if name in __all__:
-        from transitnet.experiments import runner
+        import importlib
 
-        return getattr(runner, name)
+        module = "runner" if name == "run_experiment" else "grid"
+        return getattr(importlib.import_module(f"transitnet.experiments.{module}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -9,8 +9,12 @@ Layout of the output folder DIR:
   `sim_seed`), then design_s / eval_s and `design_sha256` (the SHA-256 of the design file the
   row was computed from).
 - `designs/<designer>__<init>__a<alpha>__s<seed>.json`: each design's routes (node ids).
-- `maps/<same name>.png`, `summary.md`, `bars.png` (+ `bars_<init>.png`): see `report`.
-- `experiment.json`: the fingerprint of everything a row depends on (see `fingerprint`).
+- `maps/<same name>.png`, `summary.md`, `bars.png` (+ `bars_<init>.png`): see `reports`.
+- `experiment.json`: the fingerprint of everything a row depends on (`grid.ExperimentSettings.fingerprint`).
+
+The modules: `grid` (settings, jobs, checks), `results_table` (results.csv), `pool` (worker
+processes), `run_folder` (lock, layout, fingerprints, resume refusal), `reports`; this one runs
+a job (design, save, evaluate) and the experiment.
 - with several fleet budgets (`run_frontier`, `--fleet-budget 30 49 70 100`): one such
   experiment per budget in `DIR/budget_<B>/`, and in DIR the cost–service frontier of all of
   them: `frontier.csv` (every row with its `budget`), `frontier.md`, `frontier.png`.
@@ -62,173 +66,24 @@ constraints (K, L_min, L_max) stops the run with a clear error before it is save
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
-
 from transitnet.atomic import atomic_write_text, remove_stale_temp_files
-from transitnet.data.limits import MAX_VEHICLES
-from transitnet.env.reward import RewardConfig
 from transitnet.errors import ExperimentInterrupted, TransitnetError
+from transitnet.experiments.grid import (DESIGN_HASH_COLUMN,
+                                         EXISTING_BUDGET, KEY_COLUMNS, REAL_WORLD_INIT,
+                                         ExperimentSettings, Job, check_budget, check_settings,
+                                         fmt_alpha, plan_jobs)
+from transitnet.experiments.pool import run_pool
+from transitnet.experiments.results_table import (flatten_metrics, mean_rows, read_results,
+                                                  write_rows)
 from transitnet.experiments.run_folder import (budget_folder, check_kind, check_out_folder,
-                                               city_fingerprint, claim, design_name,
-                                               fingerprint_changes, json_safe, read_record,
-                                               refuse_changes, sha256_file)
-from transitnet.sim.config import SimConfig
-
-ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
-KEY_COLUMNS = ("designer", "alpha", "init", "seed")
-REAL_WORLD_INIT = "existing"
-METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
-                  "route_efficiency", "fleet_size", "bus_utilization", "demand_served", "psi",
-                  "omega")
-"""Metric columns every row must carry as numbers (the summary's table)."""
-DESIGN_HASH_COLUMN = "design_sha256"
-REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COLUMN,)
-EXISTING_BUDGET = "existing"
-"""`--fleet-budget existing`: the real network's fleet at the row's α."""
-
-
-def existing_fleet(city, alpha: float, sim: SimConfig) -> int:
-    """The max-load fleet of the city's existing routes at `alpha` (no budget)."""
-    from transitnet.network.frequencies import budget_frequencies
-    from transitnet.network.routes import RouteNetwork
-
-    if not city.existing_routes:
-        raise TransitnetError(f"--fleet-budget existing: {city.name} has no existing routes "
-                              f"to take the fleet from; give a number of vehicles")
-    net = RouteNetwork.existing(city).validate(None)
-    fr = budget_frequencies(city, net, float(alpha), service=replace(sim, fleet_budget=None))
-    return int(fr.vehicles.sum())
-
-
-@dataclass(frozen=True)
-class ExperimentSettings:
-    city: str = "bloomington"
-    alphas: tuple = (0.3, 1.0)
-    inits: tuple = ("transit_center", "random")
-    n_designs: int = 5
-    designers: tuple = ALL_DESIGNERS
-    eval_mode: str = "uxsim"
-    sim_seeds: tuple = (0,)
-    ga_seconds: float = 60.0
-    ga_evaluations: int | None = None
-    ga_population: int = 24
-    maps: bool = True
-    jobs: int = 1
-    progress: bool = True
-    sim: SimConfig = field(default_factory=SimConfig)
-    """Simulation settings of the evaluation (and of the genetic designer's objective)."""
-    reward: RewardConfig = field(default_factory=RewardConfig)
-    """Reward coefficients of the `reward` column (and of the genetic designer's objective)."""
-    fleet_budget: int | str | None = None
-    """The fleet budget B of every design and evaluation: a number of vehicles, "existing"
-    (the real network's max-load fleet at each α: 49 / 134 on Bloomington) or None (no budget;
-    `sim.fleet_budget` stands). A list of budgets is `run_frontier`."""
-    # ----- the learned designers (see `experiments.learned`) --------------------------------
-    policy: str | None = None
-    """`--policy NAME|PATH`: one policy for every configuration."""
-    policies: str | None = None
-    """`--policies DIR`: DIR/<city>-a<α>-<init>/policy.pt per configuration."""
-    train_episodes: int | None = None
-    """`--train-episodes N`: train the missing policies (N episodes each)."""
-    learned_samples: int | None = None
-    """`--learned-samples N`: the N of learned_best_of_n."""
-    trained_policies: str | None = None
-    """Where `--train-episodes` trains when no --policies is given (None: OUT/policies; the
-    frontier's budget folders share the top folder's)."""
-    learned_policy_files: tuple = ()
-    """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
-
-    def budget_at(self, city, alpha: float) -> int | None:
-        """B at modal split `alpha` (resolves "existing" on `city`)."""
-        b = self.fleet_budget
-        if b is None:
-            return self.sim.fleet_budget
-        if b == EXISTING_BUDGET:
-            return existing_fleet(city, alpha, self.sim)
-        return int(b)
-
-    def sim_at(self, city, alpha: float) -> SimConfig:
-        """The simulation settings of the designs and evaluations at `alpha` (budget set)."""
-        b = self.budget_at(city, alpha)
-        return self.sim if b == self.sim.fleet_budget else replace(self.sim, fleet_budget=b)
-
-    def genetic_config(self):
-        """The `GAConfig` of the genetic designs (budget from these settings)."""
-        from transitnet.designers import GAConfig
-
-        return GAConfig(time_budget_s=float(self.ga_seconds), max_evaluations=self.ga_evaluations,
-                        population=int(self.ga_population))
-
-    def fingerprint(self, city=None) -> dict:
-        """Everything that fixes what a row means (a resumed run must match it exactly).
-
-        With `city` (the loaded City), the city's data are part of it (`city_fingerprint`)."""
-        from transitnet import __version__
-
-        sim = self.sim.to_json()
-        sim.pop("progress", None)  # display only
-        # settings added after experiments were first recorded: absent at their defaults, so
-        # a folder written before them resumes
-        for k, default in (("fleet_budget", None), ("cost_per_vehicle_hour", 0.0),
-                           ("cost_per_vehicle_km", 0.0)):
-            if k in sim and sim[k] == default:
-                sim.pop(k)
-        return {"transitnet_version": __version__,
-                "city": (city_fingerprint(city, self.city) if city is not None
-                         else {"name": self.city}),
-                "eval_mode": self.eval_mode,
-                "sim_seeds": [int(s) for s in self.sim_seeds],
-                # the genetic designs depend on its budget: never mix budgets in one table
-                # null: no time limit (strict JSON has no Infinity)
-                "ga_budget": {"seconds": (None if math.isinf(float(self.ga_seconds))
-                                          else float(self.ga_seconds)),
-                              "evaluations": self.ga_evaluations,
-                              "population": self.ga_population},
-                # and on every other tuning value of the genetic algorithm
-                "ga_config": json_safe({k: v for k, v in asdict(self.genetic_config()).items()
-                                         if k not in ("time_budget_s", "max_evaluations",
-                                                      "population")}),
-                "sim_config": sim,
-                "reward": self.reward.to_dict(),
-                **({"fleet_budget": {"spec": self.fleet_budget,
-                                     "vehicles": {_fmt_alpha(a): self.budget_at(city, a)
-                                                  for a in self.alphas}
-                                     if city is not None else None}}
-                   if self.fleet_budget is not None else {})}
-
-
-@dataclass(frozen=True)
-class Job:
-    designer: str
-    alpha: float
-    init: str
-    seed: int
-
-    @property
-    def key(self) -> tuple:
-        return (self.designer, _fmt_alpha(self.alpha), self.init, str(self.seed))
-
-    @property
-    def name(self) -> str:
-        return f"{self.designer}__{self.init}__a{_fmt_alpha(self.alpha)}__s{self.seed}"
-
-
-def _fmt_alpha(a) -> str:
-    """0.3 -> "0.3", 1 -> "1.0" (the spelling of the paper and of results.csv).
-
-    The shortest spelling that reads back as the same float (`repr`), so two modal splits that
-    differ anywhere (0.3 and 0.3000001) never share a row key, a design file or a resume slot."""
-    return repr(float(a))
-
+                                               claim, fingerprint_changes,
+                                               read_record, refuse_changes, sha256_file)
 
 # ----------------------------------------------------------------------------------------------
 # fingerprints
@@ -252,172 +107,8 @@ def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# results.csv
-# ----------------------------------------------------------------------------------------------
-def read_rows(path: Path) -> list[dict]:
-    """All rows of a CSV (no checks; see `read_results` for the checked table)."""
-    if not Path(path).is_file():
-        return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
-def read_results(path: Path, out: Path | None = None) -> tuple[list[dict], list[str]]:
-    """The rows of results.csv that can be trusted, and a message per row that cannot.
-
-    A row is bad when it is cut short or too long, has a non-numeric reward or metric, a
-    malformed key, a key that appears twice (every copy is bad), or (with `out`) a design file
-    that is missing or differs from the one the row was computed from. A header without a
-    needed column, or a file that is not UTF-8, raises TransitnetError (the file is left as is).
-    """
-    path = Path(path)
-    if not path.is_file():
-        return [], []
-    data = path.read_bytes()
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise TransitnetError(f"{path}: not UTF-8 text (byte {exc.start}); move it away to "
-                              f"recompute every row") from None
-    reader = csv.reader(io.StringIO(text, newline=""))
-    try:
-        header = next(reader)
-    except StopIteration:
-        return [], []  # an empty file holds no rows
-    except csv.Error as exc:
-        raise TransitnetError(f"{path}, line 1: unreadable header ({exc})") from None
-    dup = sorted({c for c in header if header.count(c) > 1})
-    if dup:
-        raise TransitnetError(f"{path}, line 1: column {dup[0]!r} appears twice in the header; "
-                              f"move the file away to recompute every row")
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
-    if missing:
-        raise TransitnetError(f"{path}, line 1: no column {', '.join(map(repr, missing))} in "
-                              f"the header; move the file away to recompute every row")
-    candidates, problems = [], []
-    while True:
-        try:
-            fields = next(reader)
-        except StopIteration:
-            break
-        except csv.Error as exc:
-            problems.append(f"{path}, line {reader.line_num}: unreadable row ({exc})")
-            continue
-        line = reader.line_num
-        if not fields:
-            continue  # a blank line
-        if len(fields) != len(header):
-            problems.append(f"{path}, line {line}: {len(fields)} fields, the header has "
-                            f"{len(header)} (a row cut short or run together)")
-            continue
-        row = dict(zip(header, fields))
-        why = _row_problem(row)
-        if why:
-            problems.append(f"{path}, line {line}: {why}")
-            continue
-        candidates.append((line, row))
-    lines_of: dict = {}
-    for line, row in candidates:
-        lines_of.setdefault(tuple(row[k] for k in KEY_COLUMNS), []).append(line)
-    rows = []
-    for line, row in candidates:
-        key = tuple(row[k] for k in KEY_COLUMNS)
-        if len(lines_of[key]) > 1:
-            problems.append(f"{path}, line {line}: the row {'/'.join(key)} appears on lines "
-                            f"{', '.join(map(str, lines_of[key]))}")
-            continue
-        if out is not None:
-            dpath = Path(out) / "designs" / f"{design_name(key)}.json"
-            if not dpath.is_file():
-                problems.append(f"{path}, line {line}: its design file {dpath} is missing")
-                continue
-            if sha256_file(dpath) != row[DESIGN_HASH_COLUMN]:
-                problems.append(f"{path}, line {line}: its design file {dpath} is not the one "
-                                f"the row was computed from (sha256 differs)")
-                continue
-        rows.append(row)
-    return rows, problems
-
-
-def _row_problem(row: dict) -> str | None:
-    designer, alpha, init, seed = (row[k] for k in KEY_COLUMNS)
-    if not designer or not init:
-        return "empty designer or init"
-    try:
-        if _fmt_alpha(float(alpha)) != alpha or not 0 < float(alpha) <= 1:
-            return f"alpha {alpha!r} is not a modal split in (0, 1] spelled as the runner does"
-    except ValueError:
-        return f"alpha {alpha!r} is not a number"
-    if not (seed.isdigit() and str(int(seed)) == seed):
-        return f"seed {seed!r} is not a whole number"
-    for col in ("reward",) + METRIC_COLUMNS:
-        try:
-            v = float(row[col])
-        except ValueError:
-            return f"{col} {row[col]!r} is not a number"
-        if col == "reward" and not math.isfinite(v):
-            return f"reward {row[col]!r} is not a finite number"
-    h = row[DESIGN_HASH_COLUMN]
-    if len(h) != 64 or any(ch not in "0123456789abcdef" for ch in h):
-        return f"{DESIGN_HASH_COLUMN} {h!r} is not a SHA-256"
-    return None
-
-
-def write_rows(path: Path, rows: list[dict]) -> None:
-    """Rewrite the whole CSV (header = union of keys, first-seen order) atomically."""
-    cols: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in cols:
-                cols.append(k)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r.get(k, "") for k in cols})
-    atomic_write_text(path, buf.getvalue())
-
-
-# ----------------------------------------------------------------------------------------------
 # one job: design + evaluation
 # ----------------------------------------------------------------------------------------------
-def flatten_metrics(js: dict) -> dict:
-    """`SimulationResult.to_json()` → flat scalar columns (nested dicts dotted, lists dropped).
-
-    The simulation settings (`config`) are left out: they are the same for every row and
-    recorded once, in experiment.json."""
-    out: dict = {}
-    for k, v in js.items():
-        if k in ("alpha", "config"):
-            continue
-        if k == "seed":
-            k = "sim_seed"
-        if k == "mode":
-            k = "eval_mode"
-        if isinstance(v, dict):
-            for k2, v2 in v.items():
-                if isinstance(v2, (int, float, str, bool)) or v2 is None:
-                    out[f"{k}.{k2}"] = v2
-        elif isinstance(v, (list, tuple)):
-            continue
-        else:
-            out[k] = v
-    return out
-
-
-def _mean_rows(rows: list[dict]) -> dict:
-    if len(rows) == 1:
-        return rows[0]
-    out = {}
-    for k in rows[0]:
-        vals = [r.get(k) for r in rows]
-        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-            out[k] = sum(vals) / len(vals)
-        else:
-            out[k] = " ".join(str(v) for v in vals) if len(set(map(str, vals))) > 1 else vals[0]
-    return out
-
-
 def design_config_for(settings: ExperimentSettings, job: Job):
     from transitnet.designers import DesignConfig
 
@@ -481,9 +172,9 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
         rewards.append(settings.reward.final(res.psi, sigma, tau, res.omega))
         per_seed.append(flatten_metrics(res.to_json()))
     eval_s = time.perf_counter() - t1
-    row = {"designer": job.designer, "alpha": _fmt_alpha(job.alpha), "init": job.init,
+    row = {"designer": job.designer, "alpha": fmt_alpha(job.alpha), "init": job.init,
            "seed": job.seed, "reward": sum(rewards) / len(rewards)}
-    row.update(_mean_rows(per_seed))
+    row.update(mean_rows(per_seed))
     if len(rewards) > 1:  # the spread over simulation seeds, not only its mean
         for s, r in zip(settings.sim_seeds, rewards):
             row[f"reward.sim_seed_{int(s)}"] = r
@@ -493,61 +184,10 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     if settings.maps:
         from transitnet.outputs.figures import plot_map
 
-        title = (f"{job.designer} · init {job.init} · α = {_fmt_alpha(job.alpha)} · seed {job.seed}"
+        title = (f"{job.designer} · init {job.init} · α = {fmt_alpha(job.alpha)} · seed {job.seed}"
                  f" · R_final {row['reward']:.2f}")
         plot_map(city, net, out / "maps" / f"{job.name}.png", title=title)
     return row
-
-
-def _init_worker(parent_pid: int) -> None:
-    """Workers leave Ctrl-C to the parent, which stops them; they die with the parent and do not
-    hold the folder lock.
-
-    A worker orphaned by a parent killed outright (`kill -9`) would finish its design alone and
-    then wait for ever on the pool's queue; it shared the parent's lock on DIR/.lock (one open
-    file description), so every rerun was refused. Now the kernel kills it when the parent goes
-    (`die_with_parent`), and it closes its copy of the lock, so DIR/.lock is held exactly while
-    the run's own process lives. A design file it may still be writing is written atomically,
-    and only the parent records rows."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from transitnet.experiments.run_folder import forget_locks_in_child
-
-    forget_locks_in_child()
-    die_with_parent(parent_pid)
-
-
-PARENT_POLL_S = 0.5
-"""How often a worker's parent-watch checks that its parent still lives (where no
-PR_SET_PDEATHSIG exists)."""
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """End this (forked) process as soon as `parent_pid` is no longer its parent.
-
-    Linux: prctl(PR_SET_PDEATHSIG, SIGKILL), the kernel's own signal at the parent's death;
-    everywhere: a daemon thread that polls os.getppid() (the fallback, and a second guard)."""
-    import signal
-    import threading
-
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError, TypeError):
-        pass  # not Linux: the watch below does it
-    if os.getppid() != parent_pid:  # the parent died before the signal was armed
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(PARENT_POLL_S)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="transitnet-parent-watch", daemon=True).start()
 
 
 def _worker(args):
@@ -560,104 +200,6 @@ def _worker(args):
 # ----------------------------------------------------------------------------------------------
 # the experiment
 # ----------------------------------------------------------------------------------------------
-def plan_jobs(settings: ExperimentSettings) -> list[Job]:
-    jobs = []
-    for alpha in settings.alphas:
-        for d in settings.designers:
-            if d == "real_world":
-                jobs.append(Job(d, float(alpha), REAL_WORLD_INIT, 0))
-                continue
-            for init in settings.inits:
-                for s in range(settings.n_designs):
-                    jobs.append(Job(d, float(alpha), init, s))
-    return jobs
-
-
-def _check_settings(settings: ExperimentSettings) -> None:
-    from transitnet.designers import DESIGNERS
-    from transitnet.env.construction import INITS
-    from transitnet.network.service import validate_alpha
-    from transitnet.sim.scenario import validate_engine, validate_evaluation_seed, validate_mode
-
-    if not settings.designers:
-        raise TransitnetError("--designers: name at least one designer")
-    if not settings.alphas:
-        raise TransitnetError("--alpha: give at least one modal split")
-    if not settings.inits and any(d != "real_world" for d in settings.designers):
-        raise TransitnetError("--init: give at least one route start (transit_center, random)")
-    for d in settings.designers:
-        if d not in DESIGNERS:
-            raise TransitnetError(f"unknown designer {d!r}; choose from {', '.join(DESIGNERS)}")
-    for i in settings.inits:
-        if i not in INITS:
-            raise TransitnetError(f"unknown init {i!r}; choose from {', '.join(INITS)}")
-    if not isinstance(settings.sim, SimConfig):
-        raise TransitnetError(f"sim settings must be a SimConfig, got {type(settings.sim).__name__}")
-    # the one scenario rule (sim.scenario), named after the option that gave the value
-    for a in settings.alphas:
-        _scenario_check("--alpha", lambda: validate_alpha(a))
-    _scenario_check("--eval-mode", lambda: validate_mode(settings.eval_mode))
-    _scenario_check("SimConfig.uxsim_engine", lambda: validate_engine(settings.sim.uxsim_engine))
-    from transitnet.data.limits import (MAX_DESIGNS, MAX_EVALUATIONS, MAX_JOBS, MAX_POPULATION,
-                                   check_budget, check_count)
-
-    check_count("--designs", settings.n_designs, 1, MAX_DESIGNS)
-    if not settings.sim_seeds:
-        raise TransitnetError("need at least one simulation seed")
-    for seed in settings.sim_seeds:
-        _scenario_check("--sim-seed", lambda: validate_evaluation_seed(seed))
-    check_count("--jobs", settings.jobs, 1, MAX_JOBS)
-    # every genetic budget is finite and stated: at most a week, at most 10^8 simulations
-    gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)
-    if settings.ga_evaluations is not None:
-        check_count("--ga-evaluations", settings.ga_evaluations, 1, MAX_EVALUATIONS)
-    if math.isinf(gs) and settings.ga_evaluations is None:
-        raise TransitnetError("--ga-seconds inf needs --ga-evaluations N: every genetic budget "
-                              "must be finite")
-    check_count("the genetic population", settings.ga_population, 2, MAX_POPULATION)
-    if not isinstance(settings.reward, RewardConfig):
-        raise TransitnetError(f"reward settings must be a RewardConfig, got "
-                              f"{type(settings.reward).__name__}")
-    for k, v in asdict(settings.reward).items():
-        if not math.isfinite(float(v)):
-            raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
-    from transitnet.experiments.learned import check_learned_settings
-
-    check_learned_settings(settings)
-
-
-def _check_budget(settings: ExperimentSettings, city) -> None:
-    """Every budget is "existing" or a whole number of vehicles ≥ the routes of every design."""
-    b = settings.fleet_budget
-    if b is None:
-        return
-    if b != EXISTING_BUDGET and (isinstance(b, bool) or not isinstance(b, int) or b < 1
-                                 or b > MAX_VEHICLES):
-        raise TransitnetError(f"--fleet-budget must be a whole number of vehicles in "
-                              f"1..{MAX_VEHICLES:,} or 'existing', got {b!r}")
-    routes = []
-    if any(d != "real_world" for d in settings.designers):
-        routes.append(("designs", city.constraints.n_routes))
-    if "real_world" in settings.designers and city.existing_routes:
-        routes.append(("the existing network", len(city.existing_routes)))
-    for a in settings.alphas:
-        vehicles = settings.budget_at(city, a)
-        for what, k in routes:
-            if vehicles < k:
-                raise TransitnetError(f"--fleet-budget {b}: {vehicles} vehicles at α = "
-                                      f"{_fmt_alpha(a)} is below the {k} routes of {what} "
-                                      f"(every route needs a vehicle)")
-
-
-def _scenario_check(option: str, check) -> None:
-    from transitnet.network.service import ScenarioError
-
-    try:
-        check()
-    except ScenarioError as exc:
-        raise TransitnetError(f"{option}: {exc}") from None
-
-
 def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, console=None,
                    **overrides) -> list[dict]:
     """Run (or resume) the experiment into `out_dir`; returns the rows of this run's plan.
@@ -672,7 +214,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
                        inits=tuple(settings.inits), designers=tuple(settings.designers),
                        sim_seeds=tuple(settings.sim_seeds))
     # everything is checked before DIR or any file in it is made
-    _check_settings(settings)
+    check_settings(settings)
     settings = replace(settings, sim_seeds=tuple(int(s) for s in settings.sim_seeds))
     out = Path(out_dir)
     check_out_folder(out)
@@ -682,7 +224,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
         raise TransitnetError(f"{city.name} has no existing routes; drop real_world from --designers")
     if "transit_center" in settings.inits and city.transit_center is None:
         raise TransitnetError(f"{city.name} has no transit centre; use --init random")
-    _check_budget(settings, city)
+    check_budget(settings, city)
     fp = settings.fingerprint(city)
     from transitnet.experiments import learned
 
@@ -793,7 +335,8 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
         except KeyboardInterrupt:
             raise ExperimentInterrupted() from None
     else:
-        _run_pool(out, settings, todo, record)
+        run_pool([(settings, j, str(out)) for j in todo], _worker, jobs=settings.jobs,
+                 record=record)
     elapsed = time.perf_counter() - t_start
     mine = plan_rows()
     if len(mine) < len(rows):
@@ -804,86 +347,6 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
 
     write_experiment_report(out, mine, settings, city)
     return mine
-
-
-def _run_pool(out: Path, settings: ExperimentSettings, todo: list[Job], record) -> None:
-    """Run `todo` in worker processes; Ctrl-C cancels the queue and terminates the workers.
-
-    While the pool runs, SIGINT only sets a flag that the loop polls: a KeyboardInterrupt raised
-    at an arbitrary point landed inside the pool's or threading's own lock handling ("release
-    unlocked lock" tracebacks), inside `record`, or (a second Ctrl-C) inside the cleanup and
-    the interpreter's exit joins. The cleanup is bounded: workers terminated, then killed."""
-    import multiprocessing as mp
-    import signal
-    import threading
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    interrupted = []
-    # a run whose SIGINT is ignored (started in the background) keeps ignoring it
-    main = (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN)
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True)) if main else None
-    errors = []
-    try:
-        pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=ctx,
-                                   initializer=_init_worker, initargs=(os.getpid(),))
-        pending = set()
-        try:
-            pending = {pool.submit(_worker, (settings, j, str(out))) for j in todo}
-            while pending and not interrupted:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                for f in done:  # finished rows are recorded even when Ctrl-C came meanwhile
-                    if f.cancelled():
-                        continue
-                    try:
-                        job, row = f.result()
-                    except Exception as exc:  # stop queued jobs, keep what running ones finish
-                        if not errors:
-                            for g in pending:
-                                g.cancel()
-                        errors.append(exc)
-                        continue
-                    record(job, row)
-        except BaseException:
-            _stop_pool(pool, pending)
-            raise
-        if interrupted:
-            _stop_pool(pool, pending)
-            raise ExperimentInterrupted()
-        pool.shutdown(wait=True)
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
-    if errors:
-        raise errors[0]
-
-
-def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
-    """Cancel the queue, end the workers (SIGTERM, then SIGKILL) and the pool's manager thread,
-    each wait bounded, so nothing is left for the interpreter's exit to join."""
-    for g in pending:
-        g.cancel()
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    for p in procs:
-        p.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        p.join(5.0)
-        if p.is_alive():
-            p.kill()
-            p.join(1.0)
-    manager = getattr(pool, "_executor_manager_thread", None)
-    if manager is not None:
-        manager.join(5.0)
-        # the pool is gone: the interpreter's exit hook must not wake its (closed) pipe, which
-        # raced into an "Exception ignored … Bad file descriptor" traceback after Ctrl-C
-        try:
-            from concurrent.futures import process as _cfp
-
-            _cfp._threads_wakeups.pop(manager, None)
-        except (ImportError, AttributeError, TypeError):
-            pass
 
 
 # ----------------------------------------------------------------------------------------------
@@ -904,7 +367,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     if len(budgets) < 1:
         raise TransitnetError("--fleet-budget: give at least one budget")
     base = replace(settings, fleet_budget=None)
-    _check_settings(base)
+    check_settings(base)
     out = Path(out_dir)
     check_out_folder(out)
     check_kind(out, "frontier")
@@ -920,7 +383,7 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
     from transitnet.experiments import learned
 
     for b, st in runs:  # every budget checked before the first folder is written
-        _check_budget(st, city)
+        check_budget(st, city)
         sub = budget_folder(out, b)
         check_kind(sub, "experiment")
         if (sub / "experiment.json").is_file():  # a changed setting: refused before budget 1 runs

@@ -1,0 +1,263 @@
+"""The scenario grid of an experiment: its settings (`ExperimentSettings`: city, α, inits,
+designers, designs, evaluation, budgets), its jobs (designer × α × init × seed) and the checks of
+both, made before anything is written (`check_settings`, `check_budget`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+from transitnet.data.limits import MAX_VEHICLES
+from transitnet.env.reward import RewardConfig
+from transitnet.errors import TransitnetError
+from transitnet.experiments.run_folder import city_fingerprint, json_safe
+from transitnet.sim.config import SimConfig
+
+ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
+KEY_COLUMNS = ("designer", "alpha", "init", "seed")
+REAL_WORLD_INIT = "existing"
+METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
+                  "route_efficiency", "fleet_size", "bus_utilization", "demand_served", "psi",
+                  "omega")
+"""Metric columns every row must carry as numbers (the summary's table)."""
+DESIGN_HASH_COLUMN = "design_sha256"
+REQUIRED_COLUMNS = KEY_COLUMNS + ("reward",) + METRIC_COLUMNS + (DESIGN_HASH_COLUMN,)
+EXISTING_BUDGET = "existing"
+"""`--fleet-budget existing`: the real network's fleet at the row's α."""
+
+
+def existing_fleet(city, alpha: float, sim: SimConfig) -> int:
+    """The max-load fleet of the city's existing routes at `alpha` (no budget)."""
+    from transitnet.network.frequencies import budget_frequencies
+    from transitnet.network.routes import RouteNetwork
+
+    if not city.existing_routes:
+        raise TransitnetError(f"--fleet-budget existing: {city.name} has no existing routes "
+                              f"to take the fleet from; give a number of vehicles")
+    net = RouteNetwork.existing(city).validate(None)
+    fr = budget_frequencies(city, net, float(alpha), service=replace(sim, fleet_budget=None))
+    return int(fr.vehicles.sum())
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    city: str = "bloomington"
+    alphas: tuple = (0.3, 1.0)
+    inits: tuple = ("transit_center", "random")
+    n_designs: int = 5
+    designers: tuple = ALL_DESIGNERS
+    eval_mode: str = "uxsim"
+    sim_seeds: tuple = (0,)
+    ga_seconds: float = 60.0
+    ga_evaluations: int | None = None
+    ga_population: int = 24
+    maps: bool = True
+    jobs: int = 1
+    progress: bool = True
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Simulation settings of the evaluation (and of the genetic designer's objective)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward coefficients of the `reward` column (and of the genetic designer's objective)."""
+    fleet_budget: int | str | None = None
+    """The fleet budget B of every design and evaluation: a number of vehicles, "existing"
+    (the real network's max-load fleet at each α: 49 / 134 on Bloomington) or None (no budget;
+    `sim.fleet_budget` stands). A list of budgets is `run_frontier`."""
+    # ----- the learned designers (see `experiments.learned`) --------------------------------
+    policy: str | None = None
+    """`--policy NAME|PATH`: one policy for every configuration."""
+    policies: str | None = None
+    """`--policies DIR`: DIR/<city>-a<α>-<init>/policy.pt per configuration."""
+    train_episodes: int | None = None
+    """`--train-episodes N`: train the missing policies (N episodes each)."""
+    learned_samples: int | None = None
+    """`--learned-samples N`: the N of learned_best_of_n."""
+    trained_policies: str | None = None
+    """Where `--train-episodes` trains when no --policies is given (None: OUT/policies; the
+    frontier's budget folders share the top folder's)."""
+    learned_policy_files: tuple = ()
+    """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
+
+    def budget_at(self, city, alpha: float) -> int | None:
+        """B at modal split `alpha` (resolves "existing" on `city`)."""
+        b = self.fleet_budget
+        if b is None:
+            return self.sim.fleet_budget
+        if b == EXISTING_BUDGET:
+            return existing_fleet(city, alpha, self.sim)
+        return int(b)
+
+    def sim_at(self, city, alpha: float) -> SimConfig:
+        """The simulation settings of the designs and evaluations at `alpha` (budget set)."""
+        b = self.budget_at(city, alpha)
+        return self.sim if b == self.sim.fleet_budget else replace(self.sim, fleet_budget=b)
+
+    def genetic_config(self):
+        """The `GAConfig` of the genetic designs (budget from these settings)."""
+        from transitnet.designers import GAConfig
+
+        return GAConfig(time_budget_s=float(self.ga_seconds), max_evaluations=self.ga_evaluations,
+                        population=int(self.ga_population))
+
+    def fingerprint(self, city=None) -> dict:
+        """Everything that fixes what a row means (a resumed run must match it exactly).
+
+        With `city` (the loaded City), the city's data are part of it (`city_fingerprint`)."""
+        from transitnet import __version__
+
+        sim = self.sim.to_json()
+        sim.pop("progress", None)  # display only
+        # settings added after experiments were first recorded: absent at their defaults, so
+        # a folder written before them resumes
+        for k, default in (("fleet_budget", None), ("cost_per_vehicle_hour", 0.0),
+                           ("cost_per_vehicle_km", 0.0)):
+            if k in sim and sim[k] == default:
+                sim.pop(k)
+        return {"transitnet_version": __version__,
+                "city": (city_fingerprint(city, self.city) if city is not None
+                         else {"name": self.city}),
+                "eval_mode": self.eval_mode,
+                "sim_seeds": [int(s) for s in self.sim_seeds],
+                # the genetic designs depend on its budget: never mix budgets in one table
+                # null: no time limit (strict JSON has no Infinity)
+                "ga_budget": {"seconds": (None if math.isinf(float(self.ga_seconds))
+                                          else float(self.ga_seconds)),
+                              "evaluations": self.ga_evaluations,
+                              "population": self.ga_population},
+                # and on every other tuning value of the genetic algorithm
+                "ga_config": json_safe({k: v for k, v in asdict(self.genetic_config()).items()
+                                         if k not in ("time_budget_s", "max_evaluations",
+                                                      "population")}),
+                "sim_config": sim,
+                "reward": self.reward.to_dict(),
+                **({"fleet_budget": {"spec": self.fleet_budget,
+                                     "vehicles": {fmt_alpha(a): self.budget_at(city, a)
+                                                  for a in self.alphas}
+                                     if city is not None else None}}
+                   if self.fleet_budget is not None else {})}
+
+
+@dataclass(frozen=True)
+class Job:
+    designer: str
+    alpha: float
+    init: str
+    seed: int
+
+    @property
+    def key(self) -> tuple:
+        return (self.designer, fmt_alpha(self.alpha), self.init, str(self.seed))
+
+    @property
+    def name(self) -> str:
+        return f"{self.designer}__{self.init}__a{fmt_alpha(self.alpha)}__s{self.seed}"
+
+
+def fmt_alpha(a) -> str:
+    """0.3 -> "0.3", 1 -> "1.0" (the spelling of the paper and of results.csv).
+
+    The shortest spelling that reads back as the same float (`repr`), so two modal splits that
+    differ anywhere (0.3 and 0.3000001) never share a row key, a design file or a resume slot."""
+    return repr(float(a))
+
+
+
+
+def plan_jobs(settings: ExperimentSettings) -> list[Job]:
+    jobs = []
+    for alpha in settings.alphas:
+        for d in settings.designers:
+            if d == "real_world":
+                jobs.append(Job(d, float(alpha), REAL_WORLD_INIT, 0))
+                continue
+            for init in settings.inits:
+                for s in range(settings.n_designs):
+                    jobs.append(Job(d, float(alpha), init, s))
+    return jobs
+
+
+def check_settings(settings: ExperimentSettings) -> None:
+    from transitnet.designers import DESIGNERS
+    from transitnet.env.construction import INITS
+    from transitnet.network.service import validate_alpha
+    from transitnet.sim.scenario import validate_engine, validate_evaluation_seed, validate_mode
+
+    if not settings.designers:
+        raise TransitnetError("--designers: name at least one designer")
+    if not settings.alphas:
+        raise TransitnetError("--alpha: give at least one modal split")
+    if not settings.inits and any(d != "real_world" for d in settings.designers):
+        raise TransitnetError("--init: give at least one route start (transit_center, random)")
+    for d in settings.designers:
+        if d not in DESIGNERS:
+            raise TransitnetError(f"unknown designer {d!r}; choose from {', '.join(DESIGNERS)}")
+    for i in settings.inits:
+        if i not in INITS:
+            raise TransitnetError(f"unknown init {i!r}; choose from {', '.join(INITS)}")
+    if not isinstance(settings.sim, SimConfig):
+        raise TransitnetError(f"sim settings must be a SimConfig, got {type(settings.sim).__name__}")
+    # the one scenario rule (sim.scenario), named after the option that gave the value
+    for a in settings.alphas:
+        scenario_check("--alpha", lambda: validate_alpha(a))
+    scenario_check("--eval-mode", lambda: validate_mode(settings.eval_mode))
+    scenario_check("SimConfig.uxsim_engine", lambda: validate_engine(settings.sim.uxsim_engine))
+    from transitnet.data.limits import (MAX_DESIGNS, MAX_EVALUATIONS, MAX_JOBS, MAX_POPULATION,
+                                   check_budget, check_count)
+
+    check_count("--designs", settings.n_designs, 1, MAX_DESIGNS)
+    if not settings.sim_seeds:
+        raise TransitnetError("need at least one simulation seed")
+    for seed in settings.sim_seeds:
+        scenario_check("--sim-seed", lambda: validate_evaluation_seed(seed))
+    check_count("--jobs", settings.jobs, 1, MAX_JOBS)
+    # every genetic budget is finite and stated: at most a week, at most 10^8 simulations
+    gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)
+    if settings.ga_evaluations is not None:
+        check_count("--ga-evaluations", settings.ga_evaluations, 1, MAX_EVALUATIONS)
+    if math.isinf(gs) and settings.ga_evaluations is None:
+        raise TransitnetError("--ga-seconds inf needs --ga-evaluations N: every genetic budget "
+                              "must be finite")
+    check_count("the genetic population", settings.ga_population, 2, MAX_POPULATION)
+    if not isinstance(settings.reward, RewardConfig):
+        raise TransitnetError(f"reward settings must be a RewardConfig, got "
+                              f"{type(settings.reward).__name__}")
+    for k, v in asdict(settings.reward).items():
+        if not math.isfinite(float(v)):
+            raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
+    from transitnet.experiments.learned import check_learned_settings
+
+    check_learned_settings(settings)
+
+
+def check_budget(settings: ExperimentSettings, city) -> None:
+    """Every budget is "existing" or a whole number of vehicles ≥ the routes of every design."""
+    b = settings.fleet_budget
+    if b is None:
+        return
+    if b != EXISTING_BUDGET and (isinstance(b, bool) or not isinstance(b, int) or b < 1
+                                 or b > MAX_VEHICLES):
+        raise TransitnetError(f"--fleet-budget must be a whole number of vehicles in "
+                              f"1..{MAX_VEHICLES:,} or 'existing', got {b!r}")
+    routes = []
+    if any(d != "real_world" for d in settings.designers):
+        routes.append(("designs", city.constraints.n_routes))
+    if "real_world" in settings.designers and city.existing_routes:
+        routes.append(("the existing network", len(city.existing_routes)))
+    for a in settings.alphas:
+        vehicles = settings.budget_at(city, a)
+        for what, k in routes:
+            if vehicles < k:
+                raise TransitnetError(f"--fleet-budget {b}: {vehicles} vehicles at α = "
+                                      f"{fmt_alpha(a)} is below the {k} routes of {what} "
+                                      f"(every route needs a vehicle)")
+
+
+def scenario_check(option: str, check) -> None:
+    from transitnet.network.service import ScenarioError
+
+    try:
+        check()
+    except ScenarioError as exc:
+        raise TransitnetError(f"{option}: {exc}") from None
+
+

@@ -43,7 +43,7 @@ def test_train_writes_a_complete_run_folder(tmp_path, data_dir):
     res = runner.invoke(app, BASE + ["--out", str(out), "--resume"])
     assert res.exit_code == 0, res.output
     line = _one_error(runner.invoke(app, BASE[:-2] + ["--envs", "2", "--out", str(out), "--resume"]))
-    assert "different configuration" in line and "n_envs: 4 -> 2" in line
+    assert "different configuration" in line and "ppo.n_envs: 4 (there) → 2 (now)" in line
     line = _one_error(runner.invoke(app, BASE + ["--out", str(out)]))
     assert "already holds a training run" in line
 

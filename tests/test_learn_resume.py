@@ -12,7 +12,8 @@ from env_helpers import hand_city
 from learn_helpers import one_torch_thread  # noqa: F401  (fixture)
 from transitnet.errors import TransitnetError
 from transitnet.learn import load_policy
-from transitnet.learn.ppo import PPOConfig, train
+from transitnet.experiments.training import train_in_folder
+from transitnet.learn.ppo import PPOConfig
 
 CFG = PPOConfig(city="grid6", alpha=1.0, init="random", episodes=24, n_envs=2, rollout_steps=8,
                 minibatch_size=4, update_epochs=2, checkpoint_every=3, seed=7)
@@ -21,7 +22,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")  # as the commands run 
 
 
 def _run(out, cfg=CFG, **kw):
-    return train(cfg, out, city=hand_city(3, 4), tensorboard=False, **kw)
+    return train_in_folder(cfg, out, city=hand_city(3, 4), tensorboard=False, **kw)
 
 
 def _same(m1, m2):

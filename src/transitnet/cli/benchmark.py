@@ -49,6 +49,10 @@ def benchmark_cmd(
     settings = BenchmarkSettings(instances=split(instances), designers=split(designers),
                                  objective=objective, seeds=seeds, budget_s=budget_s,
                                  budget_evals=budget_evals, population=population)
+    if any(d.startswith("learned") for d in settings.designers):
+        import torch
+
+        torch.set_num_threads(1)  # the route chooser trains: one thread, the results repeat
     console = Console(stderr=True)
     run_benchmark(out, settings, log=lambda m: console.print(plain(m), highlight=False))
     from pathlib import Path

@@ -31,19 +31,16 @@ def design_command(console, *, policy: str, city: str, alpha: float, init: str, 
 
     from transitnet.data.city import DesignConstraints
     from transitnet.designers import DesignConfig
-    from transitnet.designers.learned import learned_design, load_policy_file
-    from transitnet.env.construction import INITS
-    from transitnet.learn.shipped import resolve_policy
+    from transitnet.designers.learned import learned_design
+    from transitnet.learn.shipped import open_policy
     from transitnet.sim import evaluate
     from transitnet.sim.metrics import summary_table_caption, summary_table_rows
 
     check_scenario_options(alpha=alpha, seed=seed, mode=mode, evaluation=False)
     check_scenario_options(alpha=alpha, seed=sim_seed, seed_option="--sim-seed")
-    if init not in INITS:
-        raise TransitnetError(f"--init must be one of {', '.join(INITS)}, got {init!r}")
     check_count("--samples", samples, 1, MAX_SAMPLES)
-    path = resolve_policy(policy)
-    loaded, sha = load_policy_file(path)  # a bad file fails here, before the city is read
+    opened = open_policy(policy)  # a bad name or file fails here, before the city is read
+    loaded, path, sha = opened.loaded, opened.path, opened.sha256
     from transitnet.sim.scenario import training_seed_clash
 
     if training_seed_clash(loaded.meta, [sim_seed]):

@@ -68,9 +68,13 @@ def experiment_cmd(
     The fast-mode switches apply to the evaluation and to the genetic designer's objective; like
     every setting a row depends on they are recorded in experiment.json, and a resume with other
     values is refused. So does the fleet budget: the designers optimise under it."""
-    from transitnet.experiments import ExperimentSettings, run_experiment
     from transitnet.cli.support import parse_fleet_budget, sim_config_from_options
+    from transitnet.experiments import ExperimentSettings, run_experiment
 
+    if train_episodes is not None:  # it trains policies: one torch thread, as `train` does
+        import torch
+
+        torch.set_num_threads(1)
     sim = sim_config_from_options(link_times=link_times, bus_queueing=bus_queueing,
                                   uxsim_steps=uxsim_steps,
                                   cost_per_vehicle_hour=cost_per_vehicle_hour,

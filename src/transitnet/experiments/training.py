@@ -2,13 +2,16 @@
 command, the checks, and `learn.ppo.train` with a Rich progress bar.
 
 `transitnet train` and the trainings an experiment runs for its missing policies go through
-`run_training`, so both record the same command and print the same lines. The PPO batch shape
+`run_training`, so both record the same command and print the same lines; `train_in_folder` is
+the trainer in a run folder of its own (`experiments.run_folder`: one kind, one running run,
+config.json and a resume only with the same settings and city). The PPO batch shape
 comes from one table, `learn.ppo.PPO_PRESETS`: `long_rollout` (the shipped policies' shape,
 which learns at K = 16) is the default; `paper` is the paper's 128-step update.
 """
 
 from __future__ import annotations
 
+import json
 import shlex
 import warnings
 from pathlib import Path
@@ -16,7 +19,9 @@ from pathlib import Path
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
+from transitnet.atomic import atomic_write_text
 from transitnet.errors import DataWarning, TransitnetError
+from transitnet.experiments.run_folder import city_fingerprint, fingerprint_changes, holds_run_folder
 from transitnet.outputs.console_text import plain
 
 DEFAULT_PRESET = "long_rollout"
@@ -66,6 +71,71 @@ def train_command_line(cfg, out, *, preset: str = DEFAULT_PRESET,
     return shlex.join(args + ["--out", str(out)])
 
 
+def open_training_folder(out: Path, config: dict, command: str | None, resume: bool) -> None:
+    """A new run (config.json written), or the continuation of the same configuration: a
+    resume with other settings or another city is refused with what changed
+    (`run_folder.fingerprint_changes`, the diff of experiment and benchmark too)."""
+    from transitnet.learn.model import ModelConfig
+    from transitnet.learn.ppo import PPOConfig
+
+    config_path = out / "config.json"
+    if resume:
+        if not config_path.exists():
+            raise TransitnetError(f"{out}: nothing to resume (no config.json); run without --resume")
+        from transitnet.data.json_input import read_json_file
+
+        try:  # the one bounded reader: size, nesting, numbers, duplicate keys (issue 17)
+            old, _ = read_json_file(config_path, expect=dict, allow_nan=True, own_record=True)
+        except TransitnetError as exc:
+            raise TransitnetError(f"{exc}; not the config.json of a transitnet training run") from None
+        old_run = dict(old.get("run", {}))
+        try:  # settings added since the run was started take their defaults (= its behaviour)
+            old_run["model"] = ModelConfig.from_dict(old_run["model"]).to_dict()
+            old_run["ppo"] = PPOConfig.from_dict(old_run["ppo"]).to_dict()
+        except (KeyError, TypeError, TransitnetError):
+            pass
+        diff = training_changes(old_run, config)
+        if diff:
+            raise TransitnetError(f"{out}: --resume with a different configuration ("
+                                  f"{'; '.join(diff[:4])}{'; ...' if len(diff) > 4 else ''}); "
+                                  f"resume with the original options or use another --out")
+    elif config_path.exists() or (out / "checkpoint.pt").exists():
+        raise TransitnetError(f"{out}: already holds a training run; use --resume to continue it "
+                              f"or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume or not config_path.exists():
+        atomic_write_text(config_path, json.dumps({"run": config, "command": command}, indent=2) + "\n")
+
+
+def training_changes(old: dict, new: dict) -> list[str]:
+    """What differs between a recorded training configuration and this one: the city's data
+    (its files and content, `city_data`) and every setting."""
+    changes = fingerprint_changes({"city": old.get("city_data", {})},
+                                  {"city": new.get("city_data", {})})
+    return changes + fingerprint_changes({k: v for k, v in old.items() if k != "city_data"},
+                                         json.loads(json.dumps({k: v for k, v in new.items()
+                                                                if k != "city_data"})))
+
+
+@holds_run_folder("train")  # one run per folder: a second `train --resume` is refused
+def train_in_folder(cfg, out_dir, *, resume: bool = False, city=None, reward=None,
+                    command: str | None = None, **train_options):
+    """`learn.ppo.train` in a run folder of its own: the checks first (nothing is written when
+    one fails), then config.json (every setting and the city's fingerprint) or, on --resume,
+    the refusal of other settings; `train_options` go to the trainer."""
+    from transitnet.env.reward import RewardConfig
+    from transitnet.learn.ppo import prepare_training, run_config, train
+
+    reward = reward or RewardConfig()
+    model_cfg, _, city_obj = prepare_training(cfg, city)
+    config = run_config(cfg, model_cfg, reward, cfg.city,
+                        {"city_data": city_fingerprint(city_obj, cfg.city)})
+    out = Path(out_dir)
+    open_training_folder(out, config, command, resume)
+    return train(cfg, out, resume=resume, city=city_obj, reward=reward, command=command,
+                 **train_options)
+
+
 def _progress(console, episodes: int):
     """A Rich bar over the episodes and the `progress(row, done)` callback that drives it; the
     bar appears with the first update (a refused run prints none)."""
@@ -100,7 +170,7 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     from transitnet.data.city import require_demand
     from transitnet.sim.scenario import check_scenario_options
     from transitnet.experiments.run_folder import check_kind
-    from transitnet.learn.ppo import PPOConfig, train
+    from transitnet.learn.ppo import PPOConfig
 
     check_scenario_options(alpha=alpha, seed=seed)
     if envs < 1:
@@ -125,7 +195,8 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     command = train_command_line(cfg, out, preset=preset, explicit=explicit)
     bar, started, on_update = _progress(console, episodes)
     try:
-        res = train(cfg, out_path, resume=resume, city=c, command=command, progress=on_update)
+        res = train_in_folder(cfg, out_path, resume=resume, city=c, command=command,
+                              progress=on_update)
     finally:
         if started:
             bar.stop()

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time
 from collections import deque
@@ -55,7 +54,6 @@ from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, Model
 from transitnet.learn.policy_file import save_policy
 from transitnet.learn.ppo_math import (RewardNormalizer, compute_gae, explained_variance,
                                        gumbel_argmax, policy_terms, ppo_loss)
-from transitnet.experiments.run_folder import holds_run_folder
 from transitnet.data.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
                                check_count, check_seed)
 from transitnet.sim.scenario import TRAINING_SEED_BASE
@@ -260,18 +258,17 @@ def run_config(cfg: PPOConfig, model_cfg: ModelConfig, reward: RewardConfig, cit
     return d
 
 
-def _config_diff(old: dict, new: dict, prefix: str = "") -> list[str]:
-    out = []
-    for k in sorted(set(old) | set(new)):
-        a, b = old.get(k), new.get(k)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += _config_diff(a, b, f"{prefix}{k}.")
-        elif a != b:
-            out.append(f"{prefix}{k}: {a!r} -> {b!r}")
-    return out
+def prepare_training(cfg: PPOConfig, city=None):
+    """The checks before a run touches anything: the device, the city (`city` overrides
+    `cfg.city`) and the rollout buffers' memory. Returns (model config, device, City)."""
+    model_cfg = ModelConfig.named(cfg.model)
+    if cfg.device == "cuda" and not torch.cuda.is_available():
+        raise TransitnetError("--device cuda: no CUDA device is available here")
+    city_obj = resolve_city(city if city is not None else cfg.city)
+    _check_rollout_memory(cfg, city_obj)
+    return model_cfg, torch.device(cfg.device), city_obj
 
 
-@holds_run_folder("train")  # one run per folder: a second `train --resume` is refused
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
           command: str | None = None, progress=None, stop_after_updates: int | None = None,
           tensorboard: bool = True) -> TrainResult:
@@ -279,18 +276,17 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
     called after every update. `stop_after_updates` ends the run early after that many updates
     in total, as if it had been killed right after its last checkpoint (for the resume test).
-    Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`)."""
+    Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`).
+
+    The run folder's own rules (one kind, one running run, config.json and the refusal of a
+    resume with other settings) are `experiments.training.train_in_folder`, which the commands
+    call; this is the trainer itself, which reads and writes its checkpoint, metrics.csv,
+    TensorBoard events, policy.pt and curve.png in `out_dir`."""
     out = Path(out_dir)
     reward = reward or RewardConfig()
-    model_cfg = ModelConfig.named(cfg.model)
-    if cfg.device == "cuda" and not torch.cuda.is_available():
-        raise TransitnetError("--device cuda: no CUDA device is available here")
-    device = torch.device(cfg.device)
-    city_obj = resolve_city(city if city is not None else cfg.city)
-    _check_rollout_memory(cfg, city_obj)
-    config = run_config(cfg, model_cfg, reward, cfg.city, {"city_fingerprint": _city_fingerprint(city_obj)})
+    model_cfg, device, city_obj = prepare_training(cfg, city)
     ckpt_path = out / "checkpoint.pt"
-    _open_run_folder(out, config, command, resume)
+    out.mkdir(parents=True, exist_ok=True)
 
     # ----- seeding, model, optimiser, envs ---------------------------------------------------
     torch.manual_seed(cfg.seed)
@@ -389,37 +385,6 @@ class Rollout:
         self.val = torch.zeros((T, B))
         self.rew = torch.zeros((T, B))  # normalised
         self.done = torch.zeros((T, B))  # 1 where the step ended its episode
-
-
-def _open_run_folder(out: Path, config: dict, command: str | None, resume: bool) -> None:
-    """A new run (config.json written), or the continuation of the same configuration."""
-    config_path = out / "config.json"
-    if resume:
-        if not config_path.exists():
-            raise TransitnetError(f"{out}: nothing to resume (no config.json); run without --resume")
-        from transitnet.data.json_input import read_json_file
-
-        try:  # the one bounded reader: size, nesting, numbers, duplicate keys (issue 17)
-            old, _ = read_json_file(config_path, expect=dict, allow_nan=True, own_record=True)
-        except TransitnetError as exc:
-            raise TransitnetError(f"{exc}; not the config.json of a transitnet training run") from None
-        old_run = dict(old.get("run", {}))
-        try:  # settings added since the run was started take their defaults (= its behaviour)
-            old_run["model"] = ModelConfig.from_dict(old_run["model"]).to_dict()
-            old_run["ppo"] = PPOConfig.from_dict(old_run["ppo"]).to_dict()
-        except (KeyError, TypeError, TransitnetError):
-            pass
-        diff = _config_diff(old_run, config)
-        if diff:
-            raise TransitnetError(f"{out}: --resume with a different configuration ("
-                                  f"{'; '.join(diff[:4])}{'; ...' if len(diff) > 4 else ''}); "
-                                  f"resume with the original options or use another --out")
-    elif config_path.exists() or (out / "checkpoint.pt").exists():
-        raise TransitnetError(f"{out}: already holds a training run; use --resume to continue it "
-                              f"or choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    if not resume or not config_path.exists():
-        atomic_write_text(config_path, json.dumps({"run": config, "command": command}, indent=2) + "\n")
 
 
 def _adam(model: nn.Module, learning_rate: float):
@@ -572,16 +537,6 @@ def metrics_row(update: int, episodes: int, steps: int, recent, stats: dict,
 
 
 # ----- helpers -------------------------------------------------------------------------------
-def _city_fingerprint(city) -> str:
-    import hashlib
-
-    h = hashlib.sha1()
-    for arr in (city.link_ends, city.link_length, city.link_speed, city.demand, city.xy):
-        h.update(np.ascontiguousarray(np.asarray(arr, dtype=np.float64)).tobytes())
-    h.update(repr((city.transit_center, city.constraints)).encode())
-    return h.hexdigest()[:16]
-
-
 def _save_checkpoint(path, model, optimizer, gen, normalizer, slots, recent, update, global_step,
                      episodes_done, wall_time_s) -> None:
     payload = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),

@@ -23,7 +23,8 @@ from transitnet.errors import DataError, RouteError, TransitnetError
 from transitnet.network import RouteNetwork
 from transitnet.outputs import gtfs
 from transitnet.outputs.gtfs import (feed_tables, parse_clock, parse_date, read_feed,
-                                     read_gtfs_network, write_feed_zip)
+                                     write_feed_zip)
+from transitnet.outputs.gtfs_import import read_gtfs_network
 
 runner = CliRunner()
 

@@ -26,7 +26,7 @@ export_app = typer.Typer(no_args_is_help=True, help="Export a route network to s
 
 def routes_label(routes: str) -> str:
     """A network's name in maps and reports: 'existing' or the file's name."""
-    from transitnet.outputs.gtfs import gtfs_path, is_gtfs_source
+    from transitnet.outputs.gtfs_import import gtfs_path, is_gtfs_source
 
     if routes == "existing":
         return "existing"
@@ -35,7 +35,7 @@ def routes_label(routes: str) -> str:
 
 def _inputs(c, *routes) -> list[str]:
     from transitnet.cli.io_guard import city_input_files
-    from transitnet.outputs.gtfs import gtfs_path, is_gtfs_source
+    from transitnet.outputs.gtfs_import import gtfs_path, is_gtfs_source
 
     out = city_input_files(c)
     for r in routes:

@@ -94,7 +94,7 @@ def load_network_arg(c, routes: str, *, design_rules: bool, constraints=None):
             except RouteError as exc:
                 raise RouteError(f"existing routes of {c.name}: {exc}", route=exc.route) from None
         return net
-    from transitnet.outputs.gtfs import is_gtfs_source
+    from transitnet.outputs.gtfs_import import is_gtfs_source
 
     if is_gtfs_source(routes):  # a GTFS feed: its trip patterns as stop sequences, like existing
         return load_gtfs_arg(c, routes, constraints=constraints if design_rules else None)
@@ -107,7 +107,7 @@ def load_gtfs_arg(c, routes: str, constraints=None):
     clean), held to `constraints` (DesignConstraints) where given."""
     from rich.console import Console
 
-    from transitnet.outputs.gtfs import gtfs_path, read_gtfs_network
+    from transitnet.outputs.gtfs_import import gtfs_path, read_gtfs_network
 
     from transitnet.outputs.console_text import plain
 

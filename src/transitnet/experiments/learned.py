@@ -201,16 +201,6 @@ def learned_fingerprint(settings, plan: dict) -> dict:
     return fp
 
 
-def _leaves(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_leaves(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def learned_changes(old, new) -> list[str]:
     """What differs between the recorded and the current `learned` entries, for the entries
     both hold (new ones are added, see `merged_learned`)."""
@@ -220,7 +210,9 @@ def learned_changes(old, new) -> list[str]:
         return []
     if not isinstance(old, dict):
         return [f"learned: {old!r} (there) is not a record of policies"]
-    o, n = _leaves(old), _leaves(new)
+    from transitnet.experiments.run_folder import flatten
+
+    o, n = flatten(old), flatten(new)
     out = []
     for k in n:
         if k in o and o[k] != n[k]:

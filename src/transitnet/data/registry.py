@@ -116,12 +116,11 @@ def _has_files(folder: Path, ds: Dataset) -> bool:
     return all((folder / f).is_file() for f in ds.files)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
+def sha256_file(path) -> str:
+    """SHA-256 of a file, streamed (`hashlib.file_digest`): the one file hash of transitnet —
+    downloads, policy files and an experiment's input files are all checked with it."""
     with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def _cache_valid(folder: Path, ds: Dataset) -> bool:
@@ -135,7 +134,7 @@ def _cache_valid(folder: Path, ds: Dataset) -> bool:
         f = folder / fname
         if not f.is_file():
             ok = False
-        elif _sha256(f) != sha:
+        elif sha256_file(f) != sha:
             f.unlink(missing_ok=True)
             ok = False
     return ok

@@ -252,9 +252,10 @@ def budget_folder(out: Path, budget) -> Path:
 
 
 def sha256_file(path) -> str:
-    """SHA-256 of a file's bytes (streamed: a large file is not read whole)."""
-    with open(path, "rb") as fh:
-        return hashlib.file_digest(fh, "sha256").hexdigest()
+    """SHA-256 of a file (`data.registry.sha256_file`, the one file hash)."""
+    from transitnet.data.registry import sha256_file as digest
+
+    return digest(path)
 
 
 def sha256_parts(*parts) -> str:

@@ -26,7 +26,6 @@ i.e. DIR holds one `transitnet train --out DIR/<name>` run per configuration.
 from __future__ import annotations
 
 import copy
-import hashlib
 import os
 import re
 import zipfile
@@ -153,11 +152,9 @@ def policy_for(city: str, alpha, init: str, *, policy=None, policies_dir=None) -
 def policy_sha256(path) -> str:
     """SHA-256 of a policy file (what an experiment records, so a resume with another policy
     is refused)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    from transitnet.data.registry import sha256_file
+
+    return sha256_file(path)
 
 
 @lru_cache(maxsize=8)

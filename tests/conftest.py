@@ -22,14 +22,29 @@ def data_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
-def bloomington(data_dir):
+def city_named(data_dir):
+    """`city_named(name)`: the registry city `name` ('bloomington', 'mandl', 'mumford0', ...),
+    loaded once per test session (its loading UserWarnings silenced) and shared by every test
+    that asks for it, so a test must not change the City it gets."""
     import warnings
 
     from transitnet.data import load_city
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return load_city("bloomington")
+    cities: dict = {}
+
+    def get(name: str):
+        if name not in cities:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                cities[name] = load_city(name)
+        return cities[name]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def bloomington(city_named):
+    return city_named("bloomington")
 
 
 @pytest.fixture(autouse=True)

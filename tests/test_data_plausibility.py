@@ -13,14 +13,6 @@ import pytest
 
 from test_data_validation import bloom, expect_error, load, mumford, set_field  # noqa: F401
 from transitnet.data import City, DesignConstraints, load_mumford
-from transitnet.data.city import (MAX_LINK_LENGTH_M, MAX_OD_VOLUME, MAX_SPEED_MPS,
-                                  MIN_LINK_LENGTH_M, MIN_SPEED_MPS)
-
-
-def test_limits_are_the_documented_numbers():
-    assert (MIN_LINK_LENGTH_M, MAX_LINK_LENGTH_M) == (1.0, 100_000.0)
-    assert (MIN_SPEED_MPS, MAX_SPEED_MPS) == (1.0, 70.0)
-    assert MAX_OD_VOLUME == 100_000.0
 
 
 @pytest.mark.parametrize("value, shown", [("100001", "'100001'"), ("0.5", "'0.5'"),
@@ -40,12 +32,18 @@ def test_implausible_speed(bloom, value):
 
 
 def test_limits_accept_the_real_extremes(bloom):
+    """Each documented limit itself loads (1..100000 m, 1..70 m/s, 100000 trips per OD pair);
+    the values just beyond are refused by the tests around this one."""
     p = bloom / "links.csv"
     set_field(p, 12, 3, "100000")
     set_field(p, 13, 4, "70")
     set_field(p, 14, 4, "1")
+    set_field(p, 15, 3, "1")
+    set_field(bloom / "demand.csv", 40, 2, "100000")
     city = load(bloom)
     assert city.link_length.max() == 100_000 and city.link_speed.max() == 70
+    assert city.link_length.min() == 1 and city.link_speed.min() == 1
+    assert city.demand.max() == 100_000
 
 
 @pytest.mark.parametrize("value", ["1e9", "1e300", "100000.5"])

@@ -209,15 +209,9 @@ def test_genetic_beats_every_greedy_baseline(bloomington, alpha, init):
 
 
 @pytest.mark.parametrize("name", HEURISTICS)
-def test_heuristics_meet_min_nodes_on_mumford(data_dir, name):
+def test_heuristics_meet_min_nodes_on_mumford(city_named, name):
     """Mumford3 requires 12..25 nodes per route; dead ends below 12 are built again."""
-    import warnings
-
-    from transitnet.data import load_city
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        c = load_city("mumford3")
+    c = city_named("mumford3")
     assert c.constraints.min_nodes == 12
     for seed in range(2):
         net = design(name, c, DesignConfig(init="random"), seed=seed)
@@ -244,16 +238,10 @@ def test_no_transit_centre_is_a_clear_error(name):
         design(name, c, cfg, seed=0)
 
 
-def test_genetic_design_on_mandl_is_reproducible_and_valid():
+def test_genetic_design_on_mandl_is_reproducible_and_valid(city_named):
     """The designer path (design("genetic")) on a second city: a fixed seed and evaluation budget
     give the same network twice, a feasible one, no worse than its best seeding construction."""
-    import warnings
-
-    from transitnet.data import load_city
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        mandl = load_city("mandl")
+    mandl = city_named("mandl")
     cfg = DesignConfig(init="random", alpha=1.0, progress=False,
                        ga=GAConfig(time_budget_s=1e9, max_evaluations=30, population=8))
     a = design("genetic", mandl, cfg, seed=3)

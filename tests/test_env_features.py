@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from env_helpers import hand_city
-from transitnet.env import FEATURE_NAMES, RouteDesignEnv
+from transitnet.env import FEATURE_NAMES, N_FEATURES, RouteDesignEnv
 
 R = 11.0  # demand reference: max(max row sum 9, max column sum 11)
 
@@ -61,8 +61,12 @@ def env():
     return RouteDesignEnv(hand_city(n_routes=2, max_nodes=3), init="transit_center", alpha=1.0)
 
 
-def test_feature_names_are_the_papers_sixteen():
-    assert len(FEATURE_NAMES) == 16 and len(set(FEATURE_NAMES)) == 16
+def test_feature_names_label_every_observation_column(env):
+    """One distinct name per column of the observation the environment hands out (the paper's
+    16 columns are checked one by one in the scripted episode below)."""
+    obs, _ = env.reset(seed=0)
+    assert len(set(FEATURE_NAMES)) == len(FEATURE_NAMES) == N_FEATURES
+    assert obs["x"].shape[1] == env.observation_space["x"].shape[1] == len(FEATURE_NAMES)
 
 
 def test_scripted_episode_features_every_column(env):

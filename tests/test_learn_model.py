@@ -26,19 +26,19 @@ def _graph_inputs(env, b):
 @pytest.mark.parametrize("name", ["default", "paper"])
 def test_forward_shapes_and_size_independent_parameters(name, bloomington):
     torch.manual_seed(0)
-    cfg = ModelConfig.named(name)
-    m1, m2 = ActorCritic(cfg), ActorCritic(cfg)
-    assert n_parameters(m1) == n_parameters(m2)
+    m = ActorCritic(ModelConfig.named(name)).eval()
+    shapes, size = {k: v.shape for k, v in m.state_dict().items()}, n_parameters(m)
     for city, b in ((hand_city(2, 3), 3), (bloomington, 2)):
         env = RouteDesignEnv(city, init="transit_center", alpha=0.3)
         g, x = _graph_inputs(env, b)
-        logits, values = g.forward(m1.eval(), x, b)
+        logits, values = g.forward(m, x, b)
         assert logits.shape == (b * city.n_nodes,)
         assert values.shape == (b,)
         assert torch.isfinite(logits).all() and torch.isfinite(values).all()
-    # same parameters on a 6-node and a 143-node city: nothing depends on n
-    assert {k: v.shape for k, v in m1.state_dict().items()} == \
-        {k: v.shape for k, v in m2.state_dict().items()}
+        # one model runs a 6-node and a 143-node city with the parameters it was built with
+        # (no lazily sized layer, nothing that depends on n)
+        assert {k: v.shape for k, v in m.state_dict().items()} == shapes
+        assert n_parameters(m) == size
 
 
 def test_paper_model_architecture():

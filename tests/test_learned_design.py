@@ -28,10 +28,8 @@ def policy(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def mandl(data_dir):
-    from transitnet.data import load_city
-
-    return load_city("mandl")
+def mandl(city_named):
+    return city_named("mandl")
 
 
 def _design(args, tmp_path, name):

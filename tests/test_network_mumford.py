@@ -5,8 +5,6 @@ Expected values: ../shared/datasets/mumford/RESULTS.md, Table IV (10 sets) and T
 
 from __future__ import annotations
 
-import warnings
-
 import pytest
 
 from transitnet.network import Route, RouteNetwork, static_evaluate
@@ -39,18 +37,6 @@ FILES = {"IV": ("Best Route Sets.extracted.txt", TABLE_IV),
          "III": ("MandlRoutes.extracted.txt", TABLE_III)}
 CASES = [(t, key) for t, (_, table) in FILES.items() for key in table]
 
-_CITIES: dict = {}
-
-
-def _city(name):
-    if name not in _CITIES:
-        from transitnet.data import load_city
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            _CITIES[name] = load_city(name)
-    return _CITIES[name]
-
 
 @pytest.fixture(scope="module")
 def published(data_dir):
@@ -70,9 +56,9 @@ def test_parser_finds_all_18_sets(published):
 
 
 @pytest.mark.parametrize("table,key", CASES, ids=[f"{t}-{k[0]}-{k[1]}-{k[2]}" for t, k in CASES])
-def test_reproduces_published_values(published, table, key):
+def test_reproduces_published_values(published, city_named, table, key):
     rs = published[table][key]
-    city = _city(key[0])
+    city = city_named(key[0])
     net = RouteNetwork(city, [Route([city.index_of[i] for i in r], f"r{k + 1}")
                               for k, r in enumerate(rs.routes)]).validate()
     got = static_evaluate(city, net)

@@ -25,7 +25,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from transitnet.data import load_city  # noqa: E402
-from transitnet.designers.static_search import RoutePool, StaticSpace  # noqa: E402
+from transitnet.designers.static_moves import StaticSpace  # noqa: E402
+from transitnet.designers.static_pool import RoutePool  # noqa: E402
 from transitnet.learn.static_policy import ChooserTrainer, StaticPolicyConfig  # noqa: E402
 
 from bench_static_eval import median_time  # noqa: E402  (same folder: one timing rule)

@@ -12,7 +12,9 @@ import pytest
 import torch
 
 from transitnet.designers.static_learned import learned_genetic, learned_static
-from transitnet.designers.static_search import RoutePool, StaticSearchConfig, StaticSpace
+from transitnet.designers.static_moves import StaticSpace
+from transitnet.designers.static_pool import RoutePool
+from transitnet.designers.static_search import StaticSearchConfig
 from transitnet.learn.static_policy import (ChooserTrainer, EpisodeState, StaticPolicyConfig,
                                             StaticProblem, node_features)
 from transitnet.network import RouteNetwork, static_evaluate

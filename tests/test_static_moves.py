@@ -11,7 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from transitnet.designers.static_search import StaticSpace, canon
+from transitnet.designers.route_sets import canon
+from transitnet.designers.static_moves import StaticSpace
 
 _SPACES: dict = {}
 

@@ -14,8 +14,9 @@ from hypothesis import strategies as st
 
 from transitnet.data.city import DesignConstraints
 from transitnet.designers.nsga import nsga_front
-from transitnet.designers.static_search import (RoutePool, StaticSearchConfig, StaticSpace,
-                                                static_genetic)
+from transitnet.designers.static_moves import StaticSpace
+from transitnet.designers.static_pool import RoutePool
+from transitnet.designers.static_search import StaticSearchConfig, static_genetic
 from transitnet.errors import TransitnetError
 from transitnet.network import RouteNetwork, static_evaluate
 from transitnet.network.mumford_routes import parse_mumford_routes

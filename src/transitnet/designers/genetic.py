@@ -35,7 +35,6 @@ designer (the layer a user runs) turns that into a Rich progress bar.
 from __future__ import annotations
 
 import contextlib
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -47,6 +46,7 @@ from transitnet.data.city import City
 from transitnet.designers.base import DesignConfig, GAConfig, register
 from transitnet.designers.heuristics import (choose_random, construct, make_choose_demand,
                                              make_choose_shortest)
+from transitnet.designers.route_sets import Budget, route_components
 from transitnet.env.reward import terminal_reward
 from transitnet.errors import TransitnetError
 
@@ -111,29 +111,8 @@ class _Space:
         return bool((self.city.link_id_matrix[a[:-1], a[1:]] >= 0).all())
 
     def connected(self, routes) -> bool:
-        comps = self.components(routes)
+        comps = route_components(self.city, routes)
         return len(set(comps)) == 1
-
-    def components(self, routes) -> list[int]:
-        """Component id of each route (routes sharing a node are connected)."""
-        k = len(routes)
-        parent = list(range(k))
-
-        def find(i):
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        owner: dict[int, int] = {}
-        for i, r in enumerate(routes):
-            for v in r:
-                j = owner.setdefault(v, i)
-                if j != i:
-                    a, b = find(i), find(j)
-                    if a != b:
-                        parent[a] = b
-        return [find(i) for i in range(k)]
 
     def acceptable(self, routes) -> bool:
         if len(routes) != self.K or not all(self.route_ok(r) for r in routes):
@@ -211,7 +190,7 @@ class _Space:
                         break
                     seen.add(kk)
             if bad is None and len(rs) == self.K:
-                comps = self.components(rs)
+                comps = route_components(self.city, rs)
                 if len(set(comps)) == 1:
                     return tuple(self.canon(r) for r in rs)
                 sizes = {c: sum(len(rs[i]) for i in range(len(rs)) if comps[i] == c) for c in comps}
@@ -341,24 +320,6 @@ class _CachedFitness:
         return hit
 
 
-class _Budget:
-    """The stopping rule: `ga.max_evaluations` simulations or `ga.time_budget_s` seconds."""
-
-    def __init__(self, ga: GAConfig, fitness: _CachedFitness):
-        self.ga, self.fitness = ga, fitness
-        self.t0 = time.perf_counter()
-
-    @property
-    def elapsed_s(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def exhausted(self) -> bool:
-        if self.ga.max_evaluations is not None and \
-                self.fitness.evaluations >= self.ga.max_evaluations:
-            return True
-        return self.elapsed_s >= self.ga.time_budget_s
-
-
 # ----- the steps of the algorithm -----------------------------------------------------------
 def constructed_candidates(city: City, cfg: DesignConfig, space: _Space,
                            rng: np.random.Generator) -> list[tuple[str, CandidateNetwork]]:
@@ -450,7 +411,7 @@ def bred_child(population: list[CandidateNetwork], fits: list[float], space: _Sp
 
 def next_generation(population: list[CandidateNetwork], fits: list[float], space: _Space,
                     rng: np.random.Generator, ga: GAConfig, fitness: _CachedFitness,
-                    budget: _Budget) -> tuple[list[CandidateNetwork], list[float], int]:
+                    budget: Budget) -> tuple[list[CandidateNetwork], list[float], int]:
     """Elitism, then distinct evaluated children until the population is full, the budget is
     spent or `ga.child_attempts_per_slot × population` tries are used. Returns the new
     population, its fitness values and the number of elites at its head."""
@@ -480,7 +441,7 @@ def genetic_search(city: City, config: DesignConfig, seed: int, *,
     rng = np.random.default_rng(seed)
     space = _Space(city, cfg, rng)
     fitness = _CachedFitness(city, cfg, seed)
-    budget = _Budget(ga, fitness)
+    budget = Budget(ga.time_budget_s, ga.max_evaluations, lambda: fitness.evaluations)
     history: list[tuple[int, int, float]] = []  # (generation, evaluations, best so far)
 
     def report(generation: int, best_fitness: float) -> None:

@@ -2,7 +2,7 @@
 
 pymoo supplies the algorithm (non-dominated sorting, crowding distance, survival, termination);
 the variables are whole route sets, so sampling, crossover and mutation are ours
-(`static_search.StaticSpace`): sampling = pool paths + repair, crossover = Mumford's route-set
+(`static_moves.StaticSpace`): sampling = pool paths + repair, crossover = Mumford's route-set
 crossover + repair, mutation = one route replaced by a random candidate (a terminal step or a
 pool path) that keeps the network connected. Every individual is feasible, so no constraint
 handling is needed and no infeasible set can reach the front.
@@ -16,8 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from transitnet.data.city import City, DesignConstraints
-from transitnet.designers.static_search import (Budget, RoutePool, StaticSearchConfig,
-                                                StaticSpace, canon)
+from transitnet.designers.route_sets import Budget, canon, components
+from transitnet.designers.static_moves import StaticSpace
+from transitnet.designers.static_pool import RoutePool
+from transitnet.designers.static_search import StaticSearchConfig
 from transitnet.errors import TransitnetError
 from transitnet.network.static_eval import StaticCost, StaticEvaluator, constraint_violations
 
@@ -67,7 +69,7 @@ def nsga_front(city: City, constraints: DesignConstraints, cfg: StaticSearchConf
     rng = np.random.default_rng(seed)
     ev = evaluator or StaticEvaluator(city)
     space = StaticSpace(city, constraints, 0.5, rng, pool)
-    budget = Budget(cfg, ev)
+    budget = Budget.of(cfg, ev)
     seen: dict[tuple, tuple[RouteSetVar, StaticCost]] = {}  # every set scored: the archive
 
     def score(var: RouteSetVar) -> StaticCost:
@@ -152,36 +154,45 @@ def mutate_once(space: StaticSpace, ev: StaticEvaluator, routes: list) -> list:
     few; the set is returned unchanged if none does)."""
     k = int(space.rng.integers(len(routes)))
     cands = space.replacement_candidates(routes, k, 6)
-    covered, _ = space.components(routes[:k] + routes[k + 1:])
+    rest = routes[:k] + routes[k + 1:]
+    covered = np.zeros(space.n, dtype=bool)
+    for r in rest:
+        covered[list(r)] = True
+    label = None  # the others' components, computed once a candidate covers every node
     for c in cands:
-        new = routes[:k] + [c] + routes[k + 1:]
         cov = covered.copy()
         cov[list(c)] = True
-        if cov.all() and len(set(space.components(new)[1])) == 1:
-            return new
+        if not cov.all():
+            continue
+        if label is None:
+            label = components(space.city, rest)[1]
+            parts = set(label[covered].tolist())
+        if parts <= set(label[list(c)].tolist()):  # it touches each part: one network
+            return routes[:k] + [c] + routes[k + 1:]
     return routes
 
 
 def non_dominated(points: list[FrontPoint]) -> list[FrontPoint]:
-    """The points no other point beats in both C_p and C_o (ties kept once), sorted by C_p."""
-    pts = sorted(points, key=lambda p: (p.cost.att_min, p.cost.route_time_min))
+    """The points no other point beats in both C_p and C_o (pymoo's non-dominated sorting; of
+    equal points the first is kept), sorted by C_p."""
+    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+    if not points:
+        return []
+    F = np.array([(p.cost.att_min, p.cost.route_time_min) for p in points], dtype=float)
+    keep = NonDominatedSorting().do(F, only_non_dominated_front=True)
     out: list[FrontPoint] = []
-    best_co = math.inf
-    for p in pts:
-        if p.cost.route_time_min < best_co - 1e-9:
-            out.append(p)
-            best_co = p.cost.route_time_min
+    for i in sorted(keep, key=lambda i: (F[i, 0], F[i, 1], i)):
+        if not out or (F[i] != (out[-1].cost.att_min, out[-1].cost.route_time_min)).any():
+            out.append(points[i])
     return out
 
 
-def front_hypervolume(front: list[FrontPoint], ref: tuple[float, float]) -> float:
-    """Area dominated by the front up to `ref` (C_p, C_o); 0 for an empty front."""
-    hv, prev_co = 0.0, ref[1]
-    for p in front:  # sorted by C_p ascending, C_o descending
-        cp, co = p.cost.att_min, p.cost.route_time_min
-        if cp >= ref[0] or co >= prev_co:
-            continue
-        hv += (ref[0] - cp) * (prev_co - co)
-        prev_co = co
-    return hv
+def hypervolume(points, ref: tuple[float, float]) -> float:
+    """Area of the (C_p, C_o) `points` dominate up to `ref` (pymoo's indicator; points beyond
+    `ref` add nothing); 0 for none."""
+    from pymoo.indicators.hv import HV
+
+    F = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(HV(ref_point=np.asarray(ref, dtype=float))(F))
 

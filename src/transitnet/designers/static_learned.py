@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from transitnet.data.city import City, DesignConstraints
-from transitnet.designers.static_search import (RoutePool, StaticResult, StaticSearchConfig,
-                                                StaticSpace, budget_spent, static_genetic)
+from transitnet.designers.route_sets import Budget
+from transitnet.designers.static_moves import StaticSpace
+from transitnet.designers.static_pool import RoutePool
+from transitnet.designers.static_search import StaticResult, StaticSearchConfig, static_genetic
 from transitnet.errors import TransitnetError
 from transitnet.learn.static_policy import ChooserTrainer, StaticPolicyConfig
 from transitnet.network.static_eval import constraint_violations
@@ -49,23 +50,24 @@ class _LearnedRun:
     evaluations; every episode, training or sampling, is one evaluation)."""
 
     def __init__(self, city, constraints, search_cfg, seed, policy_cfg, pool):
-        self.t0 = time.perf_counter()
+        self.evals = 0
+        self.budget = Budget(search_cfg.time_budget_s, search_cfg.max_evaluations,
+                             lambda: self.evals)
         self.pool = pool or RoutePool(city, constraints, seed=seed)
         self.space = StaticSpace(city, constraints, search_cfg.weight,
                                  np.random.default_rng(seed), self.pool)
         self.tr = ChooserTrainer(city, constraints, search_cfg.weight, seed, policy_cfg,
                                  self.pool, self.space)
         self.cfg = search_cfg
-        self.evals = 0
         self.best = (None, None, math.inf)  # (routes, cost, objective)
         self.history: list[tuple[float, int, float]] = []
 
     @property
     def elapsed_s(self) -> float:
-        return time.perf_counter() - self.t0
+        return self.budget.elapsed_s
 
     def spent(self, share: float) -> bool:
-        return budget_spent(self.cfg, self.elapsed_s, self.evals, share)
+        return self.budget.spent(share)
 
     def consider(self, res, on_progress=None) -> None:
         self.evals += 1

@@ -37,12 +37,19 @@ def transit_components(city: City, routes) -> np.ndarray:
     lists = [r for r in as_stop_lists(routes) if len(r) > 0]
     if not lists:
         return np.full(n, -1, dtype=np.int64)
-    a = np.concatenate([np.asarray(r[:-1], dtype=np.int64) for r in lists])
-    b = np.concatenate([np.asarray(r[1:], dtype=np.int64) for r in lists])
-    g = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    stops = np.concatenate([np.asarray(r, dtype=np.int64) for r in lists])
+    within = np.ones(len(stops) - 1, dtype=bool)  # consecutive stops of one route
+    within[np.cumsum([len(r) for r in lists])[:-1] - 1] = False
+    a, b = stops[:-1][within], stops[1:][within]
+    # the CSR arrays built directly (a COO matrix's conversion cost more than the search on
+    # Mandl-sized cities, where the static searches call this per candidate)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+    g = sparse.csr_matrix((np.ones(len(a)), b[np.argsort(a, kind="stable")], indptr),
+                          shape=(n, n))
     _, labels = csgraph.connected_components(g, directed=False)
     covered = np.zeros(n, dtype=bool)
-    covered[np.concatenate([np.asarray(r, dtype=np.int64) for r in lists])] = True
+    covered[stops] = True
     return np.where(covered, labels, -1).astype(np.int64)
 
 

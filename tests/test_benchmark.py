@@ -152,7 +152,7 @@ def test_learned_designers_tables_and_files(tmp_path):
     (["--instances", "mandl", "--designers", "genetic,ppo"], "unknown designer 'ppo'"),
     (["--instances", "mandl", "--designers", "learned", "--objective", "pareto"],
      "the learned designers optimise one weighted objective"),
-    (["--instances", "mandl", "--objective", "both"], "--objective must be one of"),
+    (["--instances", "mandl", "--objective", "both"], "'--objective': 'both' is not one of 'passenger', 'operator', 'pareto'"),
     (["--instances", "mandl", "--budget-s", "5", "--budget-evals", "10"], "exactly one budget"),
     (["--instances", "mandl", "--budget-s", "inf"], "--budget-s must be in (0, 604,800], got inf"),
     (["--instances", "mandl", "--seeds", "0"], "--seeds must be in 1..1,000"),

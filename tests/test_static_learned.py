@@ -5,7 +5,6 @@ gives the same sets, training lowers the objective, and the GA with it as an ope
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -20,22 +19,9 @@ from transitnet.learn.static_policy import (ChooserTrainer, EpisodeState, Static
 from transitnet.network import RouteNetwork, static_evaluate
 from transitnet.network.static_eval import constraint_violations
 
-_C: dict = {}
-
-
-def city(name):
-    if name not in _C:
-        from transitnet.data import load_city
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            _C[name] = load_city(name)
-    return _C[name]
-
-
 @pytest.mark.parametrize("name", ["mandl", "mumford1"])
-def test_incremental_state_equals_recomputation(name):
-    c = city(name)
+def test_incremental_state_equals_recomputation(city_named, name):
+    c = city_named(name)
     pool = RoutePool(c, c.constraints)
     prob = StaticProblem(c, c.constraints, pool, 1.0)
     rng = np.random.default_rng(1)
@@ -62,14 +48,14 @@ def test_incremental_state_equals_recomputation(name):
     assert all((cover[list(pool.paths[i])] > 0).any() for i in allowed)
 
 
-def test_node_features_are_bounded():
-    x = node_features(city("mumford0"))
+def test_node_features_are_bounded(city_named):
+    x = node_features(city_named("mumford0"))
     assert x.shape == (30, 6) and np.isfinite(x).all()
     assert x[:, [0, 1, 4, 5]].max() == pytest.approx(1.0) and x[:, [0, 1, 4, 5]].min() >= 0
 
 
-def test_training_lowers_the_objective_on_mandl():
-    c = city("mandl")
+def test_training_lowers_the_objective_on_mandl(city_named):
+    c = city_named("mandl")
     pool = RoutePool(c, c.constraints, seed=0)
     space = StaticSpace(c, c.constraints, 1.0, np.random.default_rng(0), pool)
     tr = ChooserTrainer(c, c.constraints, 1.0, 0, StaticPolicyConfig(), pool, space)
@@ -86,8 +72,8 @@ def test_training_lowers_the_objective_on_mandl():
     assert all(p in pool.index for p in props)
 
 
-def test_learned_static_is_seeded_feasible_and_reevaluates():
-    c = city("mandl")
+def test_learned_static_is_seeded_feasible_and_reevaluates(city_named):
+    c = city_named("mandl")
     cfg = StaticSearchConfig(weight=1.0, time_budget_s=None, max_evaluations=400)
     a = learned_static(c, c.constraints, cfg, seed=2)
     b = learned_static(c, c.constraints, cfg, seed=2)
@@ -101,8 +87,8 @@ def test_learned_static_is_seeded_feasible_and_reevaluates():
     assert a.cost.att_min < 11.5  # random feasible Mandl sets are at 12–14
 
 
-def test_learned_genetic_is_feasible_and_seeded():
-    c = city("mandl")
+def test_learned_genetic_is_feasible_and_seeded(city_named):
+    c = city_named("mandl")
     cfg = StaticSearchConfig(weight=1.0, time_budget_s=None, max_evaluations=1500)
     a = learned_genetic(c, c.constraints, cfg, seed=1)
     b = learned_genetic(c, c.constraints, cfg, seed=1)

@@ -4,7 +4,6 @@ cover (property tests on the real instances)."""
 
 from __future__ import annotations
 
-import warnings
 
 import numpy as np
 import pytest
@@ -17,13 +16,10 @@ from transitnet.designers.static_moves import StaticSpace
 _SPACES: dict = {}
 
 
-def space(name, seed=0):
+def space(city_named, name, seed=0):
+    """The search space of a registry city (built once; `city_named`: the conftest fixture)."""
     if name not in _SPACES:
-        from transitnet.data import load_city
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            c = load_city(name)
+        c = city_named(name)
         _SPACES[name] = StaticSpace(c, c.constraints, 1.0, np.random.default_rng(seed))
     sp = _SPACES[name]
     sp.rng = np.random.default_rng(seed)
@@ -38,8 +34,8 @@ def is_route(sp, r) -> bool:
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(name=st.sampled_from(["mandl", "mumford0", "mumford1"]), seed=st.integers(0, 10_000))
-def test_one_route_moves_give_routes_in_bounds(name, seed):
-    sp = space(name, seed)
+def test_one_route_moves_give_routes_in_bounds(city_named, name, seed):
+    sp = space(city_named, name, seed)
     long = [p for p in sp.pool.paths if len(p) >= 4]
     r = long[seed % len(long)]
     changed = 0
@@ -53,8 +49,8 @@ def test_one_route_moves_give_routes_in_bounds(name, seed):
     assert changed > 0
 
 
-def test_shortcut_removes_a_node_between_adjacent_neighbours():
-    sp = space("mandl")
+def test_shortcut_removes_a_node_between_adjacent_neighbours(city_named):
+    sp = space(city_named, "mandl")
     c = sp.city
     # a route a-b-d where a, d are adjacent and b is a detour: the shortcut must drop b
     for a in range(c.n_nodes):
@@ -72,8 +68,8 @@ def test_shortcut_removes_a_node_between_adjacent_neighbours():
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(name=st.sampled_from(["mumford0", "mumford1"]), seed=st.integers(0, 10_000))
-def test_tail_exchange_keeps_the_covered_nodes_and_bounds(name, seed):
-    sp = space(name, seed)
+def test_tail_exchange_keeps_the_covered_nodes_and_bounds(city_named, name, seed):
+    sp = space(city_named, name, seed)
     routes = sp.random_set()
     assert routes is not None
     move = sp.tail_exchange(routes)
@@ -87,8 +83,8 @@ def test_tail_exchange_keeps_the_covered_nodes_and_bounds(name, seed):
     assert na not in rest and nb not in rest and na != nb
 
 
-def test_hand_made_tail_exchange():
-    sp = space("mandl")
+def test_hand_made_tail_exchange(city_named):
+    sp = space(city_named, "mandl")
     c = sp.city
     # two routes crossing at a node v: a1 v a2 and b1 v b2 swap to a1 v b2 / b1 v a2
     for v in range(c.n_nodes):
@@ -111,12 +107,12 @@ def test_hand_made_tail_exchange():
 
 
 @pytest.mark.parametrize("name, lb", [("mandl", 63.0), ("mumford0", 94.0)])
-def test_tree_set_runs_the_minimum_spanning_tree(name, lb):
+def test_tree_set_runs_the_minimum_spanning_tree(city_named, name, lb):
     """The operator lower bound of Mandl and Mumford0 (RESULTS.md: 63, 94) is the minimum
     spanning tree's time; the tree split into K paths reaches it and is feasible."""
     from transitnet.network.static_eval import StaticEvaluator, constraint_violations
 
-    sp = space(name, 3)
+    sp = space(city_named, name, 3)
     ev = StaticEvaluator(sp.city)
     for _ in range(3):
         t = sp.tree_set()
@@ -127,5 +123,6 @@ def test_tree_set_runs_the_minimum_spanning_tree(name, lb):
         assert len(links) == len(set(links)) == sp.n - 1  # each tree link run once
 
 
-def test_tree_set_is_none_when_routes_must_be_long():
-    assert space("mumford1").tree_set() is None  # L_min = 10: the tree's paths are shorter
+def test_tree_set_is_none_when_routes_must_be_long(city_named):
+    # L_min = 10: the tree's paths are shorter
+    assert space(city_named, "mumford1").tree_set() is None

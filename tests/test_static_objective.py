@@ -5,7 +5,6 @@ and the searches return only feasible sets that re-evaluate to their reported nu
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -25,19 +24,6 @@ from transitnet.network.static_eval import (StaticCost, StaticEvaluator, StaticO
                                             passenger_reference_min)
 
 KEYS = ("att_min", "d0", "d1", "d2", "d_un", "route_time_min")
-_CITIES: dict = {}
-
-
-def city(name):
-    if name not in _CITIES:
-        from transitnet.data import load_city
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            _CITIES[name] = load_city(name)
-    return _CITIES[name]
-
-
 def assert_same(a: dict, b: dict):
     for k in KEYS:
         if isinstance(b[k], float) and math.isnan(b[k]):
@@ -53,10 +39,10 @@ def published(data_dir):
     return parse_mumford_routes(f)
 
 
-def test_fast_and_incremental_match_static_evaluate_on_published_sets(published):
+def test_fast_and_incremental_match_static_evaluate_on_published_sets(city_named, published):
     assert len(published) == 10
     for s in published:
-        c = city(s.instance)
+        c = city_named(s.instance)
         routes = [[c.index_of[i] for i in r] for r in s.routes]
         ev = StaticEvaluator(c)
         ref = static_evaluate(c, RouteNetwork(c, routes))
@@ -67,10 +53,10 @@ def test_fast_and_incremental_match_static_evaluate_on_published_sets(published)
             assert_same(ev.with_route(ev.base_without(routes, k), routes[k]).to_dict(), ref)
 
 
-def test_published_values_through_the_fast_evaluator(published):
+def test_published_values_through_the_fast_evaluator(city_named, published):
     # Mumford 2013 Table IV, Mumford3 best for passengers: 31.44 / 6665 / d0 27.46 / d_un 2.81
     s = next(p for p in published if p.key == "mumford3-60-passenger")
-    c = city("mumford3")
+    c = city_named("mumford3")
     r = StaticEvaluator(c).evaluate([[c.index_of[i] for i in x] for x in s.routes])
     assert round(r.att_min, 2) == 31.44 and r.route_time_min == 6665
     assert round(r.d0, 2) == 27.46 and round(r.d_un, 2) == 2.81
@@ -90,8 +76,8 @@ def _walk(c, rng, length):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), name=st.sampled_from(["mandl", "mumford0"]),
        k_routes=st.integers(1, 8), length=st.integers(2, 9))
-def test_random_route_sets_full_and_incremental_agree(seed, name, k_routes, length):
-    c = city(name)
+def test_random_route_sets_full_and_incremental_agree(city_named, seed, name, k_routes, length):
+    c = city_named(name)
     rng = np.random.default_rng(seed)
     routes = [r for r in (_walk(c, rng, length) for _ in range(k_routes)) if r]
     if not routes:
@@ -108,9 +94,9 @@ def test_random_route_sets_full_and_incremental_agree(seed, name, k_routes, leng
     assert_same(inc.to_dict(), static_evaluate(c, RouteNetwork(c, changed)))
 
 
-def test_hand_computed_line():
+def test_hand_computed_line(city_named):
     # Mandl: the single route 1-2-3 (ids) serves only pairs among {1, 2, 3}; others unserved
-    c = city("mandl")
+    c = city_named("mandl")
     ix = c.index_of
     route = [ix["1"], ix["2"], ix["3"]]
     r = StaticEvaluator(c).evaluate([route])
@@ -127,14 +113,14 @@ def test_hand_computed_line():
     assert not r.connected and r.unserved_demand == pytest.approx(d.sum() - den)
 
 
-def test_references_are_the_lower_bounds_and_road_total():
-    assert passenger_reference_min(city("mandl")) == pytest.approx(10.0058, abs=5e-5)
-    assert passenger_reference_min(city("mumford0")) == pytest.approx(13.0121, abs=5e-5)
-    c = city("mandl")
+def test_references_are_the_lower_bounds_and_road_total(city_named):
+    assert passenger_reference_min(city_named("mandl")) == pytest.approx(10.0058, abs=5e-5)
+    assert passenger_reference_min(city_named("mumford0")) == pytest.approx(13.0121, abs=5e-5)
+    c = city_named("mandl")
     assert operator_reference_min(c) == pytest.approx(c.link_time.sum() / 60)
 
 
-def test_objective_normalisation_and_infeasible():
+def test_objective_normalisation_and_infeasible(city_named):
     obj = StaticObjective(0.25, cp_ref=10.0, co_ref=200.0)
     c = StaticCost(12.0, 90, 10, 0, 0, 100.0, 0.0, True)
     assert obj(c) == pytest.approx(0.25 * 1.2 + 0.75 * 0.5)
@@ -143,11 +129,11 @@ def test_objective_normalisation_and_infeasible():
     assert math.isinf(obj(StaticCost(12.0, 90, 10, 0, 0, 100.0, 0.0, False)))
     assert math.isinf(obj(StaticCost(12.0, 90, 0, 0, 10, 100.0, 5.0, True)))
     with pytest.raises(TransitnetError):
-        StaticObjective.for_city(city("mandl"), 1.5)
+        StaticObjective.for_city(city_named("mandl"), 1.5)
 
 
-def test_constraint_violations_name_each_rule(published):
-    c = city("mandl")
+def test_constraint_violations_name_each_rule(city_named, published):
+    c = city_named("mandl")
     cons = DesignConstraints(6, 2, 8)
     s = next(p for p in published if p.key == "mandl-6-passenger")
     good = [[c.index_of[i] for i in r] for r in s.routes]
@@ -173,8 +159,8 @@ def test_constraint_violations_name_each_rule(published):
 
 
 @pytest.mark.parametrize("name", ["mandl", "mumford1", "mumford3"])
-def test_pool_routes_meet_the_length_bounds(name):
-    c = city(name)
+def test_pool_routes_meet_the_length_bounds(city_named, name):
+    c = city_named(name)
     cons = c.constraints
     pool = RoutePool(c, cons)
     assert len(pool) > 0
@@ -196,15 +182,15 @@ def test_pool_routes_meet_the_length_bounds(name):
             assert cons.min_nodes <= len(r) <= cons.max_nodes and len(set(r)) == len(r)
 
 
-def test_pool_refuses_impossible_lengths():
-    c = city("mandl")
+def test_pool_refuses_impossible_lengths(city_named):
+    c = city_named("mandl")
     with pytest.raises(TransitnetError, match="no route of 16..20 nodes"):
         RoutePool(c, DesignConstraints(6, 16, 20))  # Mandl has 15 nodes
 
 
 @pytest.mark.parametrize("weight", [1.0, 0.0])
-def test_static_genetic_is_seeded_feasible_and_reevaluates(weight):
-    c = city("mandl")
+def test_static_genetic_is_seeded_feasible_and_reevaluates(city_named, weight):
+    c = city_named("mandl")
     cfg = StaticSearchConfig(weight=weight, time_budget_s=None, max_evaluations=3000)
     a = static_genetic(c, c.constraints, cfg, seed=3)
     b = static_genetic(c, c.constraints, cfg, seed=3)
@@ -218,8 +204,8 @@ def test_static_genetic_is_seeded_feasible_and_reevaluates(weight):
         assert a.cost.route_time_min <= 70  # LB_op 63
 
 
-def test_nsga_front_is_feasible_non_dominated_and_seeded():
-    c = city("mandl")
+def test_nsga_front_is_feasible_non_dominated_and_seeded(city_named):
+    c = city_named("mandl")
     cfg = StaticSearchConfig(time_budget_s=None, max_evaluations=1500)
     r = nsga_front(c, c.constraints, cfg, seed=1, population=20)
     r2 = nsga_front(c, c.constraints, cfg, seed=1, population=20)
@@ -232,10 +218,10 @@ def test_nsga_front_is_feasible_non_dominated_and_seeded():
         assert_same(p.cost.to_dict(), static_evaluate(c, RouteNetwork(c, p.routes)))
 
 
-def test_registered_static_genetic_designer():
+def test_registered_static_genetic_designer(city_named):
     from transitnet.designers import DesignConfig, GAConfig, design
 
-    c = city("mandl")
+    c = city_named("mandl")
     net = design("static_genetic", c, DesignConfig(ga=GAConfig(max_evaluations=400)), seed=0)
     net.validate(c.constraints)
     assert constraint_violations(c, [r.nodes for r in net.routes], c.constraints) == []

@@ -34,6 +34,11 @@ from pathlib import Path
 # Wall-clock and machine fields: removed from JSON/CSV before hashing (the rest must be equal).
 TIMING = re.compile(r"(^|_)(elapsed|wall|seconds|time_s|design_s|eval_s|duration|started|"
                     r"finished|timestamp|created|hostname|pid)($|_)|_s$|^s$")
+CHANGED_RECORDS = {"command", "city_fingerprint", "city_data"}
+"""Records of a run's inputs that issue 19 changed on purpose, left out of the digests: the
+reproducing command of `train` names its preset (`--preset long_rollout …`), and a training
+run's city fingerprint is the one of experiment and benchmark (`run_folder.city_fingerprint`)
+instead of its own short SHA-1. The trained parameters, metrics and checkpoints are compared."""
 KEEP = {"travel_time_min", "wait_time_min", "att_min", "route_time_min", "ga_seconds",
         "budget_s"}
 
@@ -113,8 +118,8 @@ def _clean(obj):
         if isinstance(obj.get("history"), list):  # [wall s, evaluations, value] per point
             obj = dict(obj, history=[h[1:] if isinstance(h, list) else h
                                      for h in obj["history"]])
-        return {k: _clean(v) for k, v in obj.items()
-                if k in KEEP or not TIMING.search(str(k).lower())}
+        return {k: _clean(v) for k, v in obj.items() if k not in CHANGED_RECORDS
+                and (k in KEEP or not TIMING.search(str(k).lower()))}
     if isinstance(obj, list):
         return [_clean(v) for v in obj]
     return obj
@@ -189,11 +194,16 @@ def _tensor_digest(path: Path) -> str:
             h.update(key.encode() + o.detach().cpu().contiguous().numpy().tobytes())
         elif isinstance(o, dict):
             for k in sorted(o, key=str):
-                if k in KEEP or not TIMING.search(str(k).lower()):
+                if k not in CHANGED_RECORDS and (k in KEEP or not TIMING.search(str(k).lower())):
                     walk(o[k], f"{key}/{k}")
         elif isinstance(o, (list, tuple)):
             for i, v in enumerate(o):
                 walk(v, f"{key}/{i}")
+        elif isinstance(o, str) and o.startswith("{"):  # a JSON record inside (policy meta)
+            try:
+                walk(_clean(json.loads(o)), key)
+            except ValueError:
+                h.update(f"{key}={o!r}".encode())
         elif isinstance(o, (str, int, float, bool, type(None))):
             h.update(f"{key}={o!r}".encode())
         else:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from transitnet import cli, cli_outputs
+from transitnet.cli.support import console as cli_console
 from transitnet.cli import app
 from transitnet.cli.errors import report_error
 from transitnet.data import load_city
@@ -43,8 +43,7 @@ CONTROL_NAMES = [("line\nbreak", "line\\nbreak"), ("tab\there", "tab\\there"),
 @pytest.fixture(autouse=True)
 def wide_consoles(monkeypatch):
     """Tables wide enough that no name is wrapped: the assertions look for whole names."""
-    for console in (cli.console, cli_outputs.console):
-        monkeypatch.setattr(console, "_width", 400)
+    monkeypatch.setattr(cli_console, "_width", 400)
 
 
 def make_city(tmp_path: Path, data_dir: Path, *, name=None, routes=None, folder="city",

@@ -13,14 +13,13 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from transitnet.cli.errors import user_errors
+from transitnet.cli.support import console
 from transitnet.cli.options import BusQueueing, City, FleetBudget, LinkTimes, Routes, UxsimSteps
 from transitnet.outputs.console_text import plain
 
-console = Console()
 export_app = typer.Typer(no_args_is_help=True, help="Export a route network to standard files.")
 
 

@@ -162,7 +162,7 @@ def _alive(pid: int, started_at: str) -> bool:
 
 
 def _exited_on_sigint(proc: subprocess.Popen) -> bool:
-    """Exit code 130 (cli_errors.EXIT_INTERRUPTED), or ended by SIGINT itself, which a shell
+    """Exit code 130 (cli.errors.EXIT_INTERRUPTED), or ended by SIGINT itself, which a shell
     reports as the same 130 (the interpreter does that when Ctrl-C comes in its own exit)."""
     from transitnet.cli.errors import EXIT_INTERRUPTED
 

@@ -55,4 +55,4 @@ class ExperimentInterrupted(TransitnetError):
 class DataWarning(UserWarning):
     """Something in a city's own data that was repaired, not refused (e.g. a route's stops that
     are not adjacent, expanded along the road). Python callers get an ordinary warning; the
-    command line shows each one once per command as one line `warning: …` (cli_errors)."""
+    command line shows each one once per command as one line `warning: …` (cli.errors)."""

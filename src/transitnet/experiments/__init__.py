@@ -1,7 +1,9 @@
 """Experiments: design with every designer, evaluate with the same simulation seeds, report.
 
 `run_experiment(out_dir, settings)` (or the CLI `transitnet experiment`) writes results.csv,
-summary.md, bars.png, maps/*.png and designs/*.json into out_dir; see `runner` for the
+summary.md, bars.png, maps/*.png and designs/*.json into out_dir; `grid` holds the settings
+and jobs, `results_table` results.csv, `pool` the worker processes, `reports` every report,
+`run_folder` the folder rules shared with `benchmark` and `training`. See `runner` for the
 guarantees: one running experiment per folder (an OS lock), every row computed from its saved
 design file, a resume only against the same inputs (experiment.json fingerprints the city data
 and every setting a row depends on), a damaged results.csv checked row by row.

@@ -150,6 +150,7 @@ def test_no_file_over_700_lines(name):
 
 def test_command_line_choices_are_the_library_lists():
     from transitnet.cli import options
+    from transitnet.data.synthetic import KINDS
     from transitnet.env.construction import INITS, MASK_RULES
     from transitnet.experiments.benchmark import OBJECTIVES
     from transitnet.experiments.training import PRESET_NAMES
@@ -162,6 +163,7 @@ def test_command_line_choices_are_the_library_lists():
     assert set(options.MODELS) == set(NAMED_MODELS)
     assert options.OBJECTIVES == tuple(OBJECTIVES)
     assert set(PRESET_NAMES) <= set(PPO_PRESETS)
+    assert options.SYNTHETIC_KINDS == KINDS
 
 
 def test_the_command_line_starts_without_the_heavy_dependencies():

@@ -46,3 +46,4 @@ MODELS = ("default", "paper")  # learn.model.NAMED_MODELS
 DEVICES = ("cpu", "cuda")
 MASK_RULES = ("paper", "fresh_first")  # env.construction.MASK_RULES
 OBJECTIVES = ("passenger", "operator", "pareto")  # experiments.benchmark.OBJECTIVES
+SYNTHETIC_KINDS = ("grid", "radial", "organic")  # data.synthetic.KINDS

@@ -9,6 +9,7 @@ SciPy csgraph, and cached on the instance.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -50,6 +51,18 @@ class DesignConstraints:
                 raise ValueError(f"{name} must be a whole number >= 1, got {plain_value(v)}")
         if self.min_nodes > self.max_nodes:
             raise ValueError(f"min_nodes {self.min_nodes} exceeds max_nodes {self.max_nodes}")
+
+    @classmethod
+    def for_size(cls, n_nodes: int) -> "DesignConstraints":
+        """The size rule for a city with no stated constraints (docs/model.md §2): Bloomington's
+        16 routes × 2–14 nodes at 143 nodes, scaled by √n — K = max(4, round(1.3 √n)),
+        L_max = max(4, round(√n) + 2), L_min = 2 — so that K · L_max stays ≈ 1.4–1.6 × n (from 30
+        nodes up) and
+        the routes can reach every node of a city of any size (16 × 14 for every city would
+        cover at most a quarter of a 1,000-node one)."""
+        root = math.sqrt(max(int(n_nodes), 1))
+        return cls(n_routes=max(4, round(1.3 * root)), min_nodes=2,
+                   max_nodes=max(4, round(root) + 2))
 
 
 @dataclass(frozen=True)

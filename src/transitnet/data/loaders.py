@@ -12,7 +12,7 @@ import math
 import os
 import re
 import warnings as _warnings
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -170,8 +170,8 @@ def load_city_folder(folder: str | Path, name: str | None = None, *,
                      warnings)
     demand = _read_demand(folder / "demand.csv", index, warnings)
     tc_index = _transit_center(transit_center, meta, index, folder, meta_path)
-    if constraints is None:
-        constraints = _constraints_from_metadata(meta, meta_path)
+    if constraints is None:  # city.json's, the size rule for what it leaves out
+        constraints = _constraints_from_metadata(meta, meta_path, n_nodes=len(index))
 
     city = City(name=name or _meta_text(meta, "name", meta_path) or _folder_name(folder),
                 node_ids=node_ids, xy=xy,
@@ -381,9 +381,10 @@ def _transit_center(override: str | None, meta: dict, index: dict[str, int], fol
     return index[tc]
 
 
-def _constraints_from_metadata(meta: dict, meta_path: Path) -> DesignConstraints:
+def _constraints_from_metadata(meta: dict, meta_path: Path, *, n_nodes: int) -> DesignConstraints:
     """city.json's "constraints" object: whole numbers >= 1 for n_routes, min_nodes, max_nodes
-    (any left out keep their defaults), min_nodes <= max_nodes."""
+    (any left out, or no city.json, take the size rule `DesignConstraints.for_size`),
+    min_nodes <= max_nodes."""
     c = meta.get("constraints", {})
     if not isinstance(c, dict):
         raise DataError(f"\"constraints\" must be an object like {{\"n_routes\": 16, "
@@ -402,7 +403,7 @@ def _constraints_from_metadata(meta: dict, meta_path: Path) -> DesignConstraints
                             file=str(meta_path), value=v)
         values[key] = int(v)
     try:
-        return DesignConstraints(**values)
+        return replace(DesignConstraints.for_size(n_nodes), **values)
     except ValueError as exc:
         raise DataError(f"constraints: {exc}", file=str(meta_path), value=c) from None
 

@@ -49,8 +49,9 @@ def city_metadata(city: City) -> dict:
     return {k: v for k, v in meta.items() if v is not None}
 
 
-def write_city_folder(city: City, out) -> Path:
-    """Write `city` into the new folder `out`; returns it."""
+def write_city_folder(city: City, out, *, extra_files: dict[str, str] | None = None) -> Path:
+    """Write `city` into the new folder `out` (and `extra_files`, name -> text, e.g. a build
+    report); returns it."""
     out = Path(out)
     if out.exists():
         raise TransitnetError(f"--out {out}: already exists; choose a new folder (a city folder "
@@ -66,6 +67,8 @@ def write_city_folder(city: City, out) -> Path:
             routes = [{"name": r.name, "nodes": city.ids(r.stops)} for r in city.existing_routes]
             (tmp / "existing_routes.json").write_text(json.dumps(routes, indent=1) + "\n")
         (tmp / "city.json").write_text(json.dumps(city_metadata(city), indent=2) + "\n")
+        for name, text in (extra_files or {}).items():
+            (tmp / name).write_text(text)
         os.chmod(tmp, 0o777 & ~_umask())
         os.replace(tmp, out)
     except BaseException:

@@ -31,6 +31,17 @@ day's ~2.5 trips per person made in the busiest hour, ~10 % of them, less walkin
 a stated assumption, overridable with --peak-trips)."""
 
 
+def default_mean_trip_s(cost_s: np.ndarray) -> float:
+    """The mean car trip the deterrence is calibrated to when none is given: 15 minutes, or
+    three quarters of the mean free-flow time between all pairs when the area is smaller (a
+    city-centre extract or a small synthetic city: trips there are shorter than a commute, and
+    without the cap β would be 0 — no deterrence at all)."""
+    c = np.asarray(cost_s, dtype=float)
+    finite = c[np.isfinite(c) & (c > 0)]
+    return min(DEFAULT_MEAN_TRIP_S, 0.75 * float(finite.mean())) if finite.size else \
+        DEFAULT_MEAN_TRIP_S
+
+
 def furness(productions: np.ndarray, attractions: np.ndarray, deterrence: np.ndarray, *,
             iterations: int = 200, tol: float = 1e-9) -> np.ndarray:
     """T = diag(a) F diag(b) with row sums `productions` and column sums `attractions`

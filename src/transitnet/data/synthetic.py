@@ -19,8 +19,8 @@ evaluator, environment and designers run on it unchanged. Three kinds:
 Road length = straight distance × a detour factor in [1.05, 1.25]; speeds 50 km/h (arterial) and
 30 km/h (local). Population: ≈ 1,000 inhabitants per node, denser near the centres; jobs
 concentrated in the centre (the transit centre is the node with the most jobs) and the secondary
-centres. Demand: the gravity model with a mean car trip of min(15 min, the city's mean shortest
-time), `PEAK_SHARE_OF_POPULATION` of the inhabitants per peak hour, drawn as whole trips
+centres. Demand: the gravity model with a mean car trip of `gravity.default_mean_trip_s` (15 min, or
+three quarters of the mean shortest time in a smaller city), `PEAK_SHARE_OF_POPULATION` of the inhabitants per peak hour, drawn as whole trips
 (multinomial, seeded). Constraints: `DesignConstraints.for_size`.
 """
 
@@ -34,7 +34,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import Delaunay, cKDTree
 
 from transitnet.data.city import City, DesignConstraints
-from transitnet.data.gravity import DEFAULT_MEAN_TRIP_S, PEAK_SHARE_OF_POPULATION, gravity_demand
+from transitnet.data.gravity import PEAK_SHARE_OF_POPULATION, default_mean_trip_s, gravity_demand
 from transitnet.errors import TransitnetError
 
 KINDS = ("grid", "radial", "organic")
@@ -225,7 +225,7 @@ def generate_city(n_nodes: int, seed: int = 0, kind: str = "organic", *,
                 constraints=DesignConstraints.for_size(n), source=f"generated:{kind}:{n}:{seed}")
     cost = City(**road, demand=np.zeros((n, n))).shortest_time
     pop, jobs = _people_and_jobs(xy, rng)
-    mean_trip = min(DEFAULT_MEAN_TRIP_S, float(cost[np.isfinite(cost) & (cost > 0)].mean()))
+    mean_trip = default_mean_trip_s(cost)
     total = PEAK_SHARE_OF_POPULATION * float(pop.sum())
     expected, _ = gravity_demand(pop, jobs, cost, total=total, mean_trip_s=mean_trip)
     trips = rng.multinomial(int(round(total)), expected.ravel() / expected.sum())

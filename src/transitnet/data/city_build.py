@@ -1,0 +1,307 @@
+"""A city folder from what a planner has: an OSM extract, the agency's GTFS feed, zone data
+(`transitnet city build`).
+
+- **Road graph**: `data.osm.road_graph` (design nodes ≈ `--node-spacing` apart, metres in UTM).
+- **Existing routes** (`--gtfs`): the feed's routes of the chosen modes (bus: route_type 3 and
+  the extended 7xx types; rail and metro are counted and left out), per route and direction the
+  stop pattern with the most trips (one pattern when it runs both ways), its stops matched to the
+  nearest design node within `max_stop_distance_m` (stops outside the study area or farther are
+  cut: a route is kept as its part inside, consecutive repeats merged; with fewer than two stops
+  inside it is dropped, with the reason); the peak headway from frequencies.txt (07:00–09:00) or
+  from the departures in stop_times.txt. The transit centre is the node with the most departures.
+- **Demand** (`--zones`): points or polygons with `population` (and `jobs`) in any file
+  GeoPandas reads, or a CSV with lon/lat columns; points go to the nearest design node (dropped,
+  with a count, when farther than 2 × the node spacing), polygons are shared by the nodes inside
+  them; then the gravity model (`data.gravity`) on free-flow car times, scaled to `--peak-trips`
+  (default: `PEAK_SHARE_OF_POPULATION` of the population), rounded to whole trips by the
+  largest-remainder rule (deterministic).
+- **Constraints**: from the matched bus routes (their number, their length range) when there are
+  any, else the size rule; the options override.
+
+`build_city` returns the `City` and a report; the command writes it with `write_city_folder` (a
+temporary folder moved into place: a failed build leaves nothing behind).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from transitnet.data.city import City, DesignConstraints, ExistingRoute
+from transitnet.data.gravity import PEAK_SHARE_OF_POPULATION, default_mean_trip_s, gravity_demand
+from transitnet.data.osm import DEFAULT_NODE_SPACING_M, road_graph
+from transitnet.errors import DataError, TransitnetError
+
+BUS_TYPES = {3} | set(range(700, 800))
+MODES = {"bus": BUS_TYPES, "tram": {0, 900}, "metro": {1, 401, 402}, "rail": {2, 100, 101, 102,
+                                                                               106, 109},
+         "ferry": {4, 1200}, "trolleybus": {11, 800}}
+DEFAULT_MAX_STOP_DISTANCE_M = 400.0
+PEAK = (7 * 3600, 9 * 3600)
+
+
+@dataclass
+class BuildReport:
+    road: dict = field(default_factory=dict)
+    routes_kept: list = field(default_factory=list)  # (name, stops inside, stops cut, headway)
+    routes_dropped: list = field(default_factory=list)  # (name, reason)
+    routes_other_modes: int = 0
+    zones_used: int = 0
+    zones_dropped: int = 0
+    population: float = 0.0
+    jobs: float = 0.0
+    peak_trips: float = 0.0
+    beta_per_s: float = 0.0
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _largest_remainder(expected: np.ndarray, total: int) -> np.ndarray:
+    flat = expected.ravel()
+    floor = np.floor(flat)
+    rest = int(total - floor.sum())
+    if rest > 0:
+        order = np.argsort(-(flat - floor), kind="stable")[:rest]
+        floor[order] += 1
+    return floor.reshape(expected.shape)
+
+
+def read_zones(path, crs: str):
+    """(x, y, population, jobs or None, polygons or None) of a zones file, in `crs`."""
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("zones file not found", file=str(path))
+    polygons = None
+    if path.suffix.lower() == ".csv":
+        df = pd.read_csv(path)
+        cols = {c.lower(): c for c in df.columns}
+        if "lon" in cols and "lat" in cols:
+            from pyproj import Transformer
+
+            x, y = Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(
+                df[cols["lon"]].to_numpy(float), df[cols["lat"]].to_numpy(float))
+        elif "x" in cols and "y" in cols:
+            x, y = df[cols["x"]].to_numpy(float), df[cols["y"]].to_numpy(float)
+        else:
+            raise DataError("a zones CSV needs lon/lat (or x/y) columns", file=str(path))
+    else:
+        import geopandas as gpd
+
+        try:
+            gdf = gpd.read_file(path)
+        except Exception as exc:  # noqa: BLE001 - GDAL's errors are of many kinds
+            raise DataError(f"not a file GeoPandas reads: {str(exc)[:160]}", file=str(path)) \
+                from None
+        if gdf.crs is None:
+            gdf = gdf.set_crs("EPSG:4326")
+        gdf = gdf.to_crs(crs)
+        df = gdf
+        cols = {c.lower(): c for c in df.columns}
+        pts = gdf.geometry.representative_point()
+        x, y = pts.x.to_numpy(), pts.y.to_numpy()
+        if not (gdf.geometry.geom_type == "Point").all():
+            polygons = gdf.geometry
+    if "population" not in cols:
+        raise DataError("zones need a population column", file=str(path))
+    pop = pd.to_numeric(df[cols["population"]], errors="coerce").fillna(0).to_numpy(float)
+    jobs = (pd.to_numeric(df[cols["jobs"]], errors="coerce").fillna(0).to_numpy(float)
+            if "jobs" in cols else None)
+    if (pop < 0).any() or (jobs is not None and (jobs < 0).any()):
+        raise DataError("population and jobs must not be negative", file=str(path))
+    return np.asarray(x), np.asarray(y), pop, jobs, polygons
+
+
+def zone_weights(xy_nodes: np.ndarray, zones, spacing: float, report: BuildReport):
+    """Population and jobs per design node."""
+    from scipy.spatial import cKDTree
+
+    x, y, pop, jobs, polygons = zones
+    n = len(xy_nodes)
+    p_node, j_node = np.zeros(n), np.zeros(n)
+    tree = cKDTree(xy_nodes)
+    if polygons is not None:
+        from shapely import points
+
+        node_pts = points(xy_nodes)
+    used = 0
+    for k in range(len(x)):
+        inside = None
+        if polygons is not None and polygons.iloc[k].geom_type != "Point":
+            inside = np.flatnonzero(polygons.iloc[k].contains(node_pts))
+        if inside is None or len(inside) == 0:
+            d, i = tree.query((x[k], y[k]))
+            if d > 2 * spacing:
+                continue
+            inside = np.array([i])
+        used += 1
+        p_node[inside] += pop[k] / len(inside)
+        if jobs is not None:
+            j_node[inside] += jobs[k] / len(inside)
+    report.zones_used, report.zones_dropped = used, len(x) - used
+    if used == 0 or p_node.sum() <= 0:
+        raise DataError("no zone with population lies on the road graph (all farther than "
+                        f"{2 * spacing:.0f} m from a design node)")
+    return p_node, (j_node if jobs is not None and j_node.sum() > 0 else p_node.copy())
+
+
+def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None,
+                report: BuildReport):
+    """(ExistingRoute-like tuples (name, node stops, headway_s), departures per node)."""
+    from pyproj import Transformer
+    from scipy.spatial import cKDTree
+
+    from transitnet.outputs.gtfs import read_feed
+    from transitnet.outputs.gtfs_import import trip_patterns
+
+    limit = DEFAULT_MAX_STOP_DISTANCE_M if max_stop_distance_m is None else max_stop_distance_m
+    feed = read_feed(path)
+    patterns = trip_patterns(feed)
+    wanted = set().union(*(MODES[m] for m in modes))
+    rtype = {str(r): int(t) for r, t in zip(feed.routes["route_id"], feed.routes["route_type"])}
+    direction = {}
+    if "direction_id" in feed.trips.columns:
+        direction = {str(t): d for t, d in zip(feed.trips["trip_id"], feed.trips["direction_id"])}
+    stops = feed.stops.set_index(feed.stops["stop_id"].astype(str))
+    sx, sy = Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(
+        stops["stop_lon"].to_numpy(float), stops["stop_lat"].to_numpy(float))
+    dist, nearest = cKDTree(xy_nodes).query(np.column_stack([sx, sy]))
+    stop_node = {sid: (int(j), float(d)) for sid, j, d in zip(stops.index, nearest, dist)}
+    by_route: dict = {}
+    other_routes = set()
+    for p in patterns:
+        if rtype.get(p.route_id) not in wanted:
+            other_routes.add(p.route_id)
+            continue
+        by_route.setdefault(p.route_id, []).append(p)
+    report.routes_other_modes = len(other_routes)
+    out, departures = [], np.zeros(len(xy_nodes))
+    for rid, ps in by_route.items():
+        best: dict = {}
+        for p in ps:
+            d = direction.get(p.trip_ids[0], 0)
+            if d not in best or len(p.trip_ids) > len(best[d].trip_ids):
+                best[d] = p
+        chosen = [best[d] for d in sorted(best, key=str)]
+        if len(chosen) > 1 and chosen[0].both_directions:
+            chosen = chosen[:1]
+        for p in chosen:
+            nodes, cut = [], 0
+            for sid in p.stop_ids:
+                j, d = stop_node.get(sid, (None, np.inf))
+                if j is None or d > limit:
+                    cut += 1
+                    continue
+                if not nodes or nodes[-1] != j:
+                    nodes.append(j)
+            name = p.name
+            if len(set(nodes)) < 2:
+                report.routes_dropped.append((name, f"{len(set(nodes))} stop(s) within "
+                                              f"{limit:.0f} m of the road graph"))
+                continue
+            head = _peak_headway(feed, p)
+            out.append((name, nodes, head))
+            report.routes_kept.append((name, len(nodes), cut, head))
+            per_h = 3600.0 / head if head else len(p.trip_ids)
+            for j in set(nodes):
+                departures[j] += per_h
+    if not out:
+        why = ("no route of the modes " + ", ".join(modes) if not by_route
+               else "no route with two stops inside the road graph")
+        raise DataError(f"GTFS feed: {why}", file=str(path))
+    return out, departures
+
+
+def _peak_headway(feed, pattern) -> float | None:
+    """Seconds between departures of the pattern in 07:00–09:00 (frequencies.txt, else the
+    first stops' departure times); None when it does not run then."""
+    fq = feed.frequencies
+    if fq is not None and len(fq):
+        rows = fq[fq["trip_id"].astype(str).isin(pattern.trip_ids)]
+        hs = [int(h) for s, e, h in zip(rows["start_time"], rows["end_time"], rows["headway_secs"])
+              if _secs(s) < PEAK[1] and _secs(e) > PEAK[0]]
+        if hs:
+            return float(np.median(hs))
+    st = feed.stop_times
+    first = st[st["trip_id"].astype(str).isin(pattern.trip_ids)].sort_values("stop_sequence") \
+        .groupby("trip_id").head(1)
+    times = sorted(t for t in (_secs(v) for v in first["departure_time"]) if PEAK[0] <= t < PEAK[1])
+    return (PEAK[1] - PEAK[0]) / len(times) if times else None
+
+
+def _secs(v) -> float:
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return float(v)
+    h, m, s = (int(x) for x in str(v).split(":"))
+    return h * 3600.0 + m * 60.0 + s
+
+
+def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=None,
+               peak_trips=None, node_spacing_m=DEFAULT_NODE_SPACING_M, crs=None,
+               n_routes=None, min_nodes=None, max_nodes=None, progress=None):
+    """(City, BuildReport) from the inputs (see the module docstring)."""
+    say = progress or (lambda stage: None)
+    report = BuildReport()
+    g = road_graph(osm, bbox=bbox, node_spacing_m=node_spacing_m, crs=crs, progress=say)
+    report.road = g.report
+    n = len(g.xy)
+    ids = [str(i + 1) for i in range(n)]
+    road = dict(name=name, node_ids=ids, xy=g.xy, link_ends=g.link_ends,
+                link_length=g.link_length, link_speed=g.link_speed,
+                link_names=[f"l{k + 1}" for k in range(len(g.link_ends))], crs=g.crs)
+    base = City(**road, demand=np.zeros((n, n)))
+    routes, departures, timezone = [], None, None
+    if gtfs is not None:
+        say("matching GTFS routes")
+        routes, departures = gtfs_routes(gtfs, g.xy, g.crs, modes=modes, report=report)
+        from transitnet.outputs.gtfs import read_feed
+
+        agency = read_feed(gtfs).agency
+        if agency is not None and "agency_timezone" in agency.columns and len(agency):
+            timezone = str(agency["agency_timezone"].iloc[0])
+    demand = np.zeros((n, n))
+    jobs = None
+    if zones is not None:
+        say("demand (gravity model)")
+        pop, jobs = zone_weights(g.xy, read_zones(zones, g.crs), node_spacing_m, report)
+        total = float(peak_trips) if peak_trips is not None else PEAK_SHARE_OF_POPULATION * pop.sum()
+        if not np.isfinite(total) or total <= 0:
+            raise TransitnetError(f"--peak-trips must be positive, got {peak_trips!r}")
+        cost = base.shortest_time
+        expected, beta = gravity_demand(pop, jobs, cost, total=total,
+                                        mean_trip_s=default_mean_trip_s(cost))
+        demand = _largest_remainder(expected, int(round(total)))
+        report.population, report.jobs = float(pop.sum()), float(jobs.sum())
+        report.peak_trips, report.beta_per_s = float(demand.sum()), float(beta)
+    existing = []
+    for rname, nodes, _head in routes:
+        path = [nodes[0]]
+        for a, b in zip(nodes, nodes[1:]):
+            path += base.shortest_path(a, b)[1:]
+        existing.append(ExistingRoute(rname, tuple(nodes), tuple(path), source="gtfs"))
+    if routes:
+        lengths = [len(nodes) for _, nodes, _ in routes]
+        cons = DesignConstraints(len(routes), max(2, min(lengths)), max(lengths))
+    else:
+        cons = DesignConstraints.for_size(n)
+    over = {k: v for k, v in (("n_routes", n_routes), ("min_nodes", min_nodes),
+                              ("max_nodes", max_nodes)) if v is not None}
+    try:
+        from dataclasses import replace
+
+        cons = replace(cons, **over)
+    except ValueError as exc:
+        raise TransitnetError(f"design constraints: {exc}") from None
+    if departures is not None and departures.max() > 0:
+        center = int(np.argmax(departures))
+    elif jobs is not None:
+        center = int(np.argmax(jobs))
+    else:
+        center = None
+    city = City(**road, demand=demand, existing_routes=existing, transit_center=center,
+                constraints=cons, timezone=timezone, source=str(osm))
+    return city, report

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 import typer
 from rich.table import Table
@@ -80,6 +80,87 @@ def city_generate(nodes: int = typer.Option(..., "--nodes", help="nodes of the c
     c = generate_city(nodes, seed, kind)
     write_city_folder(c, out)
     console.print(summary_table(c.summary()))
+    console.print(plain(f"wrote {out}; use it as --city {out}"), soft_wrap=True)
+
+
+@city_app.command("build")
+@user_errors
+def city_build(osm: str = typer.Option(..., "--osm", help="OpenStreetMap extract: .osm.pbf or .osm"),
+               out: str = typer.Option(..., "--out", help="the city folder to write (new)"),
+               bbox: Optional[str] = typer.Option(
+                   None, "--bbox", help="W,S,E,N in degrees (default: the data's extent)"),
+               gtfs: Optional[str] = typer.Option(None, "--gtfs", help="the agency's GTFS feed "
+                                                  "(.zip): existing routes, transit centre"),
+               modes: str = typer.Option("bus", "--modes", help="comma-separated GTFS modes to "
+                                         "keep: bus, trolleybus, tram, metro, rail, ferry"),
+               zones: Optional[str] = typer.Option(
+                   None, "--zones", help="zones with population (and jobs): CSV with lon/lat, "
+                   "GeoPackage, GeoJSON, Shapefile"),
+               peak_trips: Optional[float] = typer.Option(
+                   None, "--peak-trips", help="peak-hour trips in all (default: 5 % of the "
+                   "population)"),
+               node_spacing: float = typer.Option(300.0, "--node-spacing",
+                                                  help="metres between design nodes"),
+               n_routes: Optional[int] = typer.Option(None, "--n-routes", help="routes K"),
+               min_nodes: Optional[int] = typer.Option(None, "--min-nodes"),
+               max_nodes: Optional[int] = typer.Option(None, "--max-nodes"),
+               crs: Optional[str] = typer.Option(None, "--crs", help="metric CRS of x/y "
+                                                 "(default: the UTM zone of the centroid)"),
+               name: Optional[str] = typer.Option(None, "--name", help="city name (default: "
+                                                  "the folder's)")):
+    """A city folder from open data: the OSM road graph, GTFS routes, zone demand (gravity)."""
+    import json
+    from pathlib import Path
+
+    from rich.status import Status
+
+    from transitnet.data.city_build import MODES, build_city
+    from transitnet.data.city_folder import write_city_folder
+
+    box = None
+    if bbox is not None:
+        try:
+            box = tuple(float(v) for v in bbox.split(","))
+        except ValueError:
+            box = ()
+        if len(box) != 4 or not (-180 <= box[0] < box[2] <= 180 and -90 <= box[1] < box[3] <= 90):
+            raise TransitnetError(f"--bbox must be W,S,E,N in degrees (W < E, S < N), got "
+                                  f"{bbox!r}")
+    mode_list = tuple(m.strip() for m in modes.split(",") if m.strip())
+    unknown = [m for m in mode_list if m not in MODES]
+    if unknown or not mode_list:
+        raise TransitnetError(f"--modes: unknown mode {(unknown or [modes])[0]!r}; choose from "
+                              f"{', '.join(MODES)}")
+    if not 20 <= node_spacing <= 5000:
+        raise TransitnetError(f"--node-spacing must be in 20..5000 m, got {node_spacing:g}")
+    if Path(out).exists():
+        raise TransitnetError(f"--out {out}: already exists; choose a new folder")
+    with Status("reading OSM", console=console) as status:
+        c, report = build_city(osm=osm, name=name or Path(out).name, bbox=box, gtfs=gtfs,
+                               modes=mode_list, zones=zones, peak_trips=peak_trips,
+                               node_spacing_m=node_spacing, crs=crs, n_routes=n_routes,
+                               min_nodes=min_nodes, max_nodes=max_nodes,
+                               progress=lambda stage: status.update(stage))
+    write_city_folder(c, out, extra_files={
+        "build_report.json": json.dumps(report.to_json(), indent=1, default=str) + "\n"})
+    console.print(summary_table(c.summary()))
+    r = report.road
+    lines = [f"road graph: {r['design_nodes']} design nodes ~{r['node_spacing_m']:g} m apart, "
+             f"{r['design_links']} links, from {r['osm_ways']} drivable OSM ways; "
+             f"{r['dropped_not_strongly_connected']} of {r['osm_nodes_in_bbox']} street nodes "
+             f"dropped (not strongly connected); CRS {c.crs}"]
+    if gtfs:
+        cut = sum(1 for k in report.routes_kept if k[2])
+        lines.append(f"GTFS: {len(report.routes_kept)} route patterns matched ({cut} cut to the "
+                     f"study area), {len(report.routes_dropped)} dropped, "
+                     f"{report.routes_other_modes} routes of other modes left out")
+        lines += [f"  dropped {n}: {why}" for n, why in report.routes_dropped]
+    if zones:
+        lines.append(f"demand: {report.peak_trips:,.0f} trips/h from {report.zones_used} zones "
+                     f"({report.zones_dropped} off the road graph), population "
+                     f"{report.population:,.0f}, jobs {report.jobs:,.0f}")
+    for line in lines:
+        console.print(plain(line), soft_wrap=True)
     console.print(plain(f"wrote {out}; use it as --city {out}"), soft_wrap=True)
 
 

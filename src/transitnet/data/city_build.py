@@ -233,6 +233,35 @@ def _peak_headway(feed, pattern) -> float | None:
     return (PEAK[1] - PEAK[0]) / len(times) if times else None
 
 
+def simple_route(city: City, stops: list[int]) -> tuple[list[int], list[int]]:
+    """(stops, road path) of a matched stop sequence made a simple path, as routes must be
+    (docs/model.md §3): consecutive stops joined by the shortest road path, and wherever the
+    path comes back to a node it passed, the loop between the two visits cut out (with the
+    stops on it: a bus route that loops in the feed is the loop-free part of it here)."""
+    stops = list(stops)
+    while len(stops) >= 2:
+        path, at = [stops[0]], [0]
+        for a, b in zip(stops, stops[1:]):
+            path += city.shortest_path(a, b)[1:]
+            at.append(len(path) - 1)
+        first: dict = {}
+        loop = None
+        for k, node in enumerate(path):
+            if node in first:
+                loop = (first[node], k)
+                break
+            first[node] = k
+        if loop is None:
+            return stops, path
+        i, k = loop  # path[i] == path[k]: the route is back where it was
+        keep = [(p, s) for s, p in zip(stops, at) if not i < p <= k]
+        if path[i] not in {s for _, s in keep}:  # where the loop closes: a stop, the route goes on
+            keep.append((i, path[i]))
+        # the path from path[i] on is the old one from path[k]: each pass is strictly shorter
+        stops = [s for _, s in sorted(keep)]
+    return stops, stops[:1]
+
+
 def _secs(v) -> float:
     if isinstance(v, (int, float, np.integer, np.floating)):
         return float(v)
@@ -277,12 +306,16 @@ def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=No
         demand = _largest_remainder(expected, int(round(total)))
         report.population, report.jobs = float(pop.sum()), float(jobs.sum())
         report.peak_trips, report.beta_per_s = float(demand.sum()), float(beta)
-    existing = []
-    for rname, nodes, _head in routes:
-        path = [nodes[0]]
-        for a, b in zip(nodes, nodes[1:]):
-            path += base.shortest_path(a, b)[1:]
-        existing.append(ExistingRoute(rname, tuple(nodes), tuple(path), source="gtfs"))
+    existing, kept = [], []
+    for rname, nodes, head in routes:
+        stops, path = simple_route(base, nodes)
+        if len(stops) < 2:
+            report.routes_dropped.append((rname, "fewer than two stops once its loops are cut"))
+            report.routes_kept = [k for k in report.routes_kept if k[0] != rname]
+            continue
+        existing.append(ExistingRoute(rname, tuple(stops), tuple(path), source="gtfs"))
+        kept.append((rname, stops, head))
+    routes = kept
     if routes:
         lengths = [len(nodes) for _, nodes, _ in routes]
         cons = DesignConstraints(len(routes), max(2, min(lengths)), max(lengths))

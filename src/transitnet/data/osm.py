@@ -212,9 +212,9 @@ def _design_graph(g, spacing: float):
     """Design nodes about `spacing` apart from a projected, strongly connected street graph:
     the street nodes are binned into square cells of `spacing`; each cell's design node is its
     street node nearest the cell's node centroid; two design nodes are linked when a street
-    runs between their cells, with the length of the shortest drive between them (either
-    direction, the design graph is undirected) and its free-flow speed (that length over the
-    quickest drive's time). Contracting cells keeps the graph connected."""
+    runs between their cells, with the length of the shortest drive between them (the shorter
+    direction: the design graph is undirected) and its free-flow speed (that drive's length
+    over its time). Contracting cells keeps the graph connected."""
     from scipy import sparse
     from scipy.sparse import csgraph
 
@@ -249,21 +249,37 @@ def _design_graph(g, spacing: float):
         if ci != cj:
             pairs.add((min(ci, cj), max(ci, cj)))
     n = len(nodes)
-    by_len = sparse.csr_matrix((w_len, (u, v)), shape=(n, n))
-    by_time = sparse.csr_matrix((w_time, (u, v)), shape=(n, n))
-    limit = 8.0 * spacing
-    d_len = csgraph.dijkstra(by_len, directed=True, indices=rep, limit=limit)
-    d_time = csgraph.dijkstra(by_time, directed=True, indices=rep, limit=limit / 2.0)
+    shortest: dict = {}  # per directed street pair, its shortest edge (a COO matrix would sum)
+    for a, b, length, time_s in zip(u, v, w_len, w_time):
+        if (a, b) not in shortest or length < shortest[(a, b)][0]:
+            shortest[(a, b)] = (length, time_s)
+    uu, vv = zip(*shortest)
+    by_len = sparse.csr_matrix(([shortest[k][0] for k in shortest], (uu, vv)), shape=(n, n))
+    dist, pred = csgraph.dijkstra(by_len, directed=True, indices=rep, limit=8.0 * spacing,
+                                  return_predecessors=True)
+
+    def drive(ci: int, cj: int):
+        """(length, time) of the shortest drive from rep[ci] to rep[cj], None if beyond."""
+        target = rep[cj]
+        if not np.isfinite(dist[ci, target]):
+            return None
+        time_s, node = 0.0, target
+        while node != rep[ci]:
+            prev = pred[ci, node]
+            time_s += shortest[(prev, node)][1]
+            node = prev
+        return float(dist[ci, target]), time_s
+
     ends, lengths, speeds = [], [], []
     for ci, cj in sorted(pairs):
-        length = min(d_len[ci, rep[cj]], d_len[cj, rep[ci]])
-        time_s = min(d_time[ci, rep[cj]], d_time[cj, rep[ci]])
-        if not np.isfinite(length):
-            length = float(np.hypot(*(pos[rep[ci]] - pos[rep[cj]])))  # a long street: its chord
-        if not np.isfinite(time_s) or time_s <= 0:
+        options = [d for d in (drive(ci, cj), drive(cj, ci)) if d is not None]
+        if options:
+            length, time_s = min(options)
+        else:  # a long street without intersections: its chord at a town speed
+            length = float(np.hypot(*(pos[rep[ci]] - pos[rep[cj]])))
             time_s = length / (30 / 3.6)
         ends.append((ci, cj))
         lengths.append(max(float(length), 1.0))
-        speeds.append(float(np.clip(length / time_s, 1.0, 70.0)))
+        speeds.append(float(np.clip(length / max(time_s, 1e-6), 1.0, 70.0)))
     return (pos[rep], np.array(ends, dtype=np.int64).reshape(-1, 2), np.array(lengths),
             np.array(speeds))

@@ -41,6 +41,9 @@ def measure(spec: str, runs: int) -> dict:
     t0 = time.perf_counter()
     if spec == "bloomington":
         city = load_city("bloomington")
+    elif not spec.isdigit():  # a city folder (e.g. one built by `transitnet city build`)
+        t0 = time.perf_counter()
+        city = load_city_folder(spec)
     else:
         with tempfile.TemporaryDirectory() as tmp:
             folder = write_city_folder(generate_city(int(spec), 0, "organic"), Path(tmp) / "c")
@@ -84,7 +87,7 @@ def main(argv=None):
         print(json.dumps(measure(a.one, a.runs)))
         return
     rows = []
-    for spec in ["bloomington", *a.sizes.split(",")]:
+    for spec in ["bloomington", *[x for x in a.sizes.split(",") if x]]:
         p = subprocess.run([sys.executable, __file__, "--one", spec, "--runs", str(a.runs)],
                            capture_output=True, text=True, check=True)
         rows.append(json.loads(p.stdout.strip().splitlines()[-1]))

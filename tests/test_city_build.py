@@ -193,3 +193,45 @@ def test_sao_paulo_bad_gtfs_and_zones_are_one_line(spo, data_dir, tmp_path):
         r = runner.invoke(app, [*base, *args, *out])
         assert r.exit_code == 2 and needle in r.output and "Traceback" not in r.output, r.output
         assert not (tmp_path / "c").exists()
+
+
+def _lonlat(e, n):
+    return LON0 + e * DEG_LON, LAT0 + n * DEG_LAT
+
+
+def test_od_files_and_polygon_zones_on_the_small_town(tmp_path):
+    import geopandas as gpd
+    from shapely.geometry import box
+
+    from transitnet.data.city_build import build_city
+
+    town = _town(tmp_path)
+    zones = tmp_path / "zones.csv"
+    rows = ["id,lon,lat,population,jobs"]
+    for zid, (e, n) in (("a", (200, 0)), ("b", (0, 200)), ("c", (400, 200))):
+        lon, lat = _lonlat(e, n)
+        rows.append(f"{zid},{lon:.8f},{lat:.8f},100,10")
+    zones.write_text("\n".join(rows) + "\n")
+    od = tmp_path / "od.csv"
+    od.write_text("orig,dest,trips\na,b,12\nb,c,5\na,a,7\n")
+    c, rep = build_city(osm=town, name="town", zones=zones, od=od, node_spacing_m=50.0)
+    assert c.total_demand == 17  # a -> a is no trip between nodes
+    (od2 := tmp_path / "bad.csv").write_text("orig,dest,trips\na,z,1\n")
+    with pytest.raises(DataError, match="unknown zone 'z'"):
+        build_city(osm=town, name="town", zones=zones, od=od2, node_spacing_m=50.0)
+    # points: one trip pair on the graph, one far away (dropped, counted)
+    (od3 := tmp_path / "pts.csv").write_text(
+        "orig_lon,orig_lat,dest_lon,dest_lat,trips\n"
+        "%.8f,%.8f,%.8f,%.8f,9\n%.8f,%.8f,%.8f,%.8f,4\n"
+        % (*_lonlat(0, 200), *_lonlat(400, 200), *_lonlat(5000, 5000), *_lonlat(0, 200)))
+    c, rep = build_city(osm=town, name="town", od=od3, node_spacing_m=50.0)
+    assert c.total_demand == 9 and rep.zones_dropped == 1
+    # one polygon round the whole town: its population is shared by the 5 design nodes
+    poly = tmp_path / "zones.geojson"
+    lo, hi = _lonlat(-100, -100), _lonlat(500, 500)
+    gpd.GeoDataFrame({"population": [1000.0]}, geometry=[box(*lo, *hi)],
+                     crs="EPSG:4326").to_file(poly, driver="GeoJSON")
+    c, rep = build_city(osm=town, name="town", zones=poly, node_spacing_m=50.0)
+    assert rep.zones_used == 1 and rep.population == pytest.approx(1000)
+    assert c.total_demand == 50  # 5 % of 1,000 in the peak hour
+    assert (c.origin_totals > 0).sum() == 5  # every node of the polygon produces trips

@@ -96,6 +96,9 @@ def city_build(osm: str = typer.Option(..., "--osm", help="OpenStreetMap extract
                zones: Optional[str] = typer.Option(
                    None, "--zones", help="zones with population (and jobs): CSV with lon/lat, "
                    "GeoPackage, GeoJSON, Shapefile"),
+               od: Optional[str] = typer.Option(
+                   None, "--od", help="OD trips CSV: orig_lon,orig_lat,dest_lon,dest_lat,trips "
+                   "or orig,dest,trips with --zones ids (instead of the gravity model)"),
                peak_trips: Optional[float] = typer.Option(
                    None, "--peak-trips", help="peak-hour trips in all (default: 5 % of the "
                    "population)"),
@@ -137,7 +140,7 @@ def city_build(osm: str = typer.Option(..., "--osm", help="OpenStreetMap extract
         raise TransitnetError(f"--out {out}: already exists; choose a new folder")
     with Status("reading OSM", console=console) as status:
         c, report = build_city(osm=osm, name=name or Path(out).name, bbox=box, gtfs=gtfs,
-                               modes=mode_list, zones=zones, peak_trips=peak_trips,
+                               modes=mode_list, zones=zones, od=od, peak_trips=peak_trips,
                                node_spacing_m=node_spacing, crs=crs, n_routes=n_routes,
                                min_nodes=min_nodes, max_nodes=max_nodes,
                                progress=lambda stage: status.update(stage))
@@ -155,7 +158,10 @@ def city_build(osm: str = typer.Option(..., "--osm", help="OpenStreetMap extract
                      f"study area), {len(report.routes_dropped)} dropped, "
                      f"{report.routes_other_modes} routes of other modes left out")
         lines += [f"  dropped {n}: {why}" for n, why in report.routes_dropped]
-    if zones:
+    if od:
+        lines.append(f"demand: {report.peak_trips:,.0f} trips/h from {report.zones_used} OD "
+                     f"rows of {od} ({report.zones_dropped} off the road graph)")
+    elif zones:
         lines.append(f"demand: {report.peak_trips:,.0f} trips/h from {report.zones_used} zones "
                      f"({report.zones_dropped} off the road graph), population "
                      f"{report.population:,.0f}, jobs {report.jobs:,.0f}")

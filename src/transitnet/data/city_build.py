@@ -9,14 +9,15 @@
   cut: a route is kept as its part inside, consecutive repeats merged; with fewer than two stops
   inside it is dropped, with the reason); the peak headway from frequencies.txt (07:00–09:00) or
   from the departures in stop_times.txt. The transit centre is the node with the most departures.
-- **Demand** (`--zones`): points or polygons with `population` (and `jobs`) in any file
+- **Demand** (`--od`): an OD file of points or zone ids with trips, else (`--zones`): points or polygons with `population` (and `jobs`) in any file
   GeoPandas reads, or a CSV with lon/lat columns; points go to the nearest design node (dropped,
   with a count, when farther than 2 × the node spacing), polygons are shared by the nodes inside
   them; then the gravity model (`data.gravity`) on free-flow car times, scaled to `--peak-trips`
   (default: `PEAK_SHARE_OF_POPULATION` of the population), rounded to whole trips by the
   largest-remainder rule (deterministic).
-- **Constraints**: from the matched bus routes (their number, their length range) when there are
-  any, else the size rule; the options override.
+- **Constraints**: from the matched bus routes (their number, the range of their road paths'
+  lengths in nodes: a designed route is such a path) when there are any, else the size rule;
+  the options override.
 
 `build_city` returns the `City` and a report; the command writes it with `write_city_folder` (a
 temporary folder moved into place: a failed build leaves nothing behind).
@@ -113,14 +114,26 @@ def read_zones(path, crs: str):
             if "jobs" in cols else None)
     if (pop < 0).any() or (jobs is not None and (jobs < 0).any()):
         raise DataError("population and jobs must not be negative", file=str(path))
-    return np.asarray(x), np.asarray(y), pop, jobs, polygons
+    ids = [str(v) for v in df[cols["id"]]] if "id" in cols else None
+    return np.asarray(x), np.asarray(y), pop, jobs, polygons, ids
+
+
+def zone_nodes_of(xy_nodes, zones) -> dict:
+    """Zone id -> the design node nearest the zone's (representative) point."""
+    from scipy.spatial import cKDTree
+
+    x, y, *_rest, ids = zones
+    if ids is None:
+        return {}
+    _, i = cKDTree(xy_nodes).query(np.column_stack([x, y]))
+    return {z: int(j) for z, j in zip(ids, i)}
 
 
 def zone_weights(xy_nodes: np.ndarray, zones, spacing: float, report: BuildReport):
     """Population and jobs per design node."""
     from scipy.spatial import cKDTree
 
-    x, y, pop, jobs, polygons = zones
+    x, y, pop, jobs, polygons, _ids = zones
     n = len(xy_nodes)
     p_node, j_node = np.zeros(n), np.zeros(n)
     tree = cKDTree(xy_nodes)
@@ -147,6 +160,62 @@ def zone_weights(xy_nodes: np.ndarray, zones, spacing: float, report: BuildRepor
         raise DataError("no zone with population lies on the road graph (all farther than "
                         f"{2 * spacing:.0f} m from a design node)")
     return p_node, (j_node if jobs is not None and j_node.sum() > 0 else p_node.copy())
+
+
+def od_demand(path, xy_nodes, crs, spacing: float, zone_nodes: dict | None,
+              report: BuildReport) -> np.ndarray:
+    """(n, n) trips per hour from an OD file: a CSV with `orig_lon, orig_lat, dest_lon,
+    dest_lat, trips` (points to their nearest nodes; farther than 2 × the spacing: dropped,
+    counted) or `orig, dest, trips` naming zone ids of the `--zones` file (its `id` column)."""
+    import pandas as pd
+    from pyproj import Transformer
+    from scipy.spatial import cKDTree
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("OD file not found", file=str(path))
+    df = pd.read_csv(path)
+    cols = {c.lower(): c for c in df.columns}
+    if "trips" not in cols:
+        raise DataError("an OD file needs a trips column", file=str(path))
+    trips = pd.to_numeric(df[cols["trips"]], errors="coerce").to_numpy(float)
+    bad = ~np.isfinite(trips) | (trips < 0)
+    if bad.any():
+        j = int(np.flatnonzero(bad)[0])
+        raise DataError(f"trips must be a number >= 0, got {df[cols['trips']].iloc[j]!r}",
+                        file=str(path), line=j + 2)
+    n = len(xy_nodes)
+    demand = np.zeros((n, n))
+    if {"orig_lon", "orig_lat", "dest_lon", "dest_lat"} <= set(cols):
+        to = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        tree = cKDTree(xy_nodes)
+        ends = []
+        for a in ("orig", "dest"):
+            x, y = to.transform(df[cols[f"{a}_lon"]].to_numpy(float),
+                                df[cols[f"{a}_lat"]].to_numpy(float))
+            d, i = tree.query(np.column_stack([x, y]))
+            ends.append((d, i))
+        ok = (ends[0][0] <= 2 * spacing) & (ends[1][0] <= 2 * spacing)
+        np.add.at(demand, (ends[0][1][ok], ends[1][1][ok]), trips[ok])
+        report.zones_used, report.zones_dropped = int(ok.sum()), int((~ok).sum())
+    elif {"orig", "dest"} <= set(cols):
+        if zone_nodes is None:
+            raise DataError("an OD file of zone ids (orig, dest) needs --zones with an id column",
+                            file=str(path))
+        for j, (o, d, t) in enumerate(zip(df[cols["orig"]], df[cols["dest"]], trips)):
+            for z in (o, d):
+                if str(z) not in zone_nodes:
+                    raise DataError(f"unknown zone {z!r} (not in the --zones file's ids)",
+                                    file=str(path), line=j + 2, value=z)
+            demand[zone_nodes[str(o)], zone_nodes[str(d)]] += t
+        report.zones_used = len(df)
+    else:
+        raise DataError("an OD file needs orig_lon, orig_lat, dest_lon, dest_lat or orig, dest "
+                        "columns", file=str(path))
+    np.fill_diagonal(demand, 0.0)
+    if demand.sum() <= 0:
+        raise DataError("no OD trip lies on the road graph", file=str(path))
+    return demand
 
 
 def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None,
@@ -269,7 +338,7 @@ def _secs(v) -> float:
     return h * 3600.0 + m * 60.0 + s
 
 
-def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=None,
+def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=None, od=None,
                peak_trips=None, node_spacing_m=DEFAULT_NODE_SPACING_M, crs=None,
                n_routes=None, min_nodes=None, max_nodes=None, progress=None):
     """(City, BuildReport) from the inputs (see the module docstring)."""
@@ -294,9 +363,18 @@ def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=No
             timezone = str(agency["agency_timezone"].iloc[0])
     demand = np.zeros((n, n))
     jobs = None
-    if zones is not None:
+    zone_data = read_zones(zones, g.crs) if zones is not None else None
+    if od is not None:
+        say("demand (OD file)")
+        demand = od_demand(od, g.xy, g.crs, node_spacing_m,
+                           zone_nodes_of(g.xy, zone_data) if zone_data else None, report)
+        if peak_trips is not None:
+            demand = _largest_remainder(demand / demand.sum() * float(peak_trips),
+                                        int(round(float(peak_trips))))
+        report.peak_trips = float(demand.sum())
+    elif zones is not None:
         say("demand (gravity model)")
-        pop, jobs = zone_weights(g.xy, read_zones(zones, g.crs), node_spacing_m, report)
+        pop, jobs = zone_weights(g.xy, zone_data, node_spacing_m, report)
         total = float(peak_trips) if peak_trips is not None else PEAK_SHARE_OF_POPULATION * pop.sum()
         if not np.isfinite(total) or total <= 0:
             raise TransitnetError(f"--peak-trips must be positive, got {peak_trips!r}")
@@ -316,9 +394,9 @@ def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=No
         existing.append(ExistingRoute(rname, tuple(stops), tuple(path), source="gtfs"))
         kept.append((rname, stops, head))
     routes = kept
-    if routes:
-        lengths = [len(nodes) for _, nodes, _ in routes]
-        cons = DesignConstraints(len(routes), max(2, min(lengths)), max(lengths))
+    if existing:  # a designed route is a road path: held to the existing routes' road paths
+        lengths = [len(r.path) for r in existing]
+        cons = DesignConstraints(len(existing), max(2, min(lengths)), max(lengths))
     else:
         cons = DesignConstraints.for_size(n)
     over = {k: v for k, v in (("n_routes", n_routes), ("min_nodes", min_nodes),

@@ -4,8 +4,8 @@ Bloomington, each measured in a fresh process (its peak memory is its own).
     TRANSITNET_DATA=../shared/datasets OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 \\
         .venv/bin/python benchmarks/bench_scale.py [--sizes 150,500,1000,2000] [--runs 5] [--json out.json]
 
-Per city: `load` (generate + write the folder + `load_city_folder`; Bloomington: the registry
-load), `link table` (the car-only UXsim run of fast mode, α = 0.3, uncached), `fast eval`
+Per city: `load` (`load_city_folder` of the written folder; Bloomington: the registry load),
+`generate` (`generate_city` alone), `link table` (the car-only UXsim run of fast mode, α = 0.3, uncached), `fast eval`
 (median of `--runs` fast evaluations of a seeded random-walk network with the city's size-rule
 constraints, link table cached), `env step` (median time of one step of the design environment,
 random admissible actions, over one episode), `peak RSS` (the process's maximum resident size).
@@ -47,8 +47,14 @@ def measure(spec: str, runs: int) -> dict:
     else:
         with tempfile.TemporaryDirectory() as tmp:
             folder = write_city_folder(generate_city(int(spec), 0, "organic"), Path(tmp) / "c")
+            t0 = time.perf_counter()  # the load alone (the generation is timed below)
             city = load_city_folder(folder)
     load_s = time.perf_counter() - t0
+    gen_s = None
+    if spec.isdigit():
+        t1 = time.perf_counter()
+        generate_city(int(spec), 0, "organic")
+        gen_s = time.perf_counter() - t1
     cfg = SimConfig()
     t0 = time.perf_counter()
     compute_car_link_table(city, 0.3, 0, cfg)
@@ -71,7 +77,7 @@ def measure(spec: str, runs: int) -> dict:
         steps.append(time.perf_counter() - t0)
     return {"city": spec, "nodes": city.n_nodes, "links": city.n_links,
             "od_pairs": int(len(city.od_pairs)), "trips_per_h": city.total_demand,
-            "load_s": load_s, "link_table_s": table_s, "fast_eval_s": statistics.median(fast),
+            "load_s": load_s, "generate_s": gen_s, "link_table_s": table_s, "fast_eval_s": statistics.median(fast),
             "env_step_ms": 1000 * statistics.median(steps), "episode_steps": len(steps),
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
@@ -93,7 +99,7 @@ def main(argv=None):
         rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
         r = rows[-1]
         print(f"{r['city']:>11}: {r['nodes']} nodes, {r['links']} links, {r['od_pairs']} OD pairs; "
-              f"load {r['load_s']:.2f} s, link table {r['link_table_s']:.1f} s, fast eval "
+              f"load {r['load_s']:.2f} s, generate {r['generate_s'] or 0:.2f} s, link table {r['link_table_s']:.1f} s, fast eval "
               f"{r['fast_eval_s']:.3f} s, env step {r['env_step_ms']:.2f} ms, peak "
               f"{r['peak_rss_mb']:.0f} MB", flush=True)
     base = rows[0]["fast_eval_s"]

@@ -103,7 +103,10 @@ def test_bad_osm_inputs_are_one_line(tmp_path):
             (["--osm", str(walk)], "no drivable road"),
             (["--osm", str(tmp_path / "town.osm"), "--bbox", "1,2,3"], "--bbox must be W,S,E,N"),
             (["--osm", str(tmp_path / "town.osm"), "--modes", "zeppelin"], "unknown mode"),
-            (["--osm", str(tmp_path / "town.osm"), "--node-spacing", "1"], "--node-spacing")):
+            (["--osm", str(tmp_path / "town.osm"), "--node-spacing", "1"], "--node-spacing"),
+            (["--osm", str(tmp_path / "town.osm"), "--crs", "EPSG:4326"], "not a projected CRS"),
+            (["--osm", str(tmp_path / "town.osm"), "--crs", "EPSG:99999"], "not a coordinate"),
+            (["--osm", str(tmp_path / "town.osm"), "--crs", "EPSG:27700"], "does not fit")):
         r = runner.invoke(app, ["city", "build", *args, "--out", str(out)])
         assert r.exit_code == 2, (args, r.output)
         assert needle in r.output and "Traceback" not in r.output, (args, r.output)

@@ -135,6 +135,30 @@ def _haversine_m(a, b) -> float:
     return 2 * 6371008.8 * math.asin(math.sqrt(h))
 
 
+def check_metric_crs(crs: str, lonlat=None) -> str:
+    """`crs` when it is a projected CRS in metres (x/y of a city folder are metres) whose area
+    of use holds the point `lonlat` (the city's centroid), else one clear error."""
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        c = CRS.from_user_input(crs)
+    except CRSError:
+        raise DataError(f"--crs {crs!r}: not a coordinate reference system pyproj knows") from None
+    units = {a.unit_name for a in c.axis_info}
+    if not c.is_projected or not units <= {"metre", "meter"}:
+        raise DataError(f"--crs {crs}: not a projected CRS in metres (a city's x/y are metres; "
+                        f"e.g. the UTM zone of the city, the default)")
+    area = c.area_of_use
+    if lonlat is not None and area is not None:
+        lon, lat = lonlat
+        if not (area.west <= lon <= area.east and area.south <= lat <= area.north):
+            raise DataError(f"--crs {crs} does not fit this city: its area of use "
+                            f"({area.name}) does not hold the city's centre ({lon:.4f}, "
+                            f"{lat:.4f})")
+    return crs
+
+
 def utm_crs(lon: float, lat: float) -> str:
     zone = int((lon + 180) // 6) + 1
     return f"EPSG:{(32600 if lat >= 0 else 32700) + zone}"
@@ -192,8 +216,14 @@ def road_graph(path, *, bbox=None, node_spacing_m: float = DEFAULT_NODE_SPACING_
     g = ox.simplify_graph(g, edge_attr_aggs={"length": sum, "speed_kph": min})
     lon0, lat0 = np.mean([d["x"] for _, d in g.nodes(data=True)]), np.mean(
         [d["y"] for _, d in g.nodes(data=True)])
-    crs = crs or utm_crs(float(lon0), float(lat0))
+    crs = check_metric_crs(crs, (float(lon0), float(lat0))) if crs else utm_crs(float(lon0),
+                                                                               float(lat0))
     gp = ox.project_graph(g, to_crs=crs)
+    pos = np.array([(d["x"], d["y"]) for _, d in gp.nodes(data=True)], dtype=float)
+    if not np.isfinite(pos).all() or np.abs(pos).max() > 1e8:
+        raise DataError(f"--crs {crs} does not fit this city: its nodes project to "
+                        f"{'infinite' if not np.isfinite(pos).all() else 'implausible'} "
+                        f"coordinates (outside the CRS's area of use?)", file=str(path))
     say("design nodes")
     xy, ends, length, speed = _design_graph(gp, node_spacing_m)
     from pyproj import Transformer

@@ -131,7 +131,7 @@ def test_sao_paulo_builds_with_its_bus_routes_matched(spo, data_dir):
     import warnings
 
     from transitnet.data.loaders import load_city_folder
-    from transitnet.outputs.gtfs import read_feed
+    from transitnet.data.gtfs_feed import read_feed
 
     out, output = spo
     assert "13 routes of other modes left out" in output  # the CPTM and metro lines

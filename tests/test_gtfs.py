@@ -19,9 +19,9 @@ from transitnet.network import RouteNetwork
 from transitnet.network.frequencies import budget_frequencies
 from transitnet.network.service import ServiceSettings
 from transitnet.outputs.geo import check_crs_fits, to_lonlat
-from transitnet.outputs.gtfs import (export_gtfs, feed_tables, read_feed, validate_feed,
-                                     write_feed_zip)
-from transitnet.outputs.gtfs_import import read_gtfs_network, trip_patterns
+from transitnet.data.gtfs_feed import read_feed, trip_patterns, validate_feed
+from transitnet.outputs.gtfs import export_gtfs, feed_tables, write_feed_zip
+from transitnet.outputs.gtfs_import import read_gtfs_network
 
 runner = CliRunner()
 TABLES = {"agency", "stops", "routes", "trips", "stop_times", "frequencies", "calendar",

@@ -21,9 +21,9 @@ from transitnet.cli import app
 from transitnet.data.city import City
 from transitnet.errors import DataError, RouteError, TransitnetError
 from transitnet.network import RouteNetwork
-from transitnet.outputs import gtfs
-from transitnet.outputs.gtfs import (feed_tables, parse_clock, parse_date, read_feed,
-                                     write_feed_zip)
+from transitnet.data import gtfs_feed
+from transitnet.data.gtfs_feed import read_feed
+from transitnet.outputs.gtfs import feed_tables, parse_clock, parse_date, write_feed_zip
 from transitnet.outputs.gtfs_import import read_gtfs_network
 
 runner = CliRunner()
@@ -121,14 +121,14 @@ def test_member_size_total_and_count_limits(tmp_path, monkeypatch):
     good = _zip(tmp_path / "good.zip", _members())
     net, _ = read_gtfs_network(good, _line_city())  # within the limits: read
     assert net.routes[0].nodes == (0, 1, 2)
-    monkeypatch.setattr(gtfs, "MAX_MEMBER_BYTES", 300)
+    monkeypatch.setattr(gtfs_feed, "MAX_MEMBER_BYTES", 300)
     msg = _err(read_feed, good)
     assert re.search(r"good\.zip, member '(shapes|stop_times|routes)\.txt': expands to [\d.]+ KiB; "
                      r"the limit is 0\.3 KiB per member", msg), msg
-    monkeypatch.setattr(gtfs, "MAX_MEMBER_BYTES", 2**20)
-    monkeypatch.setattr(gtfs, "MAX_FEED_BYTES", 1000)
+    monkeypatch.setattr(gtfs_feed, "MAX_MEMBER_BYTES", 2**20)
+    monkeypatch.setattr(gtfs_feed, "MAX_FEED_BYTES", 1000)
     assert "good.zip: not a GTFS feed: the members expand to" in _err(read_feed, good)
-    monkeypatch.setattr(gtfs, "MAX_FEED_BYTES", 2**30)
+    monkeypatch.setattr(gtfs_feed, "MAX_FEED_BYTES", 2**30)
     many = _zip(tmp_path / "many.zip", {**_members(), **{f"x{k}.txt": b"" for k in range(200)}})
     msg = _err(read_feed, many)
     assert "many.zip: not a GTFS feed: the archive holds 209 members; the limit is 200" in msg
@@ -140,7 +140,7 @@ def test_member_size_total_and_count_limits(tmp_path, monkeypatch):
     folder.mkdir()
     for n, data in _members().items():
         (folder / n).write_bytes(data)
-    monkeypatch.setattr(gtfs, "MAX_MEMBER_BYTES", 300)
+    monkeypatch.setattr(gtfs_feed, "MAX_MEMBER_BYTES", 300)
     assert re.search(r"dir/\w+\.txt: is [\d.]+ KiB; the limit is 0\.3 KiB per table",
                      _err(read_feed, folder))
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from transitnet.data.city import City, DesignConstraints, ExistingRoute
 from transitnet.data.gravity import PEAK_SHARE_OF_POPULATION, default_mean_trip_s, gravity_demand
+from transitnet.data.gtfs_feed import DEFAULT_MAX_STOP_DISTANCE_M
 from transitnet.data.osm import DEFAULT_NODE_SPACING_M, road_graph
 from transitnet.errors import DataError, TransitnetError
 
@@ -39,7 +40,6 @@ BUS_TYPES = {3} | set(range(700, 800))
 MODES = {"bus": BUS_TYPES, "tram": {0, 900}, "metro": {1, 401, 402}, "rail": {2, 100, 101, 102,
                                                                                106, 109},
          "ferry": {4, 1200}, "trolleybus": {11, 800}}
-DEFAULT_MAX_STOP_DISTANCE_M = 400.0
 PEAK = (7 * 3600, 9 * 3600)
 
 
@@ -224,8 +224,7 @@ def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None
     from pyproj import Transformer
     from scipy.spatial import cKDTree
 
-    from transitnet.outputs.gtfs import read_feed
-    from transitnet.outputs.gtfs_import import trip_patterns
+    from transitnet.data.gtfs_feed import read_feed, trip_patterns
 
     limit = DEFAULT_MAX_STOP_DISTANCE_M if max_stop_distance_m is None else max_stop_distance_m
     feed = read_feed(path)
@@ -356,7 +355,7 @@ def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=No
     if gtfs is not None:
         say("matching GTFS routes")
         routes, departures = gtfs_routes(gtfs, g.xy, g.crs, modes=modes, report=report)
-        from transitnet.outputs.gtfs import read_feed
+        from transitnet.data.gtfs_feed import read_feed
 
         agency = read_feed(gtfs).agency
         if agency is not None and "agency_timezone" in agency.columns and len(agency):

@@ -8,7 +8,7 @@ Stops matched to the same node one after the other are one stop; consecutive sto
 non-adjacent nodes are joined by the shortest road path (driven through, as for an existing
 route file). With design rules (`network check`) the routes are held to K, L_min, L_max like a
 routes JSON file of the same network (`design_constraints`).
-The feed is read by `outputs.gtfs.read_feed` (stated limits, streams, errors with member and
+The feed is read by `data.gtfs_feed.read_feed` (stated limits, streams, errors with member and
 line).
 """
 
@@ -21,8 +21,9 @@ import numpy as np
 import pandas as pd
 
 from transitnet.errors import DataError, RouteError, TransitnetError
-from transitnet.outputs.gtfs import (DEFAULT_MAX_STOP_DISTANCE_M, GTFS_PREFIX, FeedSource,
-                                     read_feed)
+from transitnet.data.gtfs_feed import (DEFAULT_MAX_STOP_DISTANCE_M, read_feed, table_line,
+                                      trip_patterns)
+from transitnet.outputs.gtfs import GTFS_PREFIX
 
 def is_gtfs_source(routes: str) -> bool:
     """A `--routes` value that names a GTFS feed: `gtfs:PATH` or a `.zip` file."""
@@ -33,150 +34,6 @@ def is_gtfs_source(routes: str) -> bool:
 def gtfs_path(routes: str) -> Path:
     s = str(routes)
     return Path(s[len(GTFS_PREFIX):] if s.startswith(GTFS_PREFIX) else s)
-
-
-@dataclass
-class TripPattern:
-    """One distinct stop sequence of a feed's route, with the trips that run it."""
-
-    route_id: str
-    name: str
-    stop_ids: tuple[str, ...]
-    trip_ids: list[str]
-    headways_s: list[int]
-    both_directions: bool = False
-
-
-REQUIRED = {"stops": ("stop_id", "stop_lat", "stop_lon"), "routes": ("route_id",),
-            "trips": ("route_id", "trip_id"), "stop_times": ("trip_id", "stop_id", "stop_sequence")}
-"""The tables and columns an import reads (frequencies.txt is optional)."""
-
-
-def _source(feed) -> FeedSource:
-    return getattr(feed, "transitnet_source", None) or FeedSource("GTFS feed")
-
-
-def check_import_tables(feed) -> None:
-    """Every table an import needs is there with rows and its columns, else one line saying
-    which file is missing, empty or lacks what."""
-    src = _source(feed)
-    absent = [f"{t}.txt" for t in REQUIRED if t not in src.rows and t not in src.empty
-              and getattr(feed, t) is None]
-    if absent:
-        raise DataError(f"the feed lacks {', '.join(absent)} (an import needs stops.txt, "
-                        f"routes.txt, trips.txt and stop_times.txt)", file=src.path)
-    for t, cols in REQUIRED.items():
-        df = getattr(feed, t)
-        if df is None:
-            what = "is an empty file" if t in src.empty else "has a header but no rows"
-            count = {"trips": "0 trips", "stop_times": "0 stop times", "stops": "0 stops",
-                     "routes": "0 routes"}[t]
-            raise DataError(f"{what} ({count}): nothing to import", file=src.place(t))
-        missing = [c for c in cols if c not in df.columns]
-        if missing:
-            raise DataError(f"lacks the column {missing[0]} (header: "
-                            f"{', '.join(map(str, df.columns))})", file=src.place(t), line=1)
-        for c in cols:
-            if c in ("stop_lat", "stop_lon"):  # needed of the stops routes use only (below)
-                continue
-            empty = df[c].isna() | (df[c].astype("string").str.strip() == "")
-            if empty.any():
-                raise DataError(f"{c} is empty", file=src.place(t),
-                                line=int(empty[empty].index[0]) + 2)
-
-
-def _line(df, i) -> int:
-    return int(df.index[i]) + 2
-
-
-def trip_patterns(feed) -> list[TripPattern]:
-    """Every distinct (route, stop sequence) of the feed, a pattern and its reverse merged into
-    one bidirectional pattern (the direction listed first), in the feed's route order. A trip
-    naming a route routes.txt lacks, a stop time naming a trip trips.txt lacks, a stop_id
-    listed twice and a trip with two stops at one stop_sequence are errors naming the line."""
-    check_import_tables(feed)
-    src = _source(feed)
-    routes_t, trips_t, st = feed.routes, feed.trips, feed.stop_times
-    for df, col, table in ((routes_t, "route_id", "routes"), (trips_t, "trip_id", "trips"),
-                           (feed.stops, "stop_id", "stops")):
-        ids = df[col].astype(str)
-        dup = ids.duplicated()
-        if dup.any():
-            j = int(np.flatnonzero(dup.to_numpy())[0])
-            first = int(np.flatnonzero((ids == ids.iloc[j]).to_numpy())[0])
-            raise DataError(f"{col} {ids.iloc[j]!r} appears twice (also line "
-                            f"{_line(df, first)})", file=src.place(table), line=_line(df, j),
-                            value=ids.iloc[j])
-    route_ids = set(routes_t["route_id"].astype(str))
-    unknown = ~trips_t["route_id"].astype(str).isin(route_ids)
-    if unknown.any():
-        j = int(np.flatnonzero(unknown.to_numpy())[0])
-        rid = str(trips_t["route_id"].iloc[j])
-        raise DataError(f"trip {str(trips_t['trip_id'].iloc[j])!r} names route_id {rid!r}, which "
-                        f"routes.txt lacks", file=src.place("trips"), line=_line(trips_t, j),
-                        value=rid)
-    trip_ids = set(trips_t["trip_id"].astype(str))
-    unknown = ~st["trip_id"].astype(str).isin(trip_ids)
-    if unknown.any():
-        j = int(np.flatnonzero(unknown.to_numpy())[0])
-        tid = str(st["trip_id"].iloc[j])
-        raise DataError(f"names trip_id {tid!r}, which trips.txt lacks",
-                        file=src.place("stop_times"), line=_line(st, j), value=tid)
-    twice = st.assign(_t=st["trip_id"].astype(str)).duplicated(["_t", "stop_sequence"])
-    if twice.any():
-        j = int(np.flatnonzero(twice.to_numpy())[0])
-        raise DataError(f"trip {str(st['trip_id'].iloc[j])!r} has two stops at stop_sequence "
-                        f"{st['stop_sequence'].iloc[j]}", file=src.place("stop_times"),
-                        line=_line(st, j))
-    st = st.assign(stop_sequence=pd.to_numeric(st["stop_sequence"])).sort_values(
-        ["trip_id", "stop_sequence"], kind="stable")
-    seqs = st.groupby("trip_id", sort=False)["stop_id"].agg(lambda s: tuple(map(str, s)))
-    heads: dict[str, list[int]] = {}
-    fq = feed.frequencies
-    if fq is not None and len(fq):
-        for col in ("trip_id", "headway_secs"):
-            if col not in fq.columns:
-                raise DataError(f"lacks the column {col}", file=src.place("frequencies"), line=1)
-        for j, (tid, h) in enumerate(zip(fq["trip_id"], fq["headway_secs"])):
-            if pd.isna(h) or int(h) <= 0:
-                raise DataError(f"headway_secs must be a whole number of seconds >= 1, got "
-                                f"{'nothing' if pd.isna(h) else int(h)}",
-                                file=src.place("frequencies"), line=_line(fq, j))
-            heads.setdefault(str(tid), []).append(int(h))
-    names = {}
-    for _, r in routes_t.iterrows():
-        short, long_ = r.get("route_short_name"), r.get("route_long_name")
-        names[str(r["route_id"])] = str(short) if isinstance(short, str) and short.strip() \
-            else str(long_) if isinstance(long_, str) and long_.strip() else str(r["route_id"])
-    out: list[TripPattern] = []
-    index: dict[tuple, TripPattern] = {}
-    order = {rid: i for i, rid in enumerate(names)}
-    trips = trips_t.assign(_o=trips_t["route_id"].astype(str).map(order)).sort_values(
-        "_o", kind="stable")
-    for _, t in trips.iterrows():
-        tid, rid = str(t["trip_id"]), str(t["route_id"])
-        seq = seqs.get(tid)
-        if seq is None:
-            continue  # a trip without stop times serves nobody
-        key, rkey = (rid, seq), (rid, seq[::-1])
-        if key in index or rkey in index:
-            p = index.get(key) or index[rkey]
-            p.trip_ids.append(tid)
-            p.headways_s += heads.get(tid, [])
-            if key not in index:  # the reverse of a pattern seen before
-                p.both_directions = True
-            continue
-        p = TripPattern(rid, names.get(rid, rid), seq, [tid], list(heads.get(tid, [])))
-        index[key] = p
-        out.append(p)
-    by_route: dict[str, list[TripPattern]] = {}
-    for p in out:
-        by_route.setdefault(p.route_id, []).append(p)
-    for ps in by_route.values():  # several patterns of one route: number them
-        if len(ps) > 1:
-            for j, p in enumerate(ps):
-                p.name = f"{p.name} ({j + 1})"
-    return out
 
 
 @dataclass
@@ -232,7 +89,7 @@ def read_gtfs_network(path, city, *, crs: str | None = None,
     if missing:
         j = int(np.flatnonzero((st["stop_id"].astype(str) == missing[0]).to_numpy())[0])
         raise DataError(f"names stop_id {missing[0]!r}, which stops.txt lacks",
-                        file=src.place("stop_times"), line=_line(st, j), value=missing[0])
+                        file=src.place("stop_times"), line=table_line(st, j), value=missing[0])
     lat = pd.to_numeric(stops.loc[used, "stop_lat"], errors="coerce").to_numpy(float)
     lon = pd.to_numeric(stops.loc[used, "stop_lon"], errors="coerce").to_numpy(float)
     bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180))
@@ -254,7 +111,7 @@ def read_gtfs_network(path, city, *, crs: str | None = None,
                         f"{max_stop_distance_m:g} m (wrong city or CRS?)", file=str(path),
                         value=m.stop_id)
     routes, lines = [], []
-    route_line = {str(r): _line(feed.routes, j) for j, r in enumerate(feed.routes["route_id"])}
+    route_line = {str(r): table_line(feed.routes, j) for j, r in enumerate(feed.routes["route_id"])}
     for p in patterns:
         nodes = [matches[s].node for s in p.stop_ids]
         nodes = [v for j, v in enumerate(nodes) if j == 0 or v != nodes[j - 1]]

@@ -4,20 +4,22 @@
 - **Road graph**: `data.osm.road_graph` (design nodes ≈ `--node-spacing` apart, metres in UTM).
 - **Existing routes** (`--gtfs`): the feed's routes of the chosen modes (bus: route_type 3 and
   the extended 7xx types; rail and metro are counted and left out), per route and direction the
-  stop pattern with the most trips (one pattern when it runs both ways), its stops matched to the
-  nearest design node within `max_stop_distance_m` (stops outside the study area or farther are
-  cut: a route is kept as its part inside, consecutive repeats merged; with fewer than two stops
-  inside it is dropped, with the reason); the peak headway from frequencies.txt (07:00–09:00) or
-  from the departures in stop_times.txt. The transit centre is the node with the most departures.
-- **Demand** (`--od`): an OD file of points or zone ids with trips, else (`--zones`): points or polygons with `population` (and `jobs`) in any file
-  GeoPandas reads, or a CSV with lon/lat columns; points go to the nearest design node (dropped,
-  with a count, when farther than 2 × the node spacing), polygons are shared by the nodes inside
-  them; then the gravity model (`data.gravity`) on free-flow car times, scaled to `--peak-trips`
-  (default: `PEAK_SHARE_OF_POPULATION` of the population), rounded to whole trips by the
-  largest-remainder rule (deterministic).
+  stop pattern with the most departures in the peak (07:00–09:00; then the most trips; one
+  pattern when it runs both ways), its stops matched to the nearest design node within
+  `max_stop_distance_m` (stops outside the study area or farther are cut: a route is kept as its
+  part inside, consecutive repeats merged; with fewer than two stops inside it is dropped, with
+  the reason); the peak headway from frequencies.txt (07:00–09:00) or from the departures in
+  stop_times.txt. The transit centre is the node with the most departures.
+- **Demand** (`--od`): an OD file of points or zone ids with trips; else (`--zones`): points or
+  polygons with `population` (and `jobs`) in any file GeoPandas reads, or a CSV with lon/lat
+  columns; points go to the nearest design node (dropped, with a count, when farther than 2 ×
+  the node spacing), polygons are shared by the nodes inside them; then the gravity model
+  (`data.gravity`) on free-flow car times, scaled to `--peak-trips` (default:
+  `PEAK_SHARE_OF_POPULATION` of the population), rounded to whole trips by the largest-remainder
+  rule (deterministic).
 - **Constraints**: from the matched bus routes (their number, the range of their road paths'
-  lengths in nodes: a designed route is such a path) when there are any, else the size rule;
-  the options override.
+  lengths in nodes: a designed route is such a path) when there are any, else the size rule; the
+  options override.
 
 `build_city` returns the `City` and a report; the command writes it with `write_city_folder` (a
 temporary folder moved into place: a failed build leaves nothing behind).
@@ -250,9 +252,10 @@ def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None
     out, departures = [], np.zeros(len(xy_nodes))
     for rid, ps in by_route.items():
         best: dict = {}
-        for p in ps:
+        score = {id(p): (_peak_departures(feed, p), len(p.trip_ids)) for p in ps}
+        for p in ps:  # the pattern that carries the most trips in the peak (then in the day)
             d = direction.get(p.trip_ids[0], 0)
-            if d not in best or len(p.trip_ids) > len(best[d].trip_ids):
+            if d not in best or score[id(p)] > score[id(best[d])]:
                 best[d] = p
         chosen = [best[d] for d in sorted(best, key=str)]
         if len(chosen) > 1 and chosen[0].both_directions:
@@ -282,6 +285,22 @@ def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None
                else "no route with two stops inside the road graph")
         raise DataError(f"GTFS feed: {why}", file=str(path))
     return out, departures
+
+
+def _peak_departures(feed, pattern) -> float:
+    """Departures of the pattern in 07:00–09:00: frequencies.txt rows (overlap / headway),
+    else its trips whose first stop departs then."""
+    fq = feed.frequencies
+    if fq is not None and len(fq):
+        rows = fq[fq["trip_id"].astype(str).isin(pattern.trip_ids)]
+        if len(rows):
+            return float(sum(max(0.0, min(_secs(e), PEAK[1]) - max(_secs(s), PEAK[0])) / int(h)
+                             for s, e, h in zip(rows["start_time"], rows["end_time"],
+                                                rows["headway_secs"])))
+    st = feed.stop_times
+    first = st[st["trip_id"].astype(str).isin(pattern.trip_ids)].sort_values("stop_sequence") \
+        .groupby("trip_id").head(1)
+    return float(sum(1 for v in first["departure_time"] if PEAK[0] <= _secs(v) < PEAK[1]))
 
 
 def _peak_headway(feed, pattern) -> float | None:

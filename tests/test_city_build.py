@@ -146,6 +146,9 @@ def test_sao_paulo_builds_with_its_bus_routes_matched(spo, data_dir):
         warnings.simplefilter("ignore")
         c = load_city_folder(out)
     assert c.crs == "EPSG:32723" and c.timezone == "America/Sao_Paulo"
+    gaps = [w for w in c.warnings if "gaps between consecutive stops" in w]  # many: one line
+    assert len(gaps) == 1 and not [w for w in c.warnings if "are not adjacent;" in w
+                                   and "gaps between" not in w]
     assert len(c.existing_routes) == len(report["routes_kept"]) and c.transit_center is not None
     # population 517,570 × 5 % in the peak hour, whole trips
     assert c.total_demand == round(0.05 * report["population"])

@@ -512,7 +512,7 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
     Stops must be known nodes without repeats; gaps between non-adjacent consecutive stops are
     filled with the shortest road path and reported in `city.warnings`.
     """
-    routes = []
+    routes, gaps = [], []
     for rname, stops, line in read_route_file(path, city):
         check_stop_sequence(city, rname, stops, path, line)
         where = f"{Path(path).name}, line {line}: " if line else f"{Path(path).name}: "
@@ -525,10 +525,9 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
                 raise DataError(f"route {rname!r}: no road between consecutive stops "
                                 f"{city.node_ids[a]!r} and {city.node_ids[b]!r}",
                                 file=str(path), line=line) from None
-            msg = (f"{where}route {rname!r}: stops {city.node_ids[a]} -> {city.node_ids[b]} are "
-                   f"not adjacent; expanded along the shortest road path "
-                   f"{' -> '.join(city.ids(gap))}")
-            city.warnings.append(msg)  # said when the whole city has loaded (emit_data_warnings)
+            gaps.append((rname, f"{where}route {rname!r}: stops {city.node_ids[a]} -> "
+                                f"{city.node_ids[b]} are not adjacent; expanded along the "
+                                f"shortest road path {' -> '.join(city.ids(gap))}"))
         walk, _ = expand_stop_sequence(city, stops)
         if len(set(walk)) != len(walk):
             msg = (f"{where}route {rname!r}: the road path between its stops passes a node more "
@@ -536,7 +535,20 @@ def load_existing_routes(path: str | Path, city: City) -> list[ExistingRoute]:
             city.warnings.append(msg)  # said when the whole city has loaded (emit_data_warnings)
         routes.append(ExistingRoute(name=rname, stops=tuple(stops), path=tuple(walk),
                                     source=str(path) + (f", line {line}" if line else "")))
+    # said when the whole city has loaded (emit_data_warnings): each gap while they are few,
+    # one line for many (a feed's stops ~ 300 m apart: gaps are the rule, not news)
+    if len(gaps) <= MAX_GAP_LINES:
+        city.warnings.extend(msg for _, msg in gaps)
+    else:
+        city.warnings.append(f"{Path(path).name}: {len(gaps)} gaps between consecutive stops in "
+                             f"{len({r for r, _ in gaps})} routes expanded along the shortest "
+                             f"road path (the buses drive through those nodes), e.g. "
+                             f"{gaps[0][1].split(': ', 1)[1]}")
     return routes
+
+
+MAX_GAP_LINES = 3
+"""Gaps listed one per line up to this many; more are said in one line."""
 
 
 # ----------------------------------------------------------------------------------------------

@@ -190,10 +190,22 @@ def test_sao_paulo_bad_gtfs_and_zones_are_one_line(spo, data_dir, tmp_path):
     nopop.write_text("lon,lat,people\n-46.63,-23.55,100\n")
     far = tmp_path / "far.csv"
     far.write_text("lon,lat,population\n10.0,50.0,100\n")
+    (empty := tmp_path / "empty.csv").write_text("")
+    (text := tmp_path / "text.csv").write_text("lon,lat,population\nabc,-23.55,10\n")
+    (script := tmp_path / "script.csv").write_text(
+        "lon,lat,population\n-46.63,-23.55,<script>alert(1)</script>\n")
+    (blank := tmp_path / "blank.csv").write_text("lon,lat,population\n-46.63,-23.55,\n")
+    (od := tmp_path / "od.csv").write_text("orig_lon,orig_lat,dest_lon,dest_lat,trips\nx,1,2,3,4\n")
     for args, needle in ((["--gtfs", str(d / "spo_gtfs.zip"), "--modes", "ferry"],
                           "no route of the modes ferry"),
                          (["--zones", str(nopop)], "population column"),
                          (["--zones", str(far)], "no zone with population"),
+                         (["--zones", str(empty)], "empty.csv: file is empty"),
+                         (["--zones", str(text)], "text.csv, line 2: lon is not a finite number"),
+                         (["--zones", str(script)], "line 2: population is not a finite number"),
+                         (["--zones", str(blank)], "blank.csv, line 2: missing population"),
+                         (["--od", str(od)], "od.csv, line 2: orig_lon is not a finite number"),
+                         (["--od", str(empty)], "file is empty"),
                          (["--out", str(spo[0])], "already exists")):
         out = ["--out", str(tmp_path / "c")] if "--out" not in args else []
         r = runner.invoke(app, [*base, *args, *out])

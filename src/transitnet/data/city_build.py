@@ -35,6 +35,7 @@ import numpy as np
 from transitnet.data.city import City, DesignConstraints, ExistingRoute
 from transitnet.data.gravity import PEAK_SHARE_OF_POPULATION, default_mean_trip_s, gravity_demand
 from transitnet.data.gtfs_feed import DEFAULT_MAX_STOP_DISTANCE_M
+from transitnet.data.loaders import numeric_column, read_csv_table, require_file
 from transitnet.data.osm import DEFAULT_NODE_SPACING_M, road_graph
 from transitnet.errors import DataError, TransitnetError
 
@@ -72,24 +73,37 @@ def _largest_remainder(expected: np.ndarray, total: int) -> np.ndarray:
     return floor.reshape(expected.shape)
 
 
-def read_zones(path, crs: str):
-    """(x, y, population, jobs or None, polygons or None) of a zones file, in `crs`."""
-    import pandas as pd
+def _columns(df) -> dict[str, str]:
+    """Lower-case name -> the file's column name (zone and OD columns are matched in any case)."""
+    return {str(c).strip().lower(): c for c in df.columns}
 
+
+def _lonlat_to(crs: str, lon, lat):
+    from pyproj import Transformer
+
+    return Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(lon, lat)
+
+
+def read_zones(path, crs: str):
+    """(x, y, population, jobs or None, polygons or None, ids or None) of a zones file, in `crs`.
+
+    A CSV is read by the loaders' checked reader (an empty, unparsable or non-UTF-8 file, and a
+    cell that is not a finite number, are one error naming the file and line); any other format
+    by GeoPandas (a bad population value names the feature)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError("zones file not found", file=str(path))
+    require_file(path)
     polygons = None
     if path.suffix.lower() == ".csv":
-        df = pd.read_csv(path)
-        cols = {c.lower(): c for c in df.columns}
-        if "lon" in cols and "lat" in cols:
-            from pyproj import Transformer
+        df, _ = read_csv_table(path, [])
+        cols = _columns(df)
 
-            x, y = Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(
-                df[cols["lon"]].to_numpy(float), df[cols["lat"]].to_numpy(float))
+        def number(key):
+            return numeric_column(df, cols[key], path, key)
+
+        if "lon" in cols and "lat" in cols:
+            x, y = _lonlat_to(crs, number("lon"), number("lat"))
         elif "x" in cols and "y" in cols:
-            x, y = df[cols["x"]].to_numpy(float), df[cols["y"]].to_numpy(float)
+            x, y = number("x"), number("y")
         else:
             raise DataError("a zones CSV needs lon/lat (or x/y) columns", file=str(path))
     else:
@@ -102,21 +116,31 @@ def read_zones(path, crs: str):
                 from None
         if gdf.crs is None:
             gdf = gdf.set_crs("EPSG:4326")
-        gdf = gdf.to_crs(crs)
-        df = gdf
-        cols = {c.lower(): c for c in df.columns}
-        pts = gdf.geometry.representative_point()
+        df = gdf.to_crs(crs)
+        cols = _columns(df)
+        pts = df.geometry.representative_point()
         x, y = pts.x.to_numpy(), pts.y.to_numpy()
-        if not (gdf.geometry.geom_type == "Point").all():
-            polygons = gdf.geometry
+        if not (df.geometry.geom_type == "Point").all():
+            polygons = df.geometry
+
+        def number(key):
+            import pandas as pd
+
+            vals = pd.to_numeric(df[cols[key]], errors="coerce").to_numpy(float)
+            bad = ~np.isfinite(vals)
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise DataError(f"feature {k + 1}: {key} is not a finite number: "
+                                f"{str(df[cols[key]].iloc[k])[:40]!r}", file=str(path))
+            return vals
+
     if "population" not in cols:
         raise DataError("zones need a population column", file=str(path))
-    pop = pd.to_numeric(df[cols["population"]], errors="coerce").fillna(0).to_numpy(float)
-    jobs = (pd.to_numeric(df[cols["jobs"]], errors="coerce").fillna(0).to_numpy(float)
-            if "jobs" in cols else None)
+    pop = number("population")
+    jobs = number("jobs") if "jobs" in cols else None
     if (pop < 0).any() or (jobs is not None and (jobs < 0).any()):
         raise DataError("population and jobs must not be negative", file=str(path))
-    ids = [str(v) for v in df[cols["id"]]] if "id" in cols else None
+    ids = [str(v).strip() for v in df[cols["id"]]] if "id" in cols else None
     return np.asarray(x), np.asarray(y), pop, jobs, polygons, ids
 
 
@@ -169,32 +193,26 @@ def od_demand(path, xy_nodes, crs, spacing: float, zone_nodes: dict | None,
     """(n, n) trips per hour from an OD file: a CSV with `orig_lon, orig_lat, dest_lon,
     dest_lat, trips` (points to their nearest nodes; farther than 2 × the spacing: dropped,
     counted) or `orig, dest, trips` naming zone ids of the `--zones` file (its `id` column)."""
-    import pandas as pd
-    from pyproj import Transformer
     from scipy.spatial import cKDTree
 
     path = Path(path)
-    if not path.is_file():
-        raise DataError("OD file not found", file=str(path))
-    df = pd.read_csv(path)
-    cols = {c.lower(): c for c in df.columns}
+    df, _ = read_csv_table(path, [])  # one error for a missing, empty or unparsable file
+    cols = _columns(df)
     if "trips" not in cols:
         raise DataError("an OD file needs a trips column", file=str(path))
-    trips = pd.to_numeric(df[cols["trips"]], errors="coerce").to_numpy(float)
-    bad = ~np.isfinite(trips) | (trips < 0)
-    if bad.any():
-        j = int(np.flatnonzero(bad)[0])
-        raise DataError(f"trips must be a number >= 0, got {df[cols['trips']].iloc[j]!r}",
-                        file=str(path), line=j + 2)
+    trips = numeric_column(df, cols["trips"], path, "trips")
+    if (trips < 0).any():
+        j = int(np.argmax(trips < 0))
+        raise DataError(f"trips must be a number >= 0, got {trips[j]:g}", file=str(path),
+                        line=int(df.index[j]) + 2)
     n = len(xy_nodes)
     demand = np.zeros((n, n))
     if {"orig_lon", "orig_lat", "dest_lon", "dest_lat"} <= set(cols):
-        to = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         tree = cKDTree(xy_nodes)
         ends = []
         for a in ("orig", "dest"):
-            x, y = to.transform(df[cols[f"{a}_lon"]].to_numpy(float),
-                                df[cols[f"{a}_lat"]].to_numpy(float))
+            x, y = _lonlat_to(crs, numeric_column(df, cols[f"{a}_lon"], path, f"{a}_lon"),
+                              numeric_column(df, cols[f"{a}_lat"], path, f"{a}_lat"))
             d, i = tree.query(np.column_stack([x, y]))
             ends.append((d, i))
         ok = (ends[0][0] <= 2 * spacing) & (ends[1][0] <= 2 * spacing)
@@ -205,11 +223,12 @@ def od_demand(path, xy_nodes, crs, spacing: float, zone_nodes: dict | None,
             raise DataError("an OD file of zone ids (orig, dest) needs --zones with an id column",
                             file=str(path))
         for j, (o, d, t) in enumerate(zip(df[cols["orig"]], df[cols["dest"]], trips)):
+            o, d = str(o).strip(), str(d).strip()
             for z in (o, d):
-                if str(z) not in zone_nodes:
-                    raise DataError(f"unknown zone {z!r} (not in the --zones file's ids)",
-                                    file=str(path), line=j + 2, value=z)
-            demand[zone_nodes[str(o)], zone_nodes[str(d)]] += t
+                if z not in zone_nodes:
+                    raise DataError(f"unknown zone {z[:40]!r} (not in the --zones file's ids)",
+                                    file=str(path), line=int(df.index[j]) + 2, value=z)
+            demand[zone_nodes[o], zone_nodes[d]] += t
         report.zones_used = len(df)
     else:
         raise DataError("an OD file needs orig_lon, orig_lat, dest_lon, dest_lat or orig, dest "

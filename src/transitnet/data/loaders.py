@@ -40,7 +40,7 @@ def require_file(path: Path) -> None:
         raise DataError("file not found", file=str(path))
 
 
-def _read_csv(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict[str, str]]:
+def read_csv_table(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict[str, str]]:
     """Read a CSV as strings. `required` lists alternatives per logical column.
 
     Returns the frame and a mapping logical name -> actual column name. Row i of the frame is
@@ -77,7 +77,7 @@ def _read_csv(path: Path, required: list[list[str]]) -> tuple[pd.DataFrame, dict
     return df[~blank], mapping
 
 
-def _numeric(df: pd.DataFrame, col: str, path: Path, what: str) -> np.ndarray:
+def numeric_column(df: pd.DataFrame, col: str, path: Path, what: str) -> np.ndarray:
     """Column as floats; first non-numeric or NaN/inf cell -> DataError naming line and value."""
     raw = df[col].astype(str).str.strip()
     vals = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
@@ -227,7 +227,7 @@ def _read_metadata(meta_path: Path) -> dict:
 
 def _read_nodes(npath: Path) -> tuple[list[str], np.ndarray]:
     """nodes.csv: unique non-empty names and finite x, y (metres)."""
-    nodes, _ = _read_csv(npath, [["name"], ["x"], ["y"]])
+    nodes, _ = read_csv_table(npath, [["name"], ["x"], ["y"]])
     node_ids = nodes["name"].astype(str).str.strip().tolist()
     seen: dict[str, int] = {}
     for k, nid in enumerate(node_ids):
@@ -237,7 +237,7 @@ def _read_nodes(npath: Path) -> tuple[list[str], np.ndarray]:
             raise DataError(f"duplicate node id {nid!r} (first on line {seen[nid]})",
                             file=str(npath), line=_line_of(nodes, k), value=nid)
         seen[nid] = _line_of(nodes, k)
-    xy = np.stack([_numeric(nodes, "x", npath, "x"), _numeric(nodes, "y", npath, "y")], axis=1)
+    xy = np.stack([numeric_column(nodes, "x", npath, "x"), numeric_column(nodes, "y", npath, "y")], axis=1)
     for col in (0, 1):
         name = "xy"[col]
         _check_range(xy[:, col], nodes[name].astype(str).str.strip().tolist(), -MAX_COORD_M,
@@ -252,14 +252,14 @@ def _read_links(lpath: Path, index: dict[str, int], warnings: list[str]
     A directed file lists each road twice (Sioux Falls): the reverse row is merged into the
     first, and only if it is the same road. Returns names, ends (m, 2), lengths, speeds.
     """
-    links, _ = _read_csv(lpath, [["name"], ["start"], ["end"], ["length"]])
+    links, _ = read_csv_table(lpath, [["name"], ["start"], ["end"], ["length"]])
     link_names = links["name"].astype(str).str.strip().tolist()
     starts = links["start"].astype(str).str.strip().tolist()
     ends_ = links["end"].astype(str).str.strip().tolist()
-    length = _numeric(links, "length", lpath, "length")
+    length = numeric_column(links, "length", lpath, "length")
     raw_length = links["length"].astype(str).str.strip().tolist()
     if "free_flow_speed" in links.columns:
-        speed = _numeric(links, "free_flow_speed", lpath, "free_flow_speed")
+        speed = numeric_column(links, "free_flow_speed", lpath, "free_flow_speed")
         raw_speed = links["free_flow_speed"].astype(str).str.strip().tolist()
     else:
         speed = np.full(len(links), DEFAULT_SPEED_MPS)
@@ -326,10 +326,10 @@ def _read_links(lpath: Path, index: dict[str, int], warnings: list[str]
 
 def _read_demand(dpath: Path, index: dict[str, int], warnings: list[str]) -> np.ndarray:
     """demand.csv: (n, n) trips per hour between known nodes; orig == dest rows are dropped."""
-    dem, dcols = _read_csv(dpath, [["orig", "orig_node"], ["dest", "dest_node"], ["volume"]])
+    dem, dcols = read_csv_table(dpath, [["orig", "orig_node"], ["dest", "dest_node"], ["volume"]])
     origs = dem[dcols["orig"]].astype(str).str.strip().tolist()
     dests = dem[dcols["dest"]].astype(str).str.strip().tolist()
-    vol = _numeric(dem, "volume", dpath, "volume")
+    vol = numeric_column(dem, "volume", dpath, "volume")
     raw_vol = dem["volume"].astype(str).str.strip().tolist()
     n = len(index)
     demand = np.zeros((n, n))

@@ -58,6 +58,7 @@ class BuildReport:
     jobs: float = 0.0
     peak_trips: float = 0.0
     beta_per_s: float = 0.0
+    timezone: str | None = None  # the feed's agency_timezone
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -249,6 +250,9 @@ def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None
 
     limit = DEFAULT_MAX_STOP_DISTANCE_M if max_stop_distance_m is None else max_stop_distance_m
     feed = read_feed(path)
+    agency = feed.agency
+    report.timezone = (str(agency["agency_timezone"].iloc[0]) if agency is not None and
+                       "agency_timezone" in agency.columns and len(agency) else None)
     patterns = trip_patterns(feed)
     wanted = set().union(*(MODES[m] for m in modes))
     rtype = {str(r): int(t) for r, t in zip(feed.routes["route_id"], feed.routes["route_type"])}
@@ -306,36 +310,41 @@ def gtfs_routes(path, xy_nodes, crs, *, modes=("bus",), max_stop_distance_m=None
     return out, departures
 
 
-def _peak_departures(feed, pattern) -> float:
-    """Departures of the pattern in 07:00–09:00: frequencies.txt rows (overlap / headway),
-    else its trips whose first stop departs then."""
+def _frequency_rows(feed, pattern):
+    """(start s, end s, headway s) of the pattern's frequencies.txt rows; None without any."""
     fq = feed.frequencies
     if fq is not None and len(fq):
         rows = fq[fq["trip_id"].astype(str).isin(pattern.trip_ids)]
         if len(rows):
-            return float(sum(max(0.0, min(_secs(e), PEAK[1]) - max(_secs(s), PEAK[0])) / int(h)
-                             for s, e, h in zip(rows["start_time"], rows["end_time"],
-                                                rows["headway_secs"])))
+            return [(_secs(s), _secs(e), int(h)) for s, e, h in
+                    zip(rows["start_time"], rows["end_time"], rows["headway_secs"])]
+    return None
+
+
+def _first_departures_in_peak(feed, pattern) -> list[float]:
+    """Departure times (s) in 07:00–09:00 of the pattern's trips at their first stop."""
     st = feed.stop_times
     first = st[st["trip_id"].astype(str).isin(pattern.trip_ids)].sort_values("stop_sequence") \
         .groupby("trip_id").head(1)
-    return float(sum(1 for v in first["departure_time"] if PEAK[0] <= _secs(v) < PEAK[1]))
+    return sorted(t for t in map(_secs, first["departure_time"]) if PEAK[0] <= t < PEAK[1])
+
+
+def _peak_departures(feed, pattern) -> float:
+    """Departures of the pattern in 07:00–09:00: frequencies.txt rows (overlap / headway),
+    else its trips whose first stop departs then."""
+    rows = _frequency_rows(feed, pattern)
+    if rows is not None:
+        return float(sum(max(0.0, min(e, PEAK[1]) - max(s, PEAK[0])) / h for s, e, h in rows))
+    return float(len(_first_departures_in_peak(feed, pattern)))
 
 
 def _peak_headway(feed, pattern) -> float | None:
     """Seconds between departures of the pattern in 07:00–09:00 (frequencies.txt, else the
     first stops' departure times); None when it does not run then."""
-    fq = feed.frequencies
-    if fq is not None and len(fq):
-        rows = fq[fq["trip_id"].astype(str).isin(pattern.trip_ids)]
-        hs = [int(h) for s, e, h in zip(rows["start_time"], rows["end_time"], rows["headway_secs"])
-              if _secs(s) < PEAK[1] and _secs(e) > PEAK[0]]
-        if hs:
-            return float(np.median(hs))
-    st = feed.stop_times
-    first = st[st["trip_id"].astype(str).isin(pattern.trip_ids)].sort_values("stop_sequence") \
-        .groupby("trip_id").head(1)
-    times = sorted(t for t in (_secs(v) for v in first["departure_time"]) if PEAK[0] <= t < PEAK[1])
+    hs = [h for s, e, h in _frequency_rows(feed, pattern) or () if s < PEAK[1] and e > PEAK[0]]
+    if hs:
+        return float(np.median(hs))
+    times = _first_departures_in_peak(feed, pattern)
     return (PEAK[1] - PEAK[0]) / len(times) if times else None
 
 
@@ -369,9 +378,14 @@ def simple_route(city: City, stops: list[int]) -> tuple[list[int], list[int]]:
 
 
 def _secs(v) -> float:
+    """Seconds of a GTFS time (H:MM:SS, hours may pass 24); NaN for a blank or malformed one
+    (such a departure is not counted)."""
     if isinstance(v, (int, float, np.integer, np.floating)):
         return float(v)
-    h, m, s = (int(x) for x in str(v).split(":"))
+    try:
+        h, m, s = (int(x) for x in str(v).split(":"))
+    except ValueError:
+        return float("nan")
     return h * 3600.0 + m * 60.0 + s
 
 
@@ -393,11 +407,7 @@ def build_city(*, osm, name: str, bbox=None, gtfs=None, modes=("bus",), zones=No
     if gtfs is not None:
         say("matching GTFS routes")
         routes, departures = gtfs_routes(gtfs, g.xy, g.crs, modes=modes, report=report)
-        from transitnet.data.gtfs_feed import read_feed
-
-        agency = read_feed(gtfs).agency
-        if agency is not None and "agency_timezone" in agency.columns and len(agency):
-            timezone = str(agency["agency_timezone"].iloc[0])
+        timezone = report.timezone
     demand = np.zeros((n, n))
     jobs = None
     zone_data = read_zones(zones, g.crs) if zones is not None else None

@@ -169,7 +169,7 @@ def _drop_some(n, edges, rng, *, share, keep):
         if (min(a, b), max(a, b)) in keep or deg[a] <= 2 or deg[b] <= 2:
             continue
         alive[k] = False
-        if _components(n, [e for e, ok in zip(edges, alive) if ok]) > 1:
+        if _components(n, [e for e, ok in zip(edges, alive) if ok])[0] > 1:
             alive[k] = True
             continue
         deg[a] -= 1
@@ -178,10 +178,11 @@ def _drop_some(n, edges, rng, *, share, keep):
     return [e for e, ok in zip(edges, alive) if ok]
 
 
-def _components(n, edges) -> int:
+def _components(n, edges) -> tuple[int, np.ndarray]:
+    """(number of connected parts, label of each node) of the undirected graph `edges`."""
     e = np.array(edges, dtype=np.int64).reshape(-1, 2)
     g = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    return csgraph.connected_components(g, directed=False)[0]
+    return csgraph.connected_components(g, directed=False)
 
 
 def _people_and_jobs(xy: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -237,9 +238,7 @@ def _connect(xy: np.ndarray, edges: list) -> list:
     """Join every part of the graph to the largest by its shortest straight link."""
     n = len(xy)
     while True:
-        e = np.array(edges, dtype=np.int64).reshape(-1, 2)
-        g = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-        k, lab = csgraph.connected_components(g, directed=False)
+        k, lab = _components(n, edges)
         if k == 1:
             return edges
         main = np.bincount(lab).argmax()

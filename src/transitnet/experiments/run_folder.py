@@ -348,6 +348,13 @@ def flatten(d, prefix="") -> dict:
 _ABSENT = object()
 
 
+def _hash_changes(old: dict, new: dict, absent: str) -> list[str]:
+    """"city data changed: <part> sha256 a… → b…" for every part whose hash differs."""
+    return [f"city data changed: {k} sha256 {_short(old[k]) if old.get(k) else absent} → "
+            f"{_short(new[k]) if new.get(k) else absent}"
+            for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+
+
 def fingerprint_changes(old: dict, new: dict) -> list[str]:
     """What differs between two fingerprints, in words ("city data changed: demand.csv sha256
     ab12… → cd34…", "ga_budget.evaluations: 12 → 13")."""
@@ -357,19 +364,9 @@ def fingerprint_changes(old: dict, new: dict) -> list[str]:
         of, nf = oc.get("files", {}) or {}, nc.get("files", {}) or {}
         ocon, ncon = oc.get("content", {}) or {}, nc.get("content", {}) or {}
         if isinstance(of, dict) and isinstance(ocon, dict):
-            for f in sorted(set(of) | set(nf)):
-                a, b = of.get(f), nf.get(f)
-                if a != b:
-                    changes.append(f"city data changed: {f} sha256 "
-                                   f"{_short(a) if a else '(no file)'} → "
-                                   f"{_short(b) if b else '(no file)'}")
+            changes = _hash_changes(of, nf, "(no file)")
             if not changes:  # the files say nothing (or agree): report the content itself
-                for part in sorted(set(ocon) | set(ncon)):
-                    a, b = ocon.get(part), ncon.get(part)
-                    if a != b:
-                        changes.append(f"city data changed: {part} sha256 "
-                                       f"{_short(a) if a else '(none)'} → "
-                                       f"{_short(b) if b else '(none)'}")
+                changes = _hash_changes(ocon, ncon, "(none)")
             old = {k: v for k, v in old.items() if k != "city"}
             new = {k: v for k, v in new.items() if k != "city"}
             old["city"] = {"name": oc.get("name")}

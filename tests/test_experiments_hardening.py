@@ -416,3 +416,26 @@ def test_summary_describes_the_rows_of_this_runs_plan(tmp_path, data_dir):
     assert "2 row(s) of results.csv lie outside this run's plan" in " ".join(res.output.split())
     assert len(_rows(out / "results.csv")) == 3  # kept
     assert "- rows: 1;" in (out / "summary.md").read_text()
+
+
+def test_stopping_a_pool_joins_its_manager_thread_and_unhooks_it():
+    """After Ctrl-C the pool's manager thread is joined (bounded) and taken out of the
+    interpreter's exit hook: left running, it closed its wake-up pipe while the exit hook wrote
+    to it ("Exception ignored … Bad file descriptor" under the one-line interrupt message)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import process as cfp
+
+    from transitnet.experiments.pool import _stop_pool
+
+    pool = ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("fork"))
+    pending = {pool.submit(time.sleep, 60) for _ in range(3)}
+    manager = pool._executor_manager_thread
+    workers = list(pool._processes.values())
+    assert manager is not None and manager in cfp._threads_wakeups
+    started = time.monotonic()
+    _stop_pool(pool, pending)
+    assert time.monotonic() - started < 10
+    assert not manager.is_alive()
+    assert manager not in cfp._threads_wakeups
+    assert not any(p.is_alive() for p in workers)

@@ -122,6 +122,9 @@ def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
     for g in pending:
         g.cancel()
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    # taken before shutdown(), which sets the pool's reference to None: read after it, the
+    # thread was never joined and the guard below never ran
+    manager = getattr(pool, "_executor_manager_thread", None)
     for p in procs:
         p.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
@@ -130,11 +133,11 @@ def _stop_pool(pool: ProcessPoolExecutor, pending) -> None:
         if p.is_alive():
             p.kill()
             p.join(1.0)
-    manager = getattr(pool, "_executor_manager_thread", None)
     if manager is not None:
         manager.join(5.0)
-        # the pool is gone: the interpreter's exit hook must not wake its (closed) pipe, which
-        # raced into an "Exception ignored … Bad file descriptor" traceback after Ctrl-C
+        # the pool is gone: the interpreter's exit hook must not wake its pipe, which the
+        # manager thread closes unlocked (a race into "Exception ignored … Bad file descriptor"
+        # after Ctrl-C)
         try:
             from concurrent.futures import process as _cfp
 

@@ -117,3 +117,74 @@ def test_no_demand_city_has_zero_demand_features():
     e = RouteDesignEnv(c, alpha=1.0)
     obs, _ = e.reset(seed=0)
     assert np.all(obs["x"][:, 3:13] == 0.0)
+
+
+# ----- the size-free feature set of the general policies (issue 21) ---------------------------
+N, TOTAL = 6, 42.0  # the hand city: 6 nodes, 42 trips (row sums 8 9 7 5 7 6, columns 6 8 7 3 7 11)
+ROW = np.array([8, 9, 7, 5, 7, 6], dtype=float)
+COL = np.array([6, 8, 7, 3, 7, 11], dtype=float)
+DEGREE = np.array([2, 3, 2, 2, 3, 2], dtype=float)
+LENGTH_M = np.array([100, 200, 100, 150, 100, 100, 300], dtype=float)
+SPEED_MPS = np.array([10, 10, 20, 10, 15, 10, 10], dtype=float)
+
+
+def squash(v):
+    return v / (1.0 + v)
+
+
+def general_expected(paper: np.ndarray) -> np.ndarray:
+    """The general features of a state from its paper features (whose demand columns are the
+    raw sums / R): sums over the current route in mean-OD-cell units (n² / ΣD), squashed;
+    sums over V_core and V_cmp as shares of the node's own row / column total."""
+    raw = paper[:, 5:13] * R
+    cell = N * N / TOTAL
+    g = paper.copy()
+    g[:, 2] = DEGREE / (DEGREE + 4)
+    g[:, 3] = squash(ROW * N / TOTAL)
+    g[:, 4] = squash(COL * N / TOTAL)
+    g[:, 5], g[:, 6] = squash(raw[:, 0] * cell), squash(raw[:, 1] * cell)
+    g[:, 7], g[:, 8] = raw[:, 2] / ROW, raw[:, 3] / COL
+    g[:, 9], g[:, 10] = squash(raw[:, 4] * cell), squash(raw[:, 5] * cell)
+    g[:, 11], g[:, 12] = raw[:, 6] / ROW, raw[:, 7] / COL
+    return g
+
+
+def test_general_features_of_the_scripted_episode_every_column():
+    env = RouteDesignEnv(hand_city(n_routes=2, max_nodes=3), init="transit_center", alpha=1.0,
+                         feature_set="general")
+    obs, _ = env.reset(seed=0)
+    observations = [obs]
+    for a in ACTIONS:
+        obs, *_ = env.step(a)
+        observations.append(obs)
+    for t, (obs, paper) in enumerate(zip(observations, EXPECTED)):
+        want = general_expected(paper)
+        for col in range(16):
+            np.testing.assert_allclose(obs["x"][:, col], want[:, col], atol=1e-6,
+                                       err_msg=f"t={t} column {col} ({FEATURE_NAMES[col]})")
+    # the hand values of two cells, written out: node 0's trips to V_cmp = {1,2,3,4,5} at
+    # the end are all 8 of its 8 (share 1); d_out of node 1 = 9 · 6 / 42 = 9/7 -> 9/16
+    assert observations[-1]["x"][0, 11] == pytest.approx(1.0)
+    assert observations[0]["x"][1, 3] == pytest.approx(9 / 16)
+    z = observations[0]["edge_attr"]
+    np.testing.assert_allclose(z[:7, 0], LENGTH_M / (LENGTH_M + 1000), atol=1e-7)
+    np.testing.assert_allclose(z[:7, 1], SPEED_MPS / (SPEED_MPS + 15), atol=1e-7)
+
+
+def test_general_features_do_not_change_when_demand_is_scaled():
+    """A city with every trip × 7 (a daily matrix instead of a peak hour) looks the same to the
+    general policy; the paper's features are scale-free in demand too, but not in size."""
+    a, b = hand_city(), hand_city()
+    b.demand = b.demand * 7.0
+    for c in (a, b):
+        c.constraints = a.constraints
+    xa = RouteDesignEnv(a, alpha=1.0, feature_set="general").reset(seed=3)[0]["x"]
+    xb = RouteDesignEnv(b, alpha=1.0, feature_set="general").reset(seed=3)[0]["x"]
+    np.testing.assert_allclose(xa, xb, atol=1e-6)
+
+
+def test_an_unknown_feature_set_is_one_error():
+    from transitnet.errors import TransitnetError
+
+    with pytest.raises(TransitnetError, match="unknown feature set 'size_free'"):
+        RouteDesignEnv(hand_city(), alpha=1.0, feature_set="size_free")

@@ -14,11 +14,21 @@ from transitnet.experiments.training import DEFAULT_PRESET, PRESET_NAMES, run_tr
 
 
 @user_errors
-def train_cmd(city: str = typer.Option(..., "--city", help="registry name or city folder"),
+def train_cmd(city: Optional[str] = typer.Option(None, "--city", help="registry name or city folder"),
+              cities: Optional[str] = typer.Option(
+                  None, "--cities", help="train one policy on many cities: comma-separated "
+                  "registry names, city folders and generated:N1-N2[:kind] (fresh synthetic "
+                  "cities); not with --city"),
+              episodes_per_city: Optional[int] = typer.Option(
+                  None, "--episodes-per-city", help="with --cities: episodes of each env on "
+                  "one city before the next (default 4)"),
+              init_from: Optional[str] = typer.Option(
+                  None, "--init-from", help="start from this policy's weights (fine-tuning): a "
+                  "shipped name, policy.pt or RUN_DIR; --model must be its model"),
               alpha: float = typer.Option(..., "--alpha", help="modal split α of the simulations"),
               init: Literal[INITS] = typer.Option(..., "--init", help="route start: transit_center | random"),
               episodes: int = typer.Option(2000, "--episodes", help="training episodes"),
-              model: Literal[MODELS] = typer.Option("default", "--model", help="policy model: default | paper"),
+              model: Literal[MODELS] = typer.Option("default", "--model", help="policy model: default | paper | general (size-free features, for --cities)"),
               seed: int = typer.Option(0, "--seed", help="training seed"),
               device: Literal[DEVICES] = typer.Option("cpu", "--device", help="cpu | cuda"),
               envs: int = typer.Option(8, "--envs", help="environments stepped together"),
@@ -49,7 +59,8 @@ def train_cmd(city: str = typer.Option(..., "--city", help="registry name or cit
                  seed=seed, device=device, envs=envs, out=out, resume=resume, preset=preset,
                  update_epochs=update_epochs, minibatch_size=minibatch_size,
                  rollout_steps=rollout_steps, mask_rule=mask_rule, gamma=gamma,
-                 gae_lambda=gae_lambda)
+                 gae_lambda=gae_lambda, cities=cities, episodes_per_city=episodes_per_city,
+                 init_from=init_from)
 
 
 @user_errors

@@ -90,7 +90,7 @@ class RouteDesignEnv(gym.Env):
     split of the simulations), `sim_mode` ("fast" | "uxsim"), `sim_seed` (the simulations' seed,
     fixed so a network always earns the same reward), `sim_config` (a `transitnet.sim.SimConfig`),
     `reward` (RewardConfig), `invalid_action` ("raise" | "ignore"), `mask_rule` ("paper" |
-    "fresh_first", see `construction`).
+    "fresh_first", see `construction`), `feature_set` ("paper" | "general", see `features`).
     """
 
     metadata = {"render_modes": []}
@@ -100,7 +100,7 @@ class RouteDesignEnv(gym.Env):
                  init: str = "transit_center", alpha: float = 0.3, sim_mode: str = "fast",
                  sim_seed: int = 0, sim_config=None, reward: RewardConfig | None = None,
                  invalid_action: str = "raise", render_mode: str | None = None,
-                 mask_rule: str = "paper"):
+                 mask_rule: str = "paper", feature_set: str = "paper"):
         super().__init__()
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
@@ -134,8 +134,9 @@ class RouteDesignEnv(gym.Env):
         c = self.city
         n, m2 = c.n_nodes, 2 * c.n_links
         self._edge_index = np.asarray(c.directed_edges, dtype=np.int64)
-        self._edge_attr = edge_features(c)
-        self.features = FeatureState(c)
+        self._edge_attr = edge_features(c, feature_set)
+        self.features = FeatureState(c, feature_set)
+        self.feature_set = feature_set
         self.observation_space = spaces.Dict({
             "x": spaces.Box(0.0, 1.0, shape=(n, N_FEATURES), dtype=np.float32),
             "edge_index": spaces.Box(0, max(n - 1, 0), shape=(2, m2), dtype=np.int64),

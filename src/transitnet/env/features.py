@@ -31,6 +31,21 @@ edge, min-max scaled over the links (constant → 0).
 
 `FeatureState` keeps the demand sums up to date incrementally (O(n) per added node), so a
 feature matrix costs a few vector operations per step.
+
+Two feature sets (`FEATURE_SETS`, docs/model.md §15.2.1). `"paper"` is the table above: every
+scale is the city's own (min-max, the largest node's demand), the shipped Bloomington policies
+read it. `"general"` keeps the 16 columns and their meaning but scales them so a value means
+the same in a city of 50 or 800 nodes, for a policy trained on many cities (issue 21):
+
+- degree: d / (d + 4) (a fixed constant, not the city's own maximum);
+- d_out, d_in: a node's trips relative to the mean node (Σ_j D_ij · n / ΣD), squashed by
+  s / (1 + s) (1/2 = an average node);
+- sums over the route under construction (cols 5, 6, 9, 10): relative to the mean OD cell
+  (Σ_{j∈V_cur} D_ij · n² / ΣD, about |V_cur| for average nodes), squashed by s / (1 + s);
+- sums over V_core and V_cmp (cols 7, 8, 11, 12): the share of the node's own trips that go
+  to (come from) those nodes, in [0, 1];
+- edge features: length / (length + 1 km), speed / (speed + 15 m/s).
+Positions stay min-max (a relative layout), the indicator columns are unchanged.
 """
 
 from __future__ import annotations
@@ -40,6 +55,12 @@ import numpy as np
 from transitnet.data.city import City
 
 N_FEATURES = 16
+FEATURE_SETS = ("paper", "general")
+"""The scalings of the 16 columns (module docstring): the paper's per-city ones, or fixed ones
+that mean the same in every city."""
+DEGREE_SCALE = 4.0
+LENGTH_SCALE_M = 1000.0
+SPEED_SCALE_MPS = 15.0
 FEATURE_NAMES = (
     "x", "y", "degree", "d_out", "d_in",
     "a_cand_to_cur", "a_cand_from_cur", "a_core_to_core", "a_core_from_core",
@@ -67,28 +88,59 @@ def demand_scale(demand: np.ndarray) -> float:
     return float(max(d.sum(axis=1).max(), d.sum(axis=0).max()))
 
 
-def edge_features(city: City) -> np.ndarray:
-    """(2m, 2) float32 (length, free-flow speed), min-max scaled, rows in `city.directed_edges` order."""
-    z = np.stack([minmax(city.link_length), minmax(city.link_speed)], axis=1)
+def squash(v: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """v / (v + scale) for v >= 0: a fixed map of [0, ∞) onto [0, 1) (1/2 at `scale`)."""
+    v = np.maximum(np.asarray(v, dtype=float), 0.0)
+    return v / (v + scale)
+
+
+def check_feature_set(feature_set: str) -> str:
+    if feature_set not in FEATURE_SETS:
+        from transitnet.errors import TransitnetError
+
+        raise TransitnetError(f"unknown feature set {feature_set!r}; choose one of "
+                              f"{', '.join(FEATURE_SETS)}")
+    return feature_set
+
+
+def edge_features(city: City, feature_set: str = "paper") -> np.ndarray:
+    """(2m, 2) float32 (length, free-flow speed), rows in `city.directed_edges` order: min-max
+    scaled (`paper`) or by fixed constants (`general`)."""
+    if check_feature_set(feature_set) == "general":
+        z = np.stack([squash(city.link_length, LENGTH_SCALE_M),
+                      squash(city.link_speed, SPEED_SCALE_MPS)], axis=1)
+    else:
+        z = np.stack([minmax(city.link_length), minmax(city.link_speed)], axis=1)
     return np.concatenate([z, z]).astype(np.float32)
 
 
 class FeatureState:
     """Incremental state behind X_t: route membership and demand sums over V_cur, V_cmp, V_core."""
 
-    def __init__(self, city: City):
+    def __init__(self, city: City, feature_set: str = "paper"):
         self.city = city
+        self.feature_set = check_feature_set(feature_set)
         n = city.n_nodes
         d = np.array(city.demand, dtype=float)  # zero diagonal (City enforces it)
-        ref = demand_scale(d)
-        self._dn = d / ref if ref > 0 else np.zeros_like(d)  # scaled demand
-        self._dn_t = np.ascontiguousarray(self._dn.T)
         self.static = np.zeros((n, 5), dtype=float)
         self.static[:, 0] = minmax(city.xy[:, 0])
         self.static[:, 1] = minmax(city.xy[:, 1])
-        self.static[:, 2] = minmax(city.degree)
-        self.static[:, 3] = self._dn.sum(axis=1)
-        self.static[:, 4] = self._dn.sum(axis=0)
+        if self.feature_set == "general":
+            total = float(d.sum())
+            # demand in units of the mean OD cell: Σ over a set of m average nodes is about m
+            self._dn = d * (n * n / total) if total > 0 else np.zeros_like(d)
+            self._row_total = np.maximum(self._dn.sum(axis=1), 1e-12)  # Σ_j D_ij (same units)
+            self._col_total = np.maximum(self._dn.sum(axis=0), 1e-12)
+            self.static[:, 2] = squash(city.degree, DEGREE_SCALE)
+            self.static[:, 3] = squash(self._dn.sum(axis=1) / n)  # 1 = the mean node
+            self.static[:, 4] = squash(self._dn.sum(axis=0) / n)
+        else:
+            ref = demand_scale(d)
+            self._dn = d / ref if ref > 0 else np.zeros_like(d)  # scaled demand
+            self.static[:, 2] = minmax(city.degree)
+            self.static[:, 3] = self._dn.sum(axis=1)
+            self.static[:, 4] = self._dn.sum(axis=0)
+        self._dn_t = np.ascontiguousarray(self._dn.T)
         self.reset()
 
     def reset(self) -> None:
@@ -145,14 +197,22 @@ class FeatureState:
         x[:, 0:5] = self.static
         c = cand_mask.astype(np.float64)
         core = self.in_core.astype(np.float64)
-        x[:, 5] = c * self.to_cur
-        x[:, 6] = c * self.from_cur
-        x[:, 7] = core * self.to_core
-        x[:, 8] = core * self.from_core
-        x[:, 9] = self.to_cur
-        x[:, 10] = self.from_cur
-        x[:, 11] = self.to_cmp
-        x[:, 12] = self.from_cmp
+        if self.feature_set == "general":
+            to_cur, from_cur = squash(self.to_cur), squash(self.from_cur)
+            to_core, from_core = self.to_core / self._row_total, self.from_core / self._col_total
+            to_cmp, from_cmp = self.to_cmp / self._row_total, self.from_cmp / self._col_total
+        else:
+            to_cur, from_cur = self.to_cur, self.from_cur
+            to_core, from_core, to_cmp, from_cmp = (self.to_core, self.from_core, self.to_cmp,
+                                                    self.from_cmp)
+        x[:, 5] = c * to_cur
+        x[:, 6] = c * from_cur
+        x[:, 7] = core * to_core
+        x[:, 8] = core * from_core
+        x[:, 9] = to_cur
+        x[:, 10] = from_cur
+        x[:, 11] = to_cmp
+        x[:, 12] = from_cmp
         x[:, 13] = self.in_cur
         x[:, 14] = self.cmp_count / self.n_completed if self.n_completed else 0.0
         x[:, 15] = c

@@ -58,9 +58,14 @@ def train_command_line(cfg, out, *, preset: str = DEFAULT_PRESET,
     from transitnet.learn.ppo import PPOConfig
 
     paper = PPOConfig()
-    args = ["transitnet", "train", "--city", cfg.city, "--alpha", f"{cfg.alpha:g}", "--init",
+    where = ["--cities", cfg.cities] if cfg.cities else ["--city", cfg.city]
+    args = ["transitnet", "train", *where, "--alpha", f"{cfg.alpha:g}", "--init",
             cfg.init, "--episodes", str(cfg.episodes), "--model", cfg.model, "--seed",
             str(cfg.seed), "--device", cfg.device, "--envs", str(cfg.n_envs), "--preset", preset]
+    if cfg.cities and cfg.episodes_per_city != paper.episodes_per_city:
+        args += ["--episodes-per-city", str(cfg.episodes_per_city)]
+    if cfg.init_from:
+        args += ["--init-from", cfg.init_from]
     for k, v in (explicit or {}).items():
         if v is not None:
             args += [f"--{k.replace('_', '-')}", str(v)]
@@ -127,13 +132,31 @@ def train_in_folder(cfg, out_dir, *, resume: bool = False, city=None, reward=Non
     from transitnet.learn.ppo import prepare_training, run_config, train
 
     reward = reward or RewardConfig()
-    model_cfg, _, city_obj = prepare_training(cfg, city)
-    config = run_config(cfg, model_cfg, reward, cfg.city,
-                        {"city_data": city_fingerprint(city_obj, cfg.city)})
+    model_cfg, _, cities = prepare_training(cfg, city)
+    if cfg.cities:  # the named cities' data, and the schedule of the whole run
+        extra = {"city_data": {s.city: city_fingerprint(cities.named_city(s.city), s.city)
+                               for s in cities.specs if not s.generated},
+                 "city_schedule": cities.schedule(schedule_blocks(cfg))}
+        label = f"cities:{cfg.cities}"
+    else:
+        extra = {"city_data": city_fingerprint(cities.the_city, cfg.city)}
+        label = cfg.city
+    if cfg.init_from:
+        from transitnet.data.registry import sha256_file
+
+        extra["init_from"] = {"path": cfg.init_from, "sha256": sha256_file(Path(cfg.init_from))}
+    config = run_config(cfg, model_cfg, reward, label, extra)
     out = Path(out_dir)
     open_training_folder(out, config, command, resume)
-    return train(cfg, out, resume=resume, city=city_obj, reward=reward, command=command,
-                 **train_options)
+    return train(cfg, out, resume=resume, city=None if cfg.cities else cities.the_city,
+                 reward=reward, command=command, **train_options)
+
+
+def schedule_blocks(cfg) -> int:
+    """Blocks of the city schedule config.json lists: twice the blocks of an env that runs
+    its share of the episodes (envs' counts drift apart as episode lengths differ), + 2."""
+    per_env = -(-cfg.episodes // cfg.n_envs)
+    return 2 * (-(-per_env // cfg.episodes_per_city)) + 2
 
 
 def _progress(console, episodes: int):
@@ -163,9 +186,10 @@ def _progress(console, episodes: int):
 def run_training(console, *, city, alpha, init, episodes, out, resume=False, model="default",
                  seed=0, device="cpu", envs=8, preset=DEFAULT_PRESET, update_epochs=None,
                  minibatch_size=None, rollout_steps=None, mask_rule="paper", gamma=0.99,
-                 gae_lambda=0.95):
+                 gae_lambda=0.95, cities=None, episodes_per_city=None, init_from=None):
     """One training run into the run folder `out` (resumed with `resume`), its progress and
-    its summary lines on `console`; returns the `TrainResult`."""
+    its summary lines on `console`; returns the `TrainResult`. `city` (one city) or `cities`
+    (`--cities` specs, learn.training_cities) names what it trains on."""
     from transitnet.data import load_city
     from transitnet.data.city import require_demand
     from transitnet.sim.scenario import check_scenario_options
@@ -173,6 +197,9 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     from transitnet.learn.ppo import PPOConfig
 
     check_scenario_options(alpha=alpha, seed=seed)
+    if (city is None) == (cities is None):
+        raise TransitnetError("give --city CITY or --cities SPEC[,SPEC...], not both"
+                              if city is not None else "give --city CITY or --cities SPEC[,...]")
     if envs < 1:
         raise TransitnetError(f"--envs must be at least 1, got {envs}")
     if episodes < 1:
@@ -180,18 +207,32 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     explicit = {"update_epochs": update_epochs, "minibatch_size": minibatch_size,
                 "rollout_steps": rollout_steps}
     shape = batch_shape(preset, envs, **explicit)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        warnings.simplefilter("always", DataWarning)  # the city's own: said once (cli)
-        c = load_city(city)
-    require_demand(c)
+    c = None
+    if city is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            warnings.simplefilter("always", DataWarning)  # the city's own: said once (cli)
+            c = load_city(city)
+        require_demand(c)  # one city may be any (a per-city policy, a fine-tuning); only
+        # --cities, a general policy's training, refuses the evaluation set's cities
+    if init_from is not None:
+        from transitnet.learn.shipped import resolve_policy
+
+        init_from = str(resolve_policy(init_from, option="--init-from"))
     out_path = Path(out)
     if out_path.exists() and not out_path.is_dir():
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
     check_kind(out_path, "train")  # an experiment's or benchmark's folder is not touched
-    cfg = PPOConfig(city=city, alpha=alpha, init=init, episodes=episodes, seed=seed, model=model,
-                    device=device, n_envs=envs, mask_rule=mask_rule, gamma=gamma,
-                    gae_lambda=gae_lambda, **shape)
+    if episodes_per_city is not None and cities is None:
+        raise TransitnetError("--episodes-per-city is for --cities (a run on one city keeps it)")
+    more = {"cities": cities} if cities is not None else {}
+    if episodes_per_city is not None:
+        more["episodes_per_city"] = episodes_per_city
+    if init_from is not None:
+        more["init_from"] = init_from
+    cfg = PPOConfig(city=city if city is not None else "", alpha=alpha, init=init,
+                    episodes=episodes, seed=seed, model=model, device=device, n_envs=envs,
+                    mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda, **shape, **more)
     command = train_command_line(cfg, out, preset=preset, explicit=explicit)
     bar, started, on_update = _progress(console, episodes)
     try:

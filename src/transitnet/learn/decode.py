@@ -107,7 +107,8 @@ def design_with_policy(policy, city, *, alpha, init, seed=0, samples=1, sim_conf
         for start in range(0, samples, CHUNK):
             chunk = seeds[start:start + CHUNK]
             envs = [RouteDesignEnv(city, init=init, alpha=alpha, sim_mode="fast", sim_seed=sim_seed,
-                                   sim_config=sim_config, reward=reward_config, mask_rule=mask_rule)
+                                   sim_config=sim_config, reward=reward_config, mask_rule=mask_rule,
+                                   feature_set=model.cfg.features)  # the features it learned on
                     for _ in chunk]
             if graph is None:
                 graph = CityGraph.from_env(envs[0], dev)

@@ -69,8 +69,15 @@ class ModelConfig:
     # without them the critic explained none of it (explained variance ≈ 0 over 120 episodes
     # on Bloomington, docs/model.md §15.5).
     critic_progress: bool = False
+    # The scalings of the node and edge features the policy reads (`env.features.FEATURE_SETS`):
+    # the paper's per-city ones (the shipped Bloomington policies) or the fixed ones of a policy
+    # for many cities (issue 21). The environments of its training and designs use the same.
+    features: str = "paper"
 
     def __post_init__(self):
+        from transitnet.env.features import check_feature_set
+
+        check_feature_set(self.features)
         n = len(self.channels)
         if n == 0:
             raise TransitnetError("ModelConfig: at least one GATv2 block is needed")
@@ -154,6 +161,9 @@ NAMED_MODELS = {
     # (../shared/docs/learner-costs.md); and the GATv2 stack runs over the five static columns
     # (x, y, degree, d_out, d_in) once per batch. Chosen by measurement, see BENCHMARKS.md.
     "default": ModelConfig(static_features=(0, 1, 2, 3, 4), critic_progress=True),
+    # the default architecture on the size-free features: one policy for many cities (issue 21)
+    "general": ModelConfig(name="general", static_features=(0, 1, 2, 3, 4), critic_progress=True,
+                           features="general"),
 }
 
 

@@ -56,6 +56,8 @@ from transitnet.learn.ppo_math import (RewardNormalizer, compute_gae, explained_
                                        gumbel_argmax, policy_terms, ppo_loss)
 from transitnet.data.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
                                check_count, check_seed)
+from transitnet.learn.training_cities import (DEFAULT_EPISODES_PER_CITY, OneCity, TrainingCities,
+                                              parse_city_specs)
 from transitnet.sim.scenario import TRAINING_SEED_BASE
 
 
@@ -97,6 +99,11 @@ class PPOConfig:
     checkpoint_every: int = 20  # updates
     metrics_window: int = 20  # episodes averaged in each metrics row
     mask_rule: str = "paper"  # env.construction.MASK_RULES; the designs use the policy's rule
+    # many cities (issue 21): `--cities` specs (learn.training_cities; "" = the one `city`), a
+    # new city every `episodes_per_city` episodes of each env
+    cities: str = ""
+    episodes_per_city: int = DEFAULT_EPISODES_PER_CITY
+    init_from: str = ""  # a policy file whose weights the run starts from (fine-tuning)
 
     def __post_init__(self):
         if self.init not in INITS:
@@ -109,7 +116,8 @@ class PPOConfig:
                            ("update_epochs", MAX_UPDATE_EPOCHS),
                            ("minibatch_size", MAX_ROLLOUT_STEPS),
                            ("rollout_steps", MAX_ROLLOUT_STEPS),
-                           ("checkpoint_every", MAX_EPISODES), ("metrics_window", MAX_EPISODES)):
+                           ("checkpoint_every", MAX_EPISODES), ("metrics_window", MAX_EPISODES),
+                           ("episodes_per_city", MAX_EPISODES)):
             option = "--envs" if name == "n_envs" else "--" + name.replace("_", "-")
             check_count(option, getattr(self, name), 1, high)
         check_seed("--seed", self.seed)
@@ -127,6 +135,8 @@ class PPOConfig:
             raise TransitnetError("gamma must be in (0, 1] and gae_lambda in [0, 1]")
         if not self.learning_rate > 0:
             raise TransitnetError(f"learning rate must be positive, got {self.learning_rate}")
+        if self.cities:
+            parse_city_specs(self.cities)  # a malformed spec is refused before anything runs
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -156,17 +166,34 @@ PPO_PRESETS = {  # the one table of batch shapes: commands, messages and experim
 }
 
 
-def ppo_losses(model, graph, cfg: "PPOConfig", device, x, mask, prog, act, old_logp, adv, ret):
-    """The clipped PPO loss of one minibatch (k states) under the current model: a
-    `ppo_math.PPOLoss` (loss, policy loss, value loss, entropy, ratio, log ratio). Before any
-    gradient step the ratio is exactly 1: the rollout and the update run the same (eval-mode)
-    model."""
+def policy_outputs(model, graph, device, x, mask, prog, act):
+    """(log π(act), entropy, value) of k states of one city under the current model."""
     k, n, n_feat = x.shape
     mask_mb = mask.to(device)
     logits, new_value = graph.forward(model, x.view(k * n, n_feat).to(device), k,
                                       mask=mask_mb.view(k * n), progress=prog.to(device))
     logp_all = masked_log_softmax_dense(logits.view(k, n), mask_mb)
     new_logp, entropy = policy_terms(logp_all, mask_mb, act.to(device))
+    return new_logp, entropy, new_value
+
+
+def ppo_losses(model, graph, cfg: "PPOConfig", device, x, mask, prog, act, old_logp, adv, ret):
+    """The clipped PPO loss of one minibatch (k states) under the current model: a
+    `ppo_math.PPOLoss` (loss, policy loss, value loss, entropy, ratio, log ratio). Before any
+    gradient step the ratio is exactly 1: the rollout and the update run the same (eval-mode)
+    model. `graph` is one `CityGraph` (x: (k, n, F)), or, for a minibatch of several cities,
+    a list of (graph, positions, x, mask) groups whose outputs are put back in minibatch
+    order."""
+    if isinstance(graph, list):
+        parts = [policy_outputs(model, g, device, xg, mg, prog[pos], act[pos])
+                 for g, pos, xg, mg in graph]
+        order = torch.cat([pos for _, pos, _, _ in graph])
+        inv = torch.empty_like(order)
+        inv[order] = torch.arange(len(order))
+        new_logp, entropy, new_value = (torch.cat([p[i] for p in parts])[inv.to(device)]
+                                        for i in range(3))
+    else:
+        new_logp, entropy, new_value = policy_outputs(model, graph, device, x, mask, prog, act)
     return ppo_loss(new_logp, old_logp.to(device), entropy, new_value, adv.to(device),
                     ret.to(device), clip_coef=cfg.clip_coef, ent_coef=cfg.ent_coef,
                     vf_coef=cfg.vf_coef, norm_adv=cfg.norm_adv)
@@ -176,15 +203,15 @@ ROLLOUT_MEMORY_LIMIT = 8 << 30
 """Bytes the rollout buffers of one update may take (observations of every transition)."""
 
 
-def _check_rollout_memory(cfg: "PPOConfig", city) -> None:
+def _check_rollout_memory(cfg: "PPOConfig", n_nodes: int) -> None:
     """Refuse a batch shape whose rollout buffers would not fit, before anything is allocated:
     they hold rollout_steps × nodes × (features + mask) numbers (float32 + bool)."""
     from transitnet.env.features import N_FEATURES
 
-    need = int(cfg.rollout_steps) * int(city.n_nodes) * (4 * N_FEATURES + 1)
+    need = int(cfg.rollout_steps) * int(n_nodes) * (4 * N_FEATURES + 1)
     if need > ROLLOUT_MEMORY_LIMIT:
         raise TransitnetError(
-            f"--rollout-steps {cfg.rollout_steps} on {city.n_nodes} nodes needs "
+            f"--rollout-steps {cfg.rollout_steps} on {n_nodes} nodes needs "
             f"{need / 2 ** 30:.1f} GiB of rollout buffers (limit "
             f"{ROLLOUT_MEMORY_LIMIT / 2 ** 30:.0f} GiB); use fewer --rollout-steps")
 
@@ -202,16 +229,40 @@ def masked_log_softmax_dense(logits: torch.Tensor, mask: torch.Tensor) -> torch.
 
 
 class EnvSlot:
-    """One environment of the rollout and the bookkeeping that makes resume exact."""
+    """One environment of the rollout and the bookkeeping that makes resume exact.
 
-    def __init__(self, env: RouteDesignEnv, index: int, seed: int):
-        self.env, self.index, self.seed = env, index, seed
+    `cities` (a `TrainingCities` or `OneCity`) says which city each episode is on and
+    `make_env(city)` builds its environment; an env whose next episode is on another city is
+    replaced at that reset."""
+
+    def __init__(self, cities, make_env, index: int, seed: int):
+        self.cities, self.make_env, self.index, self.seed = cities, make_env, index, seed
         self.episode = 0  # episodes started by this env
         self.actions: list[int] = []  # of the unfinished episode
         self.ep_return = 0.0
         self.obs = None
+        self.key = None
+        self.env = None
+        self.simulation_before_s = 0.0  # simulation time of the envs this slot replaced
+        self._use_city(self.cities.key_for(0))
+
+    def _use_city(self, key) -> None:
+        if key != self.key:
+            if self.env is not None:
+                self.simulation_before_s += self.env.simulation_s
+            self.env = self.make_env(self.cities.city(key))
+            self.key = key
+
+    @property
+    def simulation_s(self) -> float:
+        return self.simulation_before_s + self.env.simulation_s
+
+    @property
+    def city_label(self) -> str:
+        return self.cities.label(self.key)
 
     def reset(self) -> None:
+        self._use_city(self.cities.key_for(self.episode))
         self.obs, _ = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
         self.actions = []
         self.ep_return = 0.0
@@ -259,14 +310,29 @@ def run_config(cfg: PPOConfig, model_cfg: ModelConfig, reward: RewardConfig, cit
 
 
 def prepare_training(cfg: PPOConfig, city=None):
-    """The checks before a run touches anything: the device, the city (`city` overrides
-    `cfg.city`) and the rollout buffers' memory. Returns (model config, device, City)."""
+    """The checks before a run touches anything: the device, the model (the `init_from`
+    policy's when given), the city or cities (`city` overrides `cfg.city`; `cfg.cities`: every
+    named one loaded and checked against the evaluation set) and the rollout buffers' memory.
+    Returns (model config, device, cities: a `OneCity` or `TrainingCities`)."""
     model_cfg = ModelConfig.named(cfg.model)
+    if cfg.init_from:
+        from transitnet.learn.policy_file import load_policy
+
+        start = load_policy(cfg.init_from)
+        if start.model_config.to_dict() != model_cfg.to_dict():
+            raise TransitnetError(f"--init-from {cfg.init_from}: its model is "
+                                  f"{start.model_config.name!r}, not the run's --model "
+                                  f"{cfg.model!r}; pass --model {start.model_config.name}")
     if cfg.device == "cuda" and not torch.cuda.is_available():
         raise TransitnetError("--device cuda: no CUDA device is available here")
-    city_obj = resolve_city(city if city is not None else cfg.city)
-    _check_rollout_memory(cfg, city_obj)
-    return model_cfg, torch.device(cfg.device), city_obj
+    if cfg.cities:
+        cities = TrainingCities(cfg.cities, cfg.seed, cfg.episodes_per_city)
+        cities.check_named()
+        _check_rollout_memory(cfg, cities.largest_nodes())
+    else:
+        cities = OneCity(resolve_city(city if city is not None else cfg.city), cfg.city)
+        _check_rollout_memory(cfg, cities.the_city.n_nodes)
+    return model_cfg, torch.device(cfg.device), cities
 
 
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
@@ -284,20 +350,28 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     TensorBoard events, policy.pt and curve.png in `out_dir`."""
     out = Path(out_dir)
     reward = reward or RewardConfig()
-    model_cfg, device, city_obj = prepare_training(cfg, city)
+    model_cfg, device, cities = prepare_training(cfg, city)
     ckpt_path = out / "checkpoint.pt"
     out.mkdir(parents=True, exist_ok=True)
 
     # ----- seeding, model, optimiser, envs ---------------------------------------------------
     torch.manual_seed(cfg.seed)
     model = ActorCritic(model_cfg).to(device)
+    if cfg.init_from:  # fine-tuning: the weights and input statistics of a trained policy
+        from transitnet.learn.policy_file import load_policy
+
+        model.load_state_dict(load_policy(cfg.init_from).model.state_dict())
     optimizer = _adam(model, cfg.learning_rate)
     gen = torch.Generator().manual_seed(cfg.seed)  # action sampling and minibatch shuffles
-    slots = [EnvSlot(RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
-                                    sim_seed=cfg.sim_seed, reward=reward,
-                                    mask_rule=cfg.mask_rule), i, cfg.seed)
-             for i in range(cfg.n_envs)]
-    graph = CityGraph.from_env(slots[0].env, device)
+
+    def make_env(city_obj):
+        return RouteDesignEnv(city_obj, init=cfg.init, alpha=cfg.alpha, sim_mode="fast",
+                              sim_seed=cfg.sim_seed, reward=reward, mask_rule=cfg.mask_rule,
+                              feature_set=model_cfg.features)
+
+    slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in range(cfg.n_envs)]
+    graphs = CityGraphs(device)
+    multi = isinstance(cities, TrainingCities)
     normalizer = RewardNormalizer(cfg.n_envs, cfg.gamma, cfg.norm_reward)
     recent: deque = deque(maxlen=cfg.metrics_window)  # finished episodes' stats
     if resume and ckpt_path.exists():
@@ -311,15 +385,16 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             slot.reset()
         # input statistics start from the first states (then: every rollout, after its update,
         # so a rollout and its update see the same normalisation)
-        model.update_input_stats(torch.from_numpy(np.stack([s.obs["x"] for s in slots])))
+        model.update_input_stats(torch.from_numpy(np.concatenate([s.obs["x"] for s in slots])))
     _write_metrics(out / "metrics.csv", rows)
+    if multi:
+        _keep_city_metrics(out / CITY_METRICS, update)
     writer = _tensorboard(out, update + 1) if tensorboard else None
 
-    buf = Rollout(cfg.rollout_steps // cfg.n_envs, cfg.n_envs, graph.n_nodes,
-                  slots[0].env.observation_space["x"].shape[1])
+    buf = Rollout(cfg.rollout_steps // cfg.n_envs, cfg.n_envs)
     timings = {"rollout_forward_s": 0.0, "env_step_s": 0.0, "simulation_s": 0.0,
                "update_s": 0.0}
-    sim_before = sum(s.env.simulation_s for s in slots)  # not the replays of a resume
+    sim_before = sum(s.simulation_s for s in slots)  # not the replays of a resume
     t_start = time.perf_counter()
 
     while episodes_done < cfg.episodes:
@@ -327,18 +402,22 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
             break
         # 1. rollout: n_envs × steps_per_env transitions; 2. GAE advantages (bootstrapped from
         # the value of the next observation); 3. the PPO update; 4. metrics, checkpoint
-        finished, static_emb = _collect_rollout(model, graph, slots, gen, normalizer, reward,
-                                                recent, buf, device, timings)
+        ended: list[dict] = []
+        finished, static_emb = _collect_rollout(model, graphs, slots, gen, normalizer, reward,
+                                                recent, buf, device, timings, ended)
         episodes_done += finished
         global_step += buf.T * buf.B
-        next_value = _bootstrap_value(model, graph, slots, static_emb, device)
+        next_value = _bootstrap_value(model, graphs, slots, static_emb, device)
         advantages = compute_gae(buf.rew, buf.val, buf.done, next_value, cfg.gamma,
                                  cfg.gae_lambda)
         t0 = time.perf_counter()
-        stats, b_ret, b_val = _ppo_update(model, optimizer, graph, cfg, device, gen, buf,
+        stats, b_ret, b_val = _ppo_update(model, optimizer, graphs, cfg, device, gen, buf,
                                           advantages, advantages + buf.val)
         timings["update_s"] += time.perf_counter() - t0
         update += 1
+        graphs.keep({s.key for s in slots})
+        if multi:
+            _append_city_metrics(out / CITY_METRICS, update, ended)
 
         row = metrics_row(update, episodes_done, global_step, recent, stats,
                           explained_variance(b_val, b_ret),
@@ -358,33 +437,66 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
 
     if writer is not None:
         writer.close()
-    timings["simulation_s"] = sum(s.env.simulation_s for s in slots) - sim_before
+    timings["simulation_s"] = sum(s.simulation_s for s in slots) - sim_before
     timings["env_step_s"] -= timings["simulation_s"]  # env steps without their simulations
     policy_path = out / "policy.pt"
     if episodes_done >= cfg.episodes:
-        meta = {"city": cfg.city, "alpha": cfg.alpha, "init": cfg.init, "episodes": episodes_done,
+        meta = {"city": cfg.city if not multi else f"cities:{cfg.cities}", "alpha": cfg.alpha,
+                "init": cfg.init, "episodes": episodes_done,
                 "updates": update, "steps": global_step, "seed": cfg.seed, "model": cfg.model,
                 "command": command, "ppo": cfg.to_dict(), "reward": reward.to_dict()}
         save_policy(policy_path, model, model_cfg, meta)
-        write_curve(out / "curve.png", rows, title=f"{cfg.city} α={cfg.alpha} {cfg.init}")
+        write_curve(out / "curve.png", rows, title=f"{meta['city']} α={cfg.alpha} {cfg.init}")
     return TrainResult(out, policy_path, update, episodes_done, global_step,
                        wall_offset + time.perf_counter() - t_start, timings, model)
 
 
 # ----- the steps of `train` ------------------------------------------------------------------
 class Rollout:
-    """The buffers of one rollout: T steps of B envs on a city of n nodes (n_feat features)."""
+    """The buffers of one rollout: T steps of B envs. An env's observation is (n, F) for its
+    city's n, so node features and masks are kept per transition (`x[t][b]`, `mask[t][b]`)
+    with the city's key (`key[t][b]`); the rest are (T, B) tensors."""
 
-    def __init__(self, T: int, B: int, n: int, n_feat: int):
-        self.T, self.B, self.n, self.n_feat = T, B, n, n_feat
-        self.x = torch.zeros((T, B, n, n_feat), dtype=torch.float32)
-        self.mask = torch.zeros((T, B, n), dtype=torch.bool)
+    def __init__(self, T: int, B: int):
+        self.T, self.B = T, B
+        self.x: list[list] = [[None] * B for _ in range(T)]
+        self.mask: list[list] = [[None] * B for _ in range(T)]
+        self.key: list[list] = [[None] * B for _ in range(T)]
         self.prog = torch.zeros((T, B, N_PROGRESS))  # the critic's progress input (if it uses it)
         self.act = torch.zeros((T, B), dtype=torch.int64)
         self.logp = torch.zeros((T, B))
         self.val = torch.zeros((T, B))
         self.rew = torch.zeros((T, B))  # normalised
         self.done = torch.zeros((T, B))  # 1 where the step ended its episode
+
+
+class CityGraphs:
+    """The `CityGraph` of each city an env holds (built on first use; the others dropped
+    after each update)."""
+
+    def __init__(self, device):
+        self.device = device
+        self._graphs: dict = {}
+
+    def of(self, slot: EnvSlot) -> CityGraph:
+        if slot.key not in self._graphs:
+            self._graphs[slot.key] = CityGraph.from_env(slot.env, self.device)
+        return self._graphs[slot.key]
+
+    def __getitem__(self, key) -> CityGraph:
+        return self._graphs[key]
+
+    def keep(self, keys) -> None:
+        for k in [k for k in self._graphs if k not in keys]:
+            del self._graphs[k]
+
+
+def _groups(keys) -> dict:
+    """Positions of each key, keys in order of first appearance (one group for one city)."""
+    groups: dict = {}
+    for i, k in enumerate(keys):
+        groups.setdefault(k, []).append(i)
+    return groups
 
 
 def _adam(model: nn.Module, learning_rate: float):
@@ -423,35 +535,46 @@ def _episode_stats(ep_return: float, info: dict, reward: RewardConfig) -> dict:
             "tau": info["tau"]}
 
 
-def _collect_rollout(model, graph, slots, gen, normalizer, reward, recent, buf: Rollout, device,
-                     timings) -> tuple[int, torch.Tensor | None]:
+def _collect_rollout(model, graphs: CityGraphs, slots, gen, normalizer, reward, recent,
+                     buf: Rollout, device, timings, ended: list) -> tuple[int, dict]:
     """Fill `buf` with T steps of every env (sampled from the eval-mode model, rewards
-    normalised; a finished episode goes to `recent` and its env is reset). Returns (episodes
-    finished, the static embedding of the split model, reused for the bootstrap value)."""
-    T, B, n, n_feat = buf.T, buf.B, buf.n, buf.n_feat
+    normalised; a finished episode goes to `recent` and `ended` and its env is reset). The
+    envs of one city are stacked into one forward (all of them when the run has one city).
+    Returns (episodes finished, the static embedding of each city for the split model,
+    reused for the bootstrap value)."""
+    T, B = buf.T, buf.B
     model.eval()
-    static_emb = None  # the static GATv2 embedding: parameters are fixed during a rollout
+    static_emb: dict = {}  # the static GATv2 embedding: parameters are fixed during a rollout
     finished = 0
     for t in range(T):
-        x_np = np.stack([s.obs["x"] for s in slots])
-        m_np = np.stack([s.obs["action_mask"] for s in slots]).astype(bool)
-        x, mask = torch.from_numpy(x_np), torch.from_numpy(m_np)
+        action = torch.zeros(B, dtype=torch.int64)
         prog = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
         t0 = time.perf_counter()
-        with torch.no_grad():
-            xd, md = x.view(B * n, n_feat).to(device), mask.to(device)
-            if model.cfg.split and static_emb is None:
-                static_emb = model.static_embedding(xd[:n], graph)
-            logits, value = graph.forward(model, xd, B, mask=md.view(B * n),
-                                          static_embedding=static_emb,
-                                          progress=prog.to(device))
-            logp_all = masked_log_softmax_dense(logits.view(B, n), md).cpu()
-            action = gumbel_argmax(logp_all, gen)
+        for key, pos in _groups([s.key for s in slots]).items():
+            graph, k = graphs.of(slots[pos[0]]), len(pos)
+            n = graph.n_nodes
+            x = torch.from_numpy(np.stack([slots[i].obs["x"] for i in pos]))
+            mask = torch.from_numpy(np.stack([slots[i].obs["action_mask"] for i in pos])
+                                    .astype(bool))
+            p = prog if k == B else prog[pos]
+            with torch.no_grad():
+                xd, md = x.view(k * n, x.shape[-1]).to(device), mask.to(device)
+                if model.cfg.split and key not in static_emb:
+                    static_emb[key] = model.static_embedding(xd[:n], graph)
+                logits, value = graph.forward(model, xd, k, mask=md.view(k * n),
+                                              static_embedding=static_emb.get(key),
+                                              progress=p.to(device))
+                logp_all = masked_log_softmax_dense(logits.view(k, n), md).cpu()
+                a = gumbel_argmax(logp_all, gen)
+            assert bool(mask[torch.arange(k), a].all()), "sampled a masked action"
+            for j, i in enumerate(pos):
+                buf.x[t][i], buf.mask[t][i], buf.key[t][i] = x[j], mask[j], key
+            pos_t = torch.as_tensor(pos)
+            action[pos_t] = a
+            buf.logp[t, pos_t] = logp_all.gather(1, a[:, None]).squeeze(1)
+            buf.val[t, pos_t] = value.cpu()
         timings["rollout_forward_s"] += time.perf_counter() - t0
-        assert bool(mask[torch.arange(B), action].all()), "sampled a masked action"
-        buf.x[t], buf.mask[t], buf.act[t], buf.prog[t] = x, mask, action, prog
-        buf.logp[t] = logp_all.gather(1, action[:, None]).squeeze(1)
-        buf.val[t] = value.cpu()
+        buf.act[t], buf.prog[t] = action, prog
         t0 = time.perf_counter()
         rewards, dones = np.zeros(B), np.zeros(B, dtype=bool)
         for i, slot in enumerate(slots):
@@ -461,7 +584,9 @@ def _collect_rollout(model, graph, slots, gen, normalizer, reward, recent, buf: 
             slot.ep_return += r
             rewards[i], dones[i] = r, term or trunc
             if dones[i]:
-                recent.append(_episode_stats(slot.ep_return, info, reward))
+                stats = _episode_stats(slot.ep_return, info, reward)
+                recent.append(stats)
+                ended.append({"city": slot.city_label, **stats})
                 finished += 1
                 slot.episode += 1
                 slot.reset()
@@ -471,20 +596,43 @@ def _collect_rollout(model, graph, slots, gen, normalizer, reward, recent, buf: 
     return finished, static_emb
 
 
-def _bootstrap_value(model, graph, slots, static_emb, device) -> torch.Tensor:
+def _bootstrap_value(model, graphs: CityGraphs, slots, static_emb: dict, device) -> torch.Tensor:
     """The critic's value (B,) of every env's current observation (after the rollout)."""
-    B, n = len(slots), graph.n_nodes
+    B = len(slots)
+    values = torch.zeros(B)
+    prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
     with torch.no_grad():
-        x_next = torch.from_numpy(np.stack([s.obs["x"] for s in slots]))
-        prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
-        _, next_value = graph.forward(model, x_next.view(B * n, -1).to(device), B,
-                                      static_embedding=static_emb,
-                                      progress=prog_next.to(device))
-        return next_value.cpu()
+        for key, pos in _groups([s.key for s in slots]).items():
+            graph, k = graphs.of(slots[pos[0]]), len(pos)
+            x_next = torch.from_numpy(np.stack([slots[i].obs["x"] for i in pos]))
+            p = prog_next if k == B else prog_next[pos]
+            _, v = graph.forward(model, x_next.view(k * graph.n_nodes, -1).to(device), k,
+                                 static_embedding=static_emb.get(key), progress=p.to(device))
+            values[torch.as_tensor(pos)] = v.cpu()
+    return values
 
 
-def _ppo_update(model, optimizer, graph, cfg: PPOConfig, device, gen, buf: Rollout, advantages,
-                returns):
+def _minibatch(buf: Rollout, graphs: CityGraphs, idx: torch.Tensor):
+    """The states of flat transitions `idx` (t·B + b): (x, mask) stacked when they are of one
+    city and `graph` its CityGraph, else `graph` is the list of per-city groups that
+    `ppo_losses` takes (x, mask None)."""
+    B = buf.B
+    cells = [divmod(int(i), B) for i in idx]
+    keys = [buf.key[t][b] for t, b in cells]
+    groups = _groups(keys)
+
+    def stack(pos):
+        return (torch.stack([buf.x[cells[j][0]][cells[j][1]] for j in pos]),
+                torch.stack([buf.mask[cells[j][0]][cells[j][1]] for j in pos]))
+
+    if len(groups) == 1:
+        x, mask = stack(range(len(cells)))
+        return graphs[keys[0]], x, mask
+    return [(graphs[k], torch.as_tensor(pos), *stack(pos)) for k, pos in groups.items()], None, None
+
+
+def _ppo_update(model, optimizer, graphs: CityGraphs, cfg: PPOConfig, device, gen, buf: Rollout,
+                advantages, returns):
     """`update_epochs` passes over shuffled minibatches of the rollout, then the model's input
     statistics take in the rollout's states. Returns (the per-minibatch stats, the flat
     returns, the flat values)."""
@@ -493,8 +641,12 @@ def _ppo_update(model, optimizer, graph, cfg: PPOConfig, device, gen, buf: Rollo
     # ratio was not 1 before the first step (mean |r - 1| ≈ 0.03), so the clip acted on
     # dropout noise; the default model has no dropout, so nothing changes for it
     model.eval()
-    N, n, n_feat = buf.T * buf.B, buf.n, buf.n_feat
-    b_x, b_mask, b_prog = buf.x.view(N, n, n_feat), buf.mask.view(N, n), buf.prog.view(N, -1)
+    N = buf.T * buf.B
+    for t in range(buf.T):  # the graphs of every city in the rollout (envs may have moved on)
+        for b in range(buf.B):
+            if buf.key[t][b] not in graphs._graphs:
+                raise TransitnetError("internal: a rollout city's graph was dropped")
+    b_prog = buf.prog.view(N, -1)
     b_act, b_logp = buf.act.view(N), buf.logp.view(N)
     b_adv, b_ret, b_val = advantages.view(N), returns.view(N), buf.val.view(N)
     stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
@@ -504,8 +656,9 @@ def _ppo_update(model, optimizer, graph, cfg: PPOConfig, device, gen, buf: Rollo
         perm = torch.randperm(N, generator=gen)
         for start in range(0, N, mb):
             idx = perm[start:start + mb]
+            graph, x, mask = _minibatch(buf, graphs, idx)
             loss, pg_loss, v_loss, ent, ratio, log_ratio = ppo_losses(
-                model, graph, cfg, device, b_x[idx], b_mask[idx], b_prog[idx], b_act[idx],
+                model, graph, cfg, device, x, mask, b_prog[idx], b_act[idx],
                 b_logp[idx], b_adv[idx], b_ret[idx])
             optimizer.zero_grad()
             loss.backward()
@@ -518,7 +671,8 @@ def _ppo_update(model, optimizer, graph, cfg: PPOConfig, device, gen, buf: Rollo
             stats["policy_loss"].append(pg_loss.item())
             stats["value_loss"].append(v_loss.item())
             stats["entropy"].append(ent.item())
-    model.update_input_stats(b_x)
+    model.update_input_stats(torch.cat([buf.x[t][b] for t in range(buf.T)
+                                        for b in range(buf.B)]))
     return stats, b_ret, b_val
 
 
@@ -571,6 +725,43 @@ def _append_metric(path: Path, row: dict) -> None:
     csv.DictWriter(buf, fieldnames=METRIC_FIELDS, lineterminator="\n").writerow(row)
     with open(path, "a", newline="") as fh:
         fh.write(buf.getvalue())
+
+
+CITY_METRICS = "city_metrics.csv"
+CITY_METRIC_FIELDS = ("update", "city", "episodes", "return", "r_final", "psi", "omega",
+                      "sigma", "tau")
+
+
+def _append_city_metrics(path: Path, update: int, ended: list[dict]) -> None:
+    """A run on many cities: one row per city and update, the means of the episodes that
+    ended on it during the update (metrics.csv averages over all cities)."""
+    new = not path.exists()
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CITY_METRIC_FIELDS, lineterminator="\n")
+    if new:
+        w.writeheader()
+    for city, rows in _groups([e["city"] for e in ended]).items():
+        w.writerow({"update": update, "city": city, "episodes": len(rows),
+                    **{k: float(np.mean([ended[i][k] for i in rows]))
+                       for k in CITY_METRIC_FIELDS[3:]}})
+    with open(path, "a", newline="") as fh:
+        fh.write(buf.getvalue())
+
+
+def _keep_city_metrics(path: Path, up_to_update: int) -> None:
+    """On resume: the rows of updates 1..up_to_update (later ones, and a partial last line
+    after a kill, are dropped)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if (r.get("update") or "").isdigit()
+                and int(r["update"]) <= up_to_update and r.get("tau") not in (None, "")]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CITY_METRIC_FIELDS, lineterminator="\n",
+                       extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
 
 
 def _read_metrics(path: Path, up_to_update: int) -> list[dict]:

@@ -133,9 +133,9 @@ def test_rollout_buffers_are_bounded_before_allocation(data_dir):
     city = load_city("bloomington")
     cfg = PPOConfig(city="bloomington", n_envs=8, rollout_steps=1 << 20, minibatch_size=64)
     with pytest.raises(TransitnetError, match="GiB of rollout buffers"):
-        _check_rollout_memory(cfg, city)
+        _check_rollout_memory(cfg, city.n_nodes)
     _check_rollout_memory(PPOConfig(city="bloomington", n_envs=8, rollout_steps=1024,
-                                    minibatch_size=64), city)
+                                    minibatch_size=64), city.n_nodes)
 
 
 @pytest.mark.parametrize("args,message", [

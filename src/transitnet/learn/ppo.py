@@ -48,14 +48,15 @@ from transitnet.env.design_env import RouteDesignEnv, resolve_city
 from transitnet.env.reward import RewardConfig
 from transitnet.errors import TransitnetError
 from transitnet.learn.curves import write_curve
-from transitnet.learn.graphs import CityGraph
-from transitnet.learn.model import (MASKED_LOGIT, N_PROGRESS, ActorCritic, ModelConfig,
-                                    episode_progress)
+from transitnet.learn.model import ActorCritic, ModelConfig
 from transitnet.learn.policy_file import save_policy
 from transitnet.learn.ppo_math import (RewardNormalizer, compute_gae, explained_variance,
-                                       gumbel_argmax, policy_terms, ppo_loss)
+                                       policy_terms, ppo_loss)
 from transitnet.data.limits import (MAX_ENVS, MAX_EPISODES, MAX_ROLLOUT_STEPS, MAX_UPDATE_EPOCHS,
                                check_count, check_seed)
+from transitnet.learn.rollout import (CityGraphs, EnvSlot, Rollout, bootstrap_value,
+                                     collect_rollout, groups, masked_log_softmax_dense,
+                                     minibatch)
 from transitnet.learn.training_cities import (DEFAULT_EPISODES_PER_CITY, OneCity, TrainingCities,
                                               parse_city_specs)
 from transitnet.sim.scenario import TRAINING_SEED_BASE
@@ -216,72 +217,6 @@ def _check_rollout_memory(cfg: "PPOConfig", n_nodes: int) -> None:
             f"{ROLLOUT_MEMORY_LIMIT / 2 ** 30:.0f} GiB); use fewer --rollout-steps")
 
 
-def episode_seed(seed: int, env_index: int, episode: int) -> int:
-    """The reset seed of env `env_index`'s `episode`-th episode (independent streams)."""
-    return int(np.random.SeedSequence([int(seed), int(env_index), int(episode)])
-               .generate_state(1, dtype=np.uint32)[0])
-
-
-def masked_log_softmax_dense(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """(b, n) log-probabilities over each row's admissible nodes: the per-graph softmax of
-    `model.masked_log_softmax_per_graph` for b graphs of one city (same n), without scatter."""
-    return torch.log_softmax(logits.masked_fill(~mask, MASKED_LOGIT), dim=1)
-
-
-class EnvSlot:
-    """One environment of the rollout and the bookkeeping that makes resume exact.
-
-    `cities` (a `TrainingCities` or `OneCity`) says which city each episode is on and
-    `make_env(city)` builds its environment; an env whose next episode is on another city is
-    replaced at that reset."""
-
-    def __init__(self, cities, make_env, index: int, seed: int):
-        self.cities, self.make_env, self.index, self.seed = cities, make_env, index, seed
-        self.episode = 0  # episodes started by this env
-        self.actions: list[int] = []  # of the unfinished episode
-        self.ep_return = 0.0
-        self.obs = None
-        self.key = None
-        self.env = None
-        self.simulation_before_s = 0.0  # simulation time of the envs this slot replaced
-        self._use_city(self.cities.key_for(0))
-
-    def _use_city(self, key) -> None:
-        if key != self.key:
-            if self.env is not None:
-                self.simulation_before_s += self.env.simulation_s
-            self.env = self.make_env(self.cities.city(key))
-            self.key = key
-
-    @property
-    def simulation_s(self) -> float:
-        return self.simulation_before_s + self.env.simulation_s
-
-    @property
-    def city_label(self) -> str:
-        return self.cities.label(self.key)
-
-    def reset(self) -> None:
-        self._use_city(self.cities.key_for(self.episode))
-        self.obs, _ = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
-        self.actions = []
-        self.ep_return = 0.0
-
-    def replay(self, episode: int, actions: list[int], ep_return: float) -> None:
-        """Rebuild the unfinished episode of a checkpoint (deterministic given seed + actions)."""
-        self.episode = episode
-        self.reset()
-        for a in actions:
-            self.obs, _, term, trunc, _ = self.env.step(a)
-            if term or trunc:
-                raise TransitnetError("checkpoint: replayed episode ended early (corrupt checkpoint)")
-        self.actions = list(actions)
-        self.ep_return = float(ep_return)
-
-    def state(self) -> dict:
-        return {"episode": self.episode, "actions": list(self.actions), "ep_return": self.ep_return}
-
-
 METRIC_FIELDS = ("update", "episodes", "steps", "return", "r_final", "psi", "omega", "sigma",
                  "tau", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
                  "explained_variance", "wall_time_s")
@@ -403,11 +338,11 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         # 1. rollout: n_envs × steps_per_env transitions; 2. GAE advantages (bootstrapped from
         # the value of the next observation); 3. the PPO update; 4. metrics, checkpoint
         ended: list[dict] = []
-        finished, static_emb = _collect_rollout(model, graphs, slots, gen, normalizer, reward,
+        finished, static_emb = collect_rollout(model, graphs, slots, gen, normalizer, reward,
                                                 recent, buf, device, timings, ended)
         episodes_done += finished
         global_step += buf.T * buf.B
-        next_value = _bootstrap_value(model, graphs, slots, static_emb, device)
+        next_value = bootstrap_value(model, graphs, slots, static_emb, device)
         advantages = compute_gae(buf.rew, buf.val, buf.done, next_value, cfg.gamma,
                                  cfg.gae_lambda)
         t0 = time.perf_counter()
@@ -451,54 +386,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                        wall_offset + time.perf_counter() - t_start, timings, model)
 
 
-# ----- the steps of `train` ------------------------------------------------------------------
-class Rollout:
-    """The buffers of one rollout: T steps of B envs. An env's observation is (n, F) for its
-    city's n, so node features and masks are kept per transition (`x[t][b]`, `mask[t][b]`)
-    with the city's key (`key[t][b]`); the rest are (T, B) tensors."""
-
-    def __init__(self, T: int, B: int):
-        self.T, self.B = T, B
-        self.x: list[list] = [[None] * B for _ in range(T)]
-        self.mask: list[list] = [[None] * B for _ in range(T)]
-        self.key: list[list] = [[None] * B for _ in range(T)]
-        self.prog = torch.zeros((T, B, N_PROGRESS))  # the critic's progress input (if it uses it)
-        self.act = torch.zeros((T, B), dtype=torch.int64)
-        self.logp = torch.zeros((T, B))
-        self.val = torch.zeros((T, B))
-        self.rew = torch.zeros((T, B))  # normalised
-        self.done = torch.zeros((T, B))  # 1 where the step ended its episode
-
-
-class CityGraphs:
-    """The `CityGraph` of each city an env holds (built on first use; the others dropped
-    after each update)."""
-
-    def __init__(self, device):
-        self.device = device
-        self._graphs: dict = {}
-
-    def of(self, slot: EnvSlot) -> CityGraph:
-        if slot.key not in self._graphs:
-            self._graphs[slot.key] = CityGraph.from_env(slot.env, self.device)
-        return self._graphs[slot.key]
-
-    def __getitem__(self, key) -> CityGraph:
-        return self._graphs[key]
-
-    def keep(self, keys) -> None:
-        for k in [k for k in self._graphs if k not in keys]:
-            del self._graphs[k]
-
-
-def _groups(keys) -> dict:
-    """Positions of each key, keys in order of first appearance (one group for one city)."""
-    groups: dict = {}
-    for i, k in enumerate(keys):
-        groups.setdefault(k, []).append(i)
-    return groups
-
-
+# ----- the steps of `train` (the rollout's are in `learn.rollout`) -----------------------------
 def _adam(model: nn.Module, learning_rate: float):
     """Adam, fused where torch has it (one kernel for all parameters: measured 6x cheaper per
     step than the loop here)."""
@@ -527,110 +415,6 @@ def _load_checkpoint(path: Path, model, optimizer, gen, normalizer, slots, recen
     return ck["update"], ck["global_step"], ck["episodes_done"], ck["wall_time_s"]
 
 
-def _episode_stats(ep_return: float, info: dict, reward: RewardConfig) -> dict:
-    """What the metrics keep of a finished episode (its last step's info)."""
-    return {"return": ep_return,
-            "r_final": reward.final(info["psi"], info["sigma"], info["tau"], info["omega"]),
-            "psi": info["psi"], "omega": info["omega"], "sigma": info["sigma"],
-            "tau": info["tau"]}
-
-
-def _collect_rollout(model, graphs: CityGraphs, slots, gen, normalizer, reward, recent,
-                     buf: Rollout, device, timings, ended: list) -> tuple[int, dict]:
-    """Fill `buf` with T steps of every env (sampled from the eval-mode model, rewards
-    normalised; a finished episode goes to `recent` and `ended` and its env is reset). The
-    envs of one city are stacked into one forward (all of them when the run has one city).
-    Returns (episodes finished, the static embedding of each city for the split model,
-    reused for the bootstrap value)."""
-    T, B = buf.T, buf.B
-    model.eval()
-    static_emb: dict = {}  # the static GATv2 embedding: parameters are fixed during a rollout
-    finished = 0
-    for t in range(T):
-        action = torch.zeros(B, dtype=torch.int64)
-        prog = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
-        t0 = time.perf_counter()
-        for key, pos in _groups([s.key for s in slots]).items():
-            graph, k = graphs.of(slots[pos[0]]), len(pos)
-            n = graph.n_nodes
-            x = torch.from_numpy(np.stack([slots[i].obs["x"] for i in pos]))
-            mask = torch.from_numpy(np.stack([slots[i].obs["action_mask"] for i in pos])
-                                    .astype(bool))
-            p = prog if k == B else prog[pos]
-            with torch.no_grad():
-                xd, md = x.view(k * n, x.shape[-1]).to(device), mask.to(device)
-                if model.cfg.split and key not in static_emb:
-                    static_emb[key] = model.static_embedding(xd[:n], graph)
-                logits, value = graph.forward(model, xd, k, mask=md.view(k * n),
-                                              static_embedding=static_emb.get(key),
-                                              progress=p.to(device))
-                logp_all = masked_log_softmax_dense(logits.view(k, n), md).cpu()
-                a = gumbel_argmax(logp_all, gen)
-            assert bool(mask[torch.arange(k), a].all()), "sampled a masked action"
-            for j, i in enumerate(pos):
-                buf.x[t][i], buf.mask[t][i], buf.key[t][i] = x[j], mask[j], key
-            pos_t = torch.as_tensor(pos)
-            action[pos_t] = a
-            buf.logp[t, pos_t] = logp_all.gather(1, a[:, None]).squeeze(1)
-            buf.val[t, pos_t] = value.cpu()
-        timings["rollout_forward_s"] += time.perf_counter() - t0
-        buf.act[t], buf.prog[t] = action, prog
-        t0 = time.perf_counter()
-        rewards, dones = np.zeros(B), np.zeros(B, dtype=bool)
-        for i, slot in enumerate(slots):
-            a = int(action[i])
-            slot.obs, r, term, trunc, info = slot.env.step(a)
-            slot.actions.append(a)
-            slot.ep_return += r
-            rewards[i], dones[i] = r, term or trunc
-            if dones[i]:
-                stats = _episode_stats(slot.ep_return, info, reward)
-                recent.append(stats)
-                ended.append({"city": slot.city_label, **stats})
-                finished += 1
-                slot.episode += 1
-                slot.reset()
-        timings["env_step_s"] += time.perf_counter() - t0
-        buf.rew[t] = torch.from_numpy(normalizer(rewards, dones))
-        buf.done[t] = torch.from_numpy(dones.astype(np.float32))
-    return finished, static_emb
-
-
-def _bootstrap_value(model, graphs: CityGraphs, slots, static_emb: dict, device) -> torch.Tensor:
-    """The critic's value (B,) of every env's current observation (after the rollout)."""
-    B = len(slots)
-    values = torch.zeros(B)
-    prog_next = torch.tensor([episode_progress(s.env) for s in slots], dtype=torch.float32)
-    with torch.no_grad():
-        for key, pos in _groups([s.key for s in slots]).items():
-            graph, k = graphs.of(slots[pos[0]]), len(pos)
-            x_next = torch.from_numpy(np.stack([slots[i].obs["x"] for i in pos]))
-            p = prog_next if k == B else prog_next[pos]
-            _, v = graph.forward(model, x_next.view(k * graph.n_nodes, -1).to(device), k,
-                                 static_embedding=static_emb.get(key), progress=p.to(device))
-            values[torch.as_tensor(pos)] = v.cpu()
-    return values
-
-
-def _minibatch(buf: Rollout, graphs: CityGraphs, idx: torch.Tensor):
-    """The states of flat transitions `idx` (t·B + b): (x, mask) stacked when they are of one
-    city and `graph` its CityGraph, else `graph` is the list of per-city groups that
-    `ppo_losses` takes (x, mask None)."""
-    B = buf.B
-    cells = [divmod(int(i), B) for i in idx]
-    keys = [buf.key[t][b] for t, b in cells]
-    groups = _groups(keys)
-
-    def stack(pos):
-        return (torch.stack([buf.x[cells[j][0]][cells[j][1]] for j in pos]),
-                torch.stack([buf.mask[cells[j][0]][cells[j][1]] for j in pos]))
-
-    if len(groups) == 1:
-        x, mask = stack(range(len(cells)))
-        return graphs[keys[0]], x, mask
-    return [(graphs[k], torch.as_tensor(pos), *stack(pos)) for k, pos in groups.items()], None, None
-
-
 def _ppo_update(model, optimizer, graphs: CityGraphs, cfg: PPOConfig, device, gen, buf: Rollout,
                 advantages, returns):
     """`update_epochs` passes over shuffled minibatches of the rollout, then the model's input
@@ -656,7 +440,7 @@ def _ppo_update(model, optimizer, graphs: CityGraphs, cfg: PPOConfig, device, ge
         perm = torch.randperm(N, generator=gen)
         for start in range(0, N, mb):
             idx = perm[start:start + mb]
-            graph, x, mask = _minibatch(buf, graphs, idx)
+            graph, x, mask = minibatch(buf, graphs, idx)
             loss, pg_loss, v_loss, ent, ratio, log_ratio = ppo_losses(
                 model, graph, cfg, device, x, mask, b_prog[idx], b_act[idx],
                 b_logp[idx], b_adv[idx], b_ret[idx])
@@ -740,7 +524,7 @@ def _append_city_metrics(path: Path, update: int, ended: list[dict]) -> None:
     w = csv.DictWriter(buf, fieldnames=CITY_METRIC_FIELDS, lineterminator="\n")
     if new:
         w.writeheader()
-    for city, rows in _groups([e["city"] for e in ended]).items():
+    for city, rows in groups([e["city"] for e in ended]).items():
         w.writerow({"update": update, "city": city, "episodes": len(rows),
                     **{k: float(np.mean([ended[i][k] for i in rows]))
                        for k in CITY_METRIC_FIELDS[3:]}})

@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import typer
 
-from transitnet.cli import (benchmark, city, demo, design, experiment, network, outputs,
-                            simulate, train)
+from transitnet.cli import (benchmark, city, demo, design, experiment, generalization, network,
+                            outputs, simulate, train)
 from transitnet.cli.parsing import OneLineUsageErrors
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, cls=OneLineUsageErrors,
                   help="Design city bus route networks and prove them in simulation.")
 
-for _group in (city, network, simulate, design, demo, experiment, train, outputs, benchmark):
+for _group in (city, network, simulate, design, demo, experiment, train, outputs, benchmark,
+               generalization):
     _group.register(app)  # the order of `transitnet --help`
 
 

@@ -1,0 +1,53 @@
+"""`transitnet generalization`: a general policy on every city of the evaluation set against
+the baselines, the genetic algorithm and a one-city policy (the work is
+`experiments.generalization`)."""
+
+from __future__ import annotations
+
+from typing import Literal, Optional
+
+import typer
+
+from transitnet.cli.errors import user_errors
+from transitnet.cli.options import INITS
+from transitnet.cli.support import console
+
+
+@user_errors
+def generalization_cmd(
+        policy: str = typer.Option(..., "--policy", help="the general policy (name, policy.pt or RUN_DIR)"),
+        baseline_policy: Optional[str] = typer.Option(
+            None, "--baseline-policy", help="a one-city policy to compare (e.g. bloomington-a0.3-random)"),
+        alpha: float = typer.Option(..., "--alpha", help="modal split α"),
+        init: Literal[INITS] = typer.Option("random", "--init", help="route start"),
+        designs: int = typer.Option(2, "--designs", help="design seeds per designer and city"),
+        sim_seed: int = typer.Option(1, "--sim-seed", help="the evaluations' simulation seed"),
+        sim_budget: int = typer.Option(2000, "--sim-budget",
+                                       help="fast simulations of the genetic algorithm and of best-of-N"),
+        jobs: int = typer.Option(1, "--jobs", help="designs run in parallel"),
+        sao_paulo: Optional[str] = typer.Option(
+            None, "--sao-paulo", help="the São Paulo folder `city build` wrote (README); left out without it"),
+        only: Optional[str] = typer.Option(None, "--only", help="comma-separated city names of the set"),
+        out: str = typer.Option(..., "--out", help="folder: one experiment per city, the table and figure")):
+    """Design every city of the general policies' evaluation set (never trained on) and
+    Bloomington; write generalization.md/.csv and generalization_gap.png."""
+    import sys
+
+    import torch
+
+    from transitnet.data.limits import check_count
+    from transitnet.experiments.generalization import run_generalization
+
+    torch.set_num_threads(1)
+    check_count("--designs", designs, 1, 1000)
+    check_count("--sim-budget", sim_budget, 1, 10 ** 7)
+    names = None if only is None else tuple(t.strip() for t in only.split(",") if t.strip())
+    md = run_generalization(out, policy=policy, baseline_policy=baseline_policy, alpha=alpha,
+                            init=init, designs=designs, sim_seed=sim_seed, sim_budget=sim_budget,
+                            jobs=jobs, sao_paulo=sao_paulo, only=names, console=console)
+    sys.stdout.write(md.read_text())
+
+
+def register(app: typer.Typer) -> None:
+    """Add `generalization` to the main app."""
+    app.command("generalization")(generalization_cmd)

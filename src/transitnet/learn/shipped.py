@@ -261,7 +261,9 @@ def ship_policy(run_dir, *, dest=None) -> Path:
         config, _ = read_json_file(run / "config.json", expect=dict, allow_nan=True,
                                    own_record=True)
         ppo, command = config["run"]["ppo"], config["command"]
-        name = policy_name(ppo["city"], ppo["alpha"], ppo["init"])
+        # a run on many cities (`train --cities`) ships as general-a<α>-<init>
+        name = policy_name("general" if ppo.get("cities") else ppo["city"], ppo["alpha"],
+                           ppo["init"])
     except (TransitnetError, OSError, ValueError, KeyError, TypeError) as exc:
         raise TransitnetError(f"{run / 'config.json'}: not the config.json of a finished "
                               f"`transitnet train` run ({exc})") from None

@@ -46,15 +46,17 @@ def test_generalization_runs_every_designer_on_the_chosen_cities(tmp_path, data_
     assert res.exit_code == 0, res.output
     rows = list(csv.DictReader((out / "generalization.csv").open()))
     designers = {"random_walk", "greedy_demand", "greedy_shortest", "genetic", "general greedy",
-                 "general best-of-N", "bloomington greedy", "bloomington best-of-N"}
+                 "general best-of-N", "bloomington greedy"}
     for city in ("mandl", "test-grid-50-s0"):
         mine = {r["designer"]: r for r in rows if r["city"] == city}
-        assert set(mine) == designers and all(r["designs"] == "2" for r in mine.values())
+        assert set(mine) == designers
+        assert {d: r["designs"] for d, r in mine.items() if r["designs"] != "2"} == \
+            {"genetic": "1", "general best-of-N": "1"}  # --search-designs 1
     # the table's numbers are the experiments' own rows
-    exp = list(csv.DictReader((out / "mandl" / "general" / "results.csv").open()))
-    ga = [float(r["reward"]) for r in exp if r["designer"] == "genetic"]
-    row = next(r for r in rows if r["city"] == "mandl" and r["designer"] == "genetic")
-    assert float(row["r_final"]) == pytest.approx(sum(ga) / len(ga))
+    exp = list(csv.DictReader((out / "mandl" / "quick" / "results.csv").open()))
+    rw = [float(r["reward"]) for r in exp if r["designer"] == "random_walk"]
+    row = next(r for r in rows if r["city"] == "mandl" and r["designer"] == "random_walk")
+    assert len(rw) == 2 and float(row["r_final"]) == pytest.approx(sum(rw) / 2)
     assert (out / "cities" / "test-grid-50-s0" / "nodes.csv").is_file()
     assert (out / "generalization_gap.png").stat().st_size > 10_000
     md = (out / "generalization.md").read_text()
@@ -67,7 +69,7 @@ def test_generalization_runs_every_designer_on_the_chosen_cities(tmp_path, data_
                                 "--sim-budget", "24", "--only", "mandl,test-grid-50-s0",
                                 "--out", str(out)])
     assert again.exit_code == 0, again.output
-    assert len(designs) >= 16 and [p.stat().st_mtime_ns for p in designs] == stamps
+    assert len(designs) >= 12 and [p.stat().st_mtime_ns for p in designs] == stamps
     assert list(csv.DictReader((out / "generalization.csv").open())) == rows
 
 

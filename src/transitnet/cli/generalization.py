@@ -20,7 +20,9 @@ def generalization_cmd(
             None, "--baseline-policy", help="a one-city policy to compare (e.g. bloomington-a0.3-random)"),
         alpha: float = typer.Option(..., "--alpha", help="modal split α"),
         init: Literal[INITS] = typer.Option("random", "--init", help="route start"),
-        designs: int = typer.Option(2, "--designs", help="design seeds per designer and city"),
+        designs: int = typer.Option(3, "--designs", help="design seeds of the quick designers (baselines, greedy policies)"),
+        search_designs: int = typer.Option(1, "--search-designs",
+                                           help="design seeds of the genetic algorithm and best-of-N"),
         sim_seed: int = typer.Option(1, "--sim-seed", help="the evaluations' simulation seed"),
         sim_budget: int = typer.Option(2000, "--sim-budget",
                                        help="fast simulations of the genetic algorithm and of best-of-N"),
@@ -40,10 +42,12 @@ def generalization_cmd(
 
     torch.set_num_threads(1)
     check_count("--designs", designs, 1, 1000)
+    check_count("--search-designs", search_designs, 1, 1000)
     check_count("--sim-budget", sim_budget, 1, 10 ** 7)
     names = None if only is None else tuple(t.strip() for t in only.split(",") if t.strip())
     md = run_generalization(out, policy=policy, baseline_policy=baseline_policy, alpha=alpha,
-                            init=init, designs=designs, sim_seed=sim_seed, sim_budget=sim_budget,
+                            init=init, designs=designs, search_designs=search_designs,
+                            sim_seed=sim_seed, sim_budget=sim_budget,
                             jobs=jobs, sao_paulo=sao_paulo, only=names, console=console)
     sys.stdout.write(md.read_text())
 

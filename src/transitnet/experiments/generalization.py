@@ -2,11 +2,12 @@
 (`data.heldout`) and Bloomington, designed by the baselines, the genetic algorithm and the
 learned designers of a general policy and of a one-city policy, at equal simulations.
 
-Per city one ordinary experiment (`run_experiment`, so each city's folder resumes, is checked
-and holds its designs): random walk, greedy demand, greedy shortest, the genetic algorithm
-with `sim_budget` fast evaluations, and the general policy's greedy design and best-of-N with
-N = ⌈sim_budget / K⌉ (N samples × K route-end simulations = the genetic budget); a second
-experiment gives the one-city policy's greedy and best-of-N. The simulation seed is the
+Per city three ordinary experiments (`run_experiment`, so each city's folder resumes, is
+checked and holds its designs): `quick/` — random walk, greedy demand, greedy shortest and
+the general policy's greedy design, `designs` seeds each; `search/` — the genetic algorithm
+with `sim_budget` fast evaluations and the general policy's best-of-N with N = ⌈sim_budget /
+K⌉ (N samples × K route-end simulations = the genetic budget), `search_designs` seeds each
+(the expensive two: fewer seeds); `baseline/` — the one-city policy's greedy design. The simulation seed is the
 evaluation's (training draws its own from 2^62 up, `sim.scenario.TRAINING_SEED_BASE`). Then
 one table (`generalization.csv`, `generalization.md`: R_final and demand served, mean ± sample
 std over the design seeds, and the design wall time) and one figure (the R_final gap to the
@@ -83,7 +84,7 @@ def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> 
 
 
 def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: float,
-                       init: str, designs: int = 2, sim_seed: int = 1,
+                       init: str, designs: int = 3, search_designs: int = 1, sim_seed: int = 1,
                        sim_budget: int = SIM_BUDGET, jobs: int = 1, sao_paulo: str | None = None,
                        only=None, labels=("general", "bloomington"), console=None) -> Path:
     """Run (or resume) every city's experiments into OUT/<city>/ and write the table and the
@@ -97,20 +98,22 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
     rows = []
     for c in cities:
         samples = math.ceil(sim_budget / c.n_routes)
-        common = dict(city=c.spec, alphas=(float(alpha),), inits=(init,), n_designs=designs,
-                      eval_mode="fast", sim_seeds=(int(sim_seed),), maps=False, jobs=jobs,
-                      progress=False, learned_samples=samples)
+        common = dict(city=c.spec, alphas=(float(alpha),), inits=(init,), eval_mode="fast",
+                      sim_seeds=(int(sim_seed),), maps=False, jobs=jobs, progress=False)
         if console is not None:
             console.print(f"{c.name}: {c.nodes} nodes, K = {c.n_routes}, best-of-{samples}")
-        run_experiment(out / c.name / labels[0], ExperimentSettings(
-            designers=BASELINES + LEARNED, ga_seconds=float("inf"), ga_evaluations=sim_budget,
-            policy=policy, **common))
-        rows += _rows(out / c.name / labels[0] / "results.csv", c, labels[0])
+        run_experiment(out / c.name / "quick", ExperimentSettings(
+            designers=BASELINES[:3] + ("learned",), n_designs=designs, policy=policy, **common))
+        rows += _rows(out / c.name / "quick" / "results.csv", c, labels[0])
+        run_experiment(out / c.name / "search", ExperimentSettings(
+            designers=("genetic", "learned_best_of_n"), n_designs=search_designs,
+            ga_seconds=float("inf"), ga_evaluations=sim_budget, policy=policy,
+            learned_samples=samples, **common))
+        rows += _rows(out / c.name / "search" / "results.csv", c, labels[0])
         if baseline_policy is not None:
-            run_experiment(out / c.name / labels[1], ExperimentSettings(
-                designers=LEARNED, policy=baseline_policy, **common))
-            rows += [r for r in _rows(out / c.name / labels[1] / "results.csv", c, labels[1])
-                     if r["designer"].startswith(labels[1])]
+            run_experiment(out / c.name / "baseline", ExperimentSettings(
+                designers=("learned",), n_designs=designs, policy=baseline_policy, **common))
+            rows += _rows(out / c.name / "baseline" / "results.csv", c, labels[1])
     table = summarise(rows)
     _write_csv(out / "generalization.csv", table)
     write_gap_figure(out / "generalization_gap.png", table)
@@ -209,8 +212,8 @@ def goals(table: list[dict], labels=("general", "bloomington")) -> list[str]:
 
 def markdown(table, *, labels, alpha, init, sim_budget, sim_seed) -> str:
     cities = _by_city(table)
-    designers = list(BASELINES) + [f"{lab} {k}" for lab in labels
-                                   for k in ("greedy", "best-of-N")]
+    designers = list(BASELINES) + [f"{labels[0]} greedy", f"{labels[0]} best-of-N",
+                                   f"{labels[1]} greedy"]
     designers = [d for d in designers if any(d in v for v in cities.values())]
     head = ("| city | nodes | K | " + " | ".join(designers) + " |\n|---|---:|---:|"
             + "---:|" * len(designers) + "\n")
@@ -225,9 +228,9 @@ def markdown(table, *, labels, alpha, init, sim_budget, sim_seed) -> str:
         body.append(f"| {city} | {first['nodes']} | {first['n_routes']} | " + " | ".join(cells)
                     + " |")
     return (f"# One policy, many cities: α = {alpha:g}, init {init}\n\n"
-            f"R_final (mean ± sample std over the design seeds) and, in brackets, demand served; "
-            f"fast evaluation, simulation seed {sim_seed}; the genetic algorithm and best-of-N "
-            f"both use {sim_budget:,} fast simulations per design.\n\n" + head + "\n".join(body)
+            f"R_final (mean ± sample std over the design seeds; one value: one seed) and, in "
+            f"brackets, demand served; fast evaluation, simulation seed {sim_seed}; the genetic "
+            f"algorithm and best-of-N both use {sim_budget:,} fast simulations per design.\n\n" + head + "\n".join(body)
             + "\n\n## Goals\n\n" + "\n".join(goals(table, labels)) + "\n")
 
 

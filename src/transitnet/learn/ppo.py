@@ -272,11 +272,12 @@ def prepare_training(cfg: PPOConfig, city=None):
 
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
           command: str | None = None, progress=None, stop_after_updates: int | None = None,
-          tensorboard: bool = True) -> TrainResult:
+          tensorboard: bool = True, observer=None) -> TrainResult:
     """Train a policy; see the module docstring. `city` overrides `cfg.city` (a City object,
     e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
     called after every update. `stop_after_updates` ends the run early after that many updates
     in total, as if it had been killed right after its last checkpoint (for the resume test).
+    `observer(model, row)` too is called after every update (e.g. to keep snapshots).
     Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`).
 
     The run folder's own rules (one kind, one running run, config.json and the refusal of a
@@ -369,6 +370,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                              global_step, episodes_done, row["wall_time_s"])
         if progress is not None:
             progress(row, done)
+        if observer is not None:
+            observer(model, row)
 
     if writer is not None:
         writer.close()

@@ -39,6 +39,13 @@ def test_generalization_runs_every_designer_on_the_chosen_cities(tmp_path, data_
                                                 "features": "general"}))
     one_city = make_policy(tmp_path / "one.pt", seed=2)
     out = tmp_path / "gen"
+    first = runner.invoke(app, ["generalization", "--baselines-only", "--alpha", "1.0",
+                                "--designs", "2", "--sim-budget", "24", "--only", "mandl",
+                                "--out", str(out)])
+    assert first.exit_code == 0, first.output
+    assert sorted(p.name for p in (out / "mandl").iterdir()) == ["baselines", "genetic"]
+    ga_file = next((out / "mandl" / "genetic" / "designs").iterdir())
+    ga_stamp = ga_file.stat().st_mtime_ns
     res = runner.invoke(app, ["generalization", "--policy", str(general), "--baseline-policy",
                               str(one_city), "--alpha", "1.0", "--designs", "2",
                               "--sim-budget", "24", "--only", "mandl,test-grid-50-s0",
@@ -53,11 +60,12 @@ def test_generalization_runs_every_designer_on_the_chosen_cities(tmp_path, data_
         assert {d: r["designs"] for d, r in mine.items() if r["designs"] != "2"} == \
             {"genetic": "1", "general best-of-N": "1"}  # --search-designs 1
     # the table's numbers are the experiments' own rows
-    exp = list(csv.DictReader((out / "mandl" / "quick" / "results.csv").open()))
+    exp = list(csv.DictReader((out / "mandl" / "baselines" / "results.csv").open()))
     rw = [float(r["reward"]) for r in exp if r["designer"] == "random_walk"]
     row = next(r for r in rows if r["city"] == "mandl" and r["designer"] == "random_walk")
     assert len(rw) == 2 and float(row["r_final"]) == pytest.approx(sum(rw) / 2)
     assert (out / "cities" / "test-grid-50-s0" / "nodes.csv").is_file()
+    assert ga_file.stat().st_mtime_ns == ga_stamp  # the baselines-only run's GA was resumed
     assert (out / "generalization_gap.png").stat().st_size > 10_000
     md = (out / "generalization.md").read_text()
     assert "| mandl | 15 | 6 |" in md and "## Goals" in md and "24 fast simulations" in md

@@ -15,7 +15,10 @@ from transitnet.cli.support import console
 
 @user_errors
 def generalization_cmd(
-        policy: str = typer.Option(..., "--policy", help="the general policy (name, policy.pt or RUN_DIR)"),
+        policy: Optional[str] = typer.Option(None, "--policy", help="the general policy (name, policy.pt or RUN_DIR)"),
+        baselines_only: bool = typer.Option(
+            False, "--baselines-only", help="only the experiments that need no policy (random "
+            "walk, greedy, genetic), e.g. while the policy trains; a later run resumes them"),
         baseline_policy: Optional[str] = typer.Option(
             None, "--baseline-policy", help="a one-city policy to compare (e.g. bloomington-a0.3-random)"),
         alpha: float = typer.Option(..., "--alpha", help="modal split α"),
@@ -45,11 +48,17 @@ def generalization_cmd(
     check_count("--search-designs", search_designs, 1, 1000)
     check_count("--sim-budget", sim_budget, 1, 10 ** 7)
     names = None if only is None else tuple(t.strip() for t in only.split(",") if t.strip())
+    if policy is None and not baselines_only:
+        from transitnet.errors import TransitnetError
+
+        raise TransitnetError("--policy is needed (or --baselines-only)")
     md = run_generalization(out, policy=policy, baseline_policy=baseline_policy, alpha=alpha,
                             init=init, designs=designs, search_designs=search_designs,
                             sim_seed=sim_seed, sim_budget=sim_budget,
-                            jobs=jobs, sao_paulo=sao_paulo, only=names, console=console)
-    sys.stdout.write(md.read_text())
+                            jobs=jobs, sao_paulo=sao_paulo, only=names, console=console,
+                            policies=not baselines_only)
+    if md is not None:
+        sys.stdout.write(md.read_text())
 
 
 def register(app: typer.Typer) -> None:

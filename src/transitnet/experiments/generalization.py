@@ -2,12 +2,15 @@
 (`data.heldout`) and Bloomington, designed by the baselines, the genetic algorithm and the
 learned designers of a general policy and of a one-city policy, at equal simulations.
 
-Per city three ordinary experiments (`run_experiment`, so each city's folder resumes, is
-checked and holds its designs): `quick/` — random walk, greedy demand, greedy shortest and
-the general policy's greedy design, `designs` seeds each; `search/` — the genetic algorithm
-with `sim_budget` fast evaluations and the general policy's best-of-N with N = ⌈sim_budget /
-K⌉ (N samples × K route-end simulations = the genetic budget), `search_designs` seeds each
-(the expensive two: fewer seeds); `baseline/` — the one-city policy's greedy design. The simulation seed is the
+Per city five ordinary experiments (`run_experiment`, so each city's folder resumes, is
+checked and holds its designs): `baselines/` — random walk, greedy demand and greedy
+shortest, `designs` seeds each; `genetic/` — the genetic algorithm with `sim_budget` fast
+evaluations, `search_designs` seeds (the expensive one: fewer seeds); `learned/` — the general
+policy's greedy design, `designs` seeds; `search/` — its best-of-N with N = ⌈sim_budget / K⌉
+(N samples × K route-end simulations = the genetic budget), `search_designs` seeds;
+`baseline/` — the one-city policy's greedy design. The first two need no policy: with
+`policies=False` only they run (e.g. while the policies train), and a later full run resumes
+them. The simulation seed is the
 evaluation's (training draws its own from 2^62 up, `sim.scenario.TRAINING_SEED_BASE`). Then
 one table (`generalization.csv`, `generalization.md`: R_final and demand served, mean ± sample
 std over the design seeds, and the design wall time) and one figure (the R_final gap to the
@@ -86,9 +89,11 @@ def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> 
 def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: float,
                        init: str, designs: int = 3, search_designs: int = 1, sim_seed: int = 1,
                        sim_budget: int = SIM_BUDGET, jobs: int = 1, sao_paulo: str | None = None,
-                       only=None, labels=("general", "bloomington"), console=None) -> Path:
+                       only=None, labels=("general", "bloomington"), console=None,
+                       policies: bool = True) -> Path | None:
     """Run (or resume) every city's experiments into OUT/<city>/ and write the table and the
-    figure; returns OUT/generalization.md."""
+    figure; returns OUT/generalization.md (None with `policies=False`: the policy-free
+    experiments only, no table)."""
     from transitnet.experiments.grid import ExperimentSettings
     from transitnet.experiments.runner import run_experiment
 
@@ -102,18 +107,26 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
                       sim_seeds=(int(sim_seed),), maps=False, jobs=jobs, progress=False)
         if console is not None:
             console.print(f"{c.name}: {c.nodes} nodes, K = {c.n_routes}, best-of-{samples}")
-        run_experiment(out / c.name / "quick", ExperimentSettings(
-            designers=BASELINES[:3] + ("learned",), n_designs=designs, policy=policy, **common))
-        rows += _rows(out / c.name / "quick" / "results.csv", c, labels[0])
+        run_experiment(out / c.name / "baselines", ExperimentSettings(
+            designers=BASELINES[:3], n_designs=designs, **common))
+        run_experiment(out / c.name / "genetic", ExperimentSettings(
+            designers=("genetic",), n_designs=search_designs, ga_seconds=float("inf"),
+            ga_evaluations=sim_budget, **common))
+        if not policies:
+            continue
+        run_experiment(out / c.name / "learned", ExperimentSettings(
+            designers=("learned",), n_designs=designs, policy=policy, **common))
         run_experiment(out / c.name / "search", ExperimentSettings(
-            designers=("genetic", "learned_best_of_n"), n_designs=search_designs,
-            ga_seconds=float("inf"), ga_evaluations=sim_budget, policy=policy,
+            designers=("learned_best_of_n",), n_designs=search_designs, policy=policy,
             learned_samples=samples, **common))
-        rows += _rows(out / c.name / "search" / "results.csv", c, labels[0])
+        for part in ("baselines", "genetic", "learned", "search"):
+            rows += _rows(out / c.name / part / "results.csv", c, labels[0])
         if baseline_policy is not None:
             run_experiment(out / c.name / "baseline", ExperimentSettings(
                 designers=("learned",), n_designs=designs, policy=baseline_policy, **common))
             rows += _rows(out / c.name / "baseline" / "results.csv", c, labels[1])
+    if not policies:
+        return None
     table = summarise(rows)
     _write_csv(out / "generalization.csv", table)
     write_gap_figure(out / "generalization_gap.png", table)

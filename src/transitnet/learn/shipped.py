@@ -141,8 +141,11 @@ def policy_for(city: str, alpha, init: str, *, policy=None, policies_dir=None) -
         return path
     path = shipped_policy(city, alpha, init)
     if path is None:
+        general = policy_name("general", alpha, init)
+        hint = (f"--policy {general} designs cities it was not trained on; "
+                if shipped_policy("general", alpha, init) is not None else "")
         raise TransitnetError(
-            f"no shipped policy {policy_name(city, alpha, init)} ({_shipped_list()}); train one "
+            f"no shipped policy {policy_name(city, alpha, init)} ({_shipped_list()}); {hint}train one "
             f"with `{how_to_train(city, alpha, init)}` and pass --policy RUN_DIR, point "
             f"--policies at a folder of trained runs, pass --policy with another policy, or "
             f"let `transitnet experiment --train-episodes N` train it")

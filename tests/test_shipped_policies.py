@@ -49,3 +49,37 @@ def test_a_shipped_policy_designs_a_valid_network_the_same_twice(bloomington):
     assert len(nets[0].routes) == 16
     assert all(2 <= len(r.nodes) <= 14 for r in nets[0].routes)
     nets[0].validate(bloomington.constraints)
+
+
+GENERAL = [f"general-a{a}-random" for a in ("0.3", "1.0")]
+
+
+@pytest.mark.parametrize("name", GENERAL)
+def test_the_general_policies_record_their_cities_and_none_is_held_out(name):
+    """One policy for many cities (issue 21): trained with --cities on the size-free features;
+    no city of its recorded schedule is in the evaluation set."""
+    from transitnet.data.heldout import heldout_cities
+    from transitnet.learn.training_cities import TrainingCities
+
+    folder = SHIPPED_DIR / name
+    pol = load_policy(resolve_policy(name))
+    assert pol.model_config.features == "general" and pol.meta["episodes"] >= 2000
+    command = (folder / "command.txt").read_text().strip()
+    assert command == pol.meta["command"]
+    assert "--cities generated:40-400,bloomington" in command and "--model general" in command
+    cfg = json.loads((folder / "config.json").read_text())["run"]
+    sched = cfg["city_schedule"]
+    assert sched == TrainingCities(cfg["ppo"]["cities"], 0, 4).schedule(len(sched))
+    held = {r["name"] for r in heldout_cities()}
+    assert not held & {r["city"] for r in sched}
+    assert all(r["seed"] >= 1_000_000 for r in sched if "seed" in r)
+
+
+def test_a_general_policy_designs_an_unseen_city(city_named):
+    from transitnet.learn.decode import design_with_policy
+
+    mandl = city_named("mandl")
+    net, info = design_with_policy(load_policy(resolve_policy("general-a0.3-random")), mandl,
+                                   alpha=0.3, init="random", seed=0)
+    net.validate(mandl.constraints)
+    assert len(net.routes) == mandl.constraints.n_routes and info["psi"] > 0.5

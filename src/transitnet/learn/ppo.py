@@ -431,7 +431,7 @@ def _ppo_update(model, optimizer, graphs: CityGraphs, cfg: PPOConfig, device, ge
     N = buf.T * buf.B
     for t in range(buf.T):  # the graphs of every city in the rollout (envs may have moved on)
         for b in range(buf.B):
-            if buf.key[t][b] not in graphs._graphs:
+            if buf.key[t][b] not in graphs:
                 raise TransitnetError("internal: a rollout city's graph was dropped")
     b_prog = buf.prog.view(N, -1)
     b_act, b_logp = buf.act.view(N), buf.logp.view(N)

@@ -123,6 +123,9 @@ class CityGraphs:
     def __getitem__(self, key) -> CityGraph:
         return self._graphs[key]
 
+    def __contains__(self, key) -> bool:
+        return key in self._graphs
+
     def keep(self, keys) -> None:
         for k in [k for k in self._graphs if k not in keys]:
             del self._graphs[k]

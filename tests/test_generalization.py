@@ -79,6 +79,18 @@ def test_generalization_runs_every_designer_on_the_chosen_cities(tmp_path, data_
     assert again.exit_code == 0, again.output
     assert len(designs) >= 12 and [p.stat().st_mtime_ns for p in designs] == stamps
     assert list(csv.DictReader((out / "generalization.csv").open())) == rows
+    # --report-only: the table of the finished cities, nothing run (a city with an experiment
+    # missing is left out)
+    import shutil
+
+    shutil.rmtree(out / "test-grid-50-s0" / "search")
+    rep = runner.invoke(app, ["generalization", "--report-only", "--policy", str(general),
+                              "--baseline-policy", str(one_city), "--alpha", "1.0",
+                              "--sim-budget", "24", "--out", str(out)])
+    assert rep.exit_code == 0, rep.output
+    assert not (out / "test-grid-50-s0" / "search").exists()
+    assert list(csv.DictReader((out / "generalization.csv").open())) == \
+        [r for r in rows if r["city"] == "mandl"]
 
 
 def test_bad_choices_are_one_error(tmp_path, data_dir):

@@ -33,6 +33,8 @@ def generalization_cmd(
         sao_paulo: Optional[str] = typer.Option(
             None, "--sao-paulo", help="the São Paulo folder `city build` wrote (README); left out without it"),
         only: Optional[str] = typer.Option(None, "--only", help="comma-separated city names of the set"),
+        report_only: bool = typer.Option(False, "--report-only",
+                                         help="run nothing: the table of the cities already finished"),
         out: str = typer.Option(..., "--out", help="folder: one experiment per city, the table and figure")):
     """Design every city of the general policies' evaluation set (never trained on) and
     Bloomington; write generalization.md/.csv and generalization_gap.png."""
@@ -56,7 +58,7 @@ def generalization_cmd(
                             init=init, designs=designs, search_designs=search_designs,
                             sim_seed=sim_seed, sim_budget=sim_budget,
                             jobs=jobs, sao_paulo=sao_paulo, only=names, console=console,
-                            policies=not baselines_only)
+                            policies=not baselines_only, report_only=report_only)
     if md is not None:
         sys.stdout.write(md.read_text())
 

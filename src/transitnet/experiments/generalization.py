@@ -90,10 +90,11 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
                        init: str, designs: int = 3, search_designs: int = 1, sim_seed: int = 1,
                        sim_budget: int = SIM_BUDGET, jobs: int = 1, sao_paulo: str | None = None,
                        only=None, labels=("general", "bloomington"), console=None,
-                       policies: bool = True) -> Path | None:
+                       policies: bool = True, report_only: bool = False) -> Path | None:
     """Run (or resume) every city's experiments into OUT/<city>/ and write the table and the
     figure; returns OUT/generalization.md (None with `policies=False`: the policy-free
-    experiments only, no table)."""
+    experiments only, no table). `report_only`: no experiment is run; the table is made of
+    the cities whose experiments are all finished."""
     from transitnet.experiments.grid import ExperimentSettings
     from transitnet.experiments.runner import run_experiment
 
@@ -105,6 +106,14 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
         samples = math.ceil(sim_budget / c.n_routes)
         common = dict(city=c.spec, alphas=(float(alpha),), inits=(init,), eval_mode="fast",
                       sim_seeds=(int(sim_seed),), maps=False, jobs=jobs, progress=False)
+        if report_only:
+            parts = ("baselines", "genetic", "learned", "search") + \
+                (("baseline",) if baseline_policy is not None else ())
+            if all((out / c.name / p / "results.csv").is_file() for p in parts):
+                for p in parts:
+                    rows += _rows(out / c.name / p / "results.csv", c,
+                                  labels[1] if p == "baseline" else labels[0])
+            continue
         if console is not None:
             console.print(f"{c.name}: {c.nodes} nodes, K = {c.n_routes}, best-of-{samples}")
         run_experiment(out / c.name / "baselines", ExperimentSettings(

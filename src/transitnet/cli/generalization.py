@@ -50,6 +50,10 @@ def generalization_cmd(
     check_count("--search-designs", search_designs, 1, 1000)
     check_count("--sim-budget", sim_budget, 1, 10 ** 7)
     names = None if only is None else tuple(t.strip() for t in only.split(",") if t.strip())
+    if names == ():
+        from transitnet.errors import TransitnetError
+
+        raise TransitnetError(f"--only {only!r}: name at least one city of the evaluation set")
     if policy is None and not baselines_only:
         from transitnet.errors import TransitnetError
 

@@ -31,10 +31,9 @@ from transitnet.atomic import atomic_write_text
 from transitnet.errors import TransitnetError
 
 SIM_BUDGET = 2000
-BASELINES = ("random_walk", "greedy_demand", "greedy_shortest", "genetic")
-LEARNED = ("learned", "learned_best_of_n")
+BASELINES = ("random_walk", "greedy_demand", "greedy_shortest")
 TABLE_FIELDS = ("city", "nodes", "n_routes", "designer", "designs", "r_final", "r_final_sd",
-                "demand_served", "demand_served_sd", "design_s", "fast_simulations")
+                "demand_served", "demand_served_sd", "design_s")
 
 
 @dataclass(frozen=True)
@@ -43,7 +42,6 @@ class EvalCity:
     spec: str  # registry name or city folder
     nodes: int
     n_routes: int
-    seen: bool = False  # Bloomington: a training city of the shipped general policies
 
 
 def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> list[EvalCity]:
@@ -57,13 +55,13 @@ def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> 
 
     wanted = None if only is None else set(only)
     keep = (lambda name: wanted is None or name in wanted)
-    specs: list[tuple[str, str, bool]] = [(n, n, False) for n in HELDOUT_REGISTRY if keep(n)]
+    specs: list[tuple[str, str]] = [(n, n) for n in HELDOUT_REGISTRY if keep(n)]
     if sao_paulo is not None and keep("sao_paulo"):
         want = {r["name"]: r for r in heldout_cities()}["sao_paulo"]
         if road_graph_hash(load_city(sao_paulo)) != want["road_hash"]:
             raise TransitnetError(f"--sao-paulo {sao_paulo}: not the São Paulo city of the "
                                   f"evaluation set; build it with: {want['made_by']}")
-        specs.append(("sao_paulo", str(sao_paulo), False))
+        specs.append(("sao_paulo", str(sao_paulo)))
     (out / "cities").mkdir(parents=True, exist_ok=True)
     for n, kind, seed in heldout_generated():
         name = generated_name(n, kind, seed)
@@ -72,17 +70,17 @@ def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> 
         folder = out / "cities" / name
         if not folder.exists():
             write_city_folder(generate_city(n, seed, kind, name=name), folder)
-        specs.append((name, str(folder), False))
-    if keep("bloomington"):
-        specs.append(("bloomington", "bloomington", True))
+        specs.append((name, str(folder)))
+    if keep("bloomington"):  # a training city of the general policies, for comparison
+        specs.append(("bloomington", "bloomington"))
     if wanted is not None and len(specs) < len(wanted):
         known = {s[0] for s in specs}
         raise TransitnetError(f"--only: unknown city {sorted(wanted - known)[0]!r} (the "
                               f"evaluation set's names are in data/heldout_cities.json)")
     rows = []
-    for name, spec, seen in specs:
+    for name, spec in specs:
         c = load_city(spec)
-        rows.append(EvalCity(name, spec, c.n_nodes, c.constraints.n_routes, seen))
+        rows.append(EvalCity(name, spec, c.n_nodes, c.constraints.n_routes))
     return sorted(rows, key=lambda r: (r.nodes, r.name))
 
 
@@ -97,7 +95,9 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
     the cities whose experiments are all finished."""
     from transitnet.experiments.grid import ExperimentSettings
     from transitnet.experiments.runner import run_experiment
+    from transitnet.sim.scenario import check_scenario_options
 
+    check_scenario_options(alpha=alpha, seed=sim_seed)  # before OUT/cities is written
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cities = evaluation_cities(out, sao_paulo=sao_paulo, only=only)
@@ -106,34 +106,27 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
         samples = math.ceil(sim_budget / c.n_routes)
         common = dict(city=c.spec, alphas=(float(alpha),), inits=(init,), eval_mode="fast",
                       sim_seeds=(int(sim_seed),), maps=False, jobs=jobs, progress=False)
-        if report_only:
-            parts = ("baselines", "genetic", "learned", "search") + \
-                (("baseline",) if baseline_policy is not None else ())
-            if all((out / c.name / p / "results.csv").is_file() for p in parts):
-                for p in parts:
-                    rows += _rows(out / c.name / p / "results.csv", c,
-                                  labels[1] if p == "baseline" else labels[0])
-            continue
-        if console is not None:
+        # (folder, its settings, the label of its learned designers); policy-free ones first
+        parts = [("baselines", dict(designers=BASELINES, n_designs=designs), labels[0]),
+                 ("genetic", dict(designers=("genetic",), n_designs=search_designs,
+                                  ga_seconds=float("inf"), ga_evaluations=sim_budget), labels[0])]
+        if policies:
+            parts += [("learned", dict(designers=("learned",), n_designs=designs,
+                                       policy=policy), labels[0]),
+                      ("search", dict(designers=("learned_best_of_n",), n_designs=search_designs,
+                                      policy=policy, learned_samples=samples), labels[0])]
+            if baseline_policy is not None:
+                parts.append(("baseline", dict(designers=("learned",), n_designs=designs,
+                                               policy=baseline_policy), labels[1]))
+        if report_only:  # only cities whose experiments are all finished
+            if not all((out / c.name / p / "results.csv").is_file() for p, _, _ in parts):
+                continue
+        elif console is not None:
             console.print(f"{c.name}: {c.nodes} nodes, K = {c.n_routes}, best-of-{samples}")
-        run_experiment(out / c.name / "baselines", ExperimentSettings(
-            designers=BASELINES[:3], n_designs=designs, **common))
-        run_experiment(out / c.name / "genetic", ExperimentSettings(
-            designers=("genetic",), n_designs=search_designs, ga_seconds=float("inf"),
-            ga_evaluations=sim_budget, **common))
-        if not policies:
-            continue
-        run_experiment(out / c.name / "learned", ExperimentSettings(
-            designers=("learned",), n_designs=designs, policy=policy, **common))
-        run_experiment(out / c.name / "search", ExperimentSettings(
-            designers=("learned_best_of_n",), n_designs=search_designs, policy=policy,
-            learned_samples=samples, **common))
-        for part in ("baselines", "genetic", "learned", "search"):
-            rows += _rows(out / c.name / part / "results.csv", c, labels[0])
-        if baseline_policy is not None:
-            run_experiment(out / c.name / "baseline", ExperimentSettings(
-                designers=("learned",), n_designs=designs, policy=baseline_policy, **common))
-            rows += _rows(out / c.name / "baseline" / "results.csv", c, labels[1])
+        for part, settings, label in parts:
+            if not report_only:
+                run_experiment(out / c.name / part, ExperimentSettings(**settings, **common))
+            rows += _rows(out / c.name / part / "results.csv", c, label)
     if not policies:
         return None
     table = summarise(rows)
@@ -176,8 +169,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                       "designer": designer, "designs": len(rs),
                       "r_final": float(r_final.mean()), "r_final_sd": sd(r_final),
                       "demand_served": float(served.mean()), "demand_served_sd": sd(served),
-                      "design_s": float(np.mean([r["design_s"] for r in rs])),
-                      "fast_simulations": ""})
+                      "design_s": float(np.mean([r["design_s"] for r in rs]))})
     return sorted(table, key=lambda r: (r["nodes"], r["city"], r["designer"]))
 
 
@@ -234,7 +226,7 @@ def goals(table: list[dict], labels=("general", "bloomington")) -> list[str]:
 
 def markdown(table, *, labels, alpha, init, sim_budget, sim_seed) -> str:
     cities = _by_city(table)
-    designers = list(BASELINES) + [f"{labels[0]} greedy", f"{labels[0]} best-of-N",
+    designers = list(BASELINES) + ["genetic", f"{labels[0]} greedy", f"{labels[0]} best-of-N",
                                    f"{labels[1]} greedy"]
     designers = [d for d in designers if any(d in v for v in cities.values())]
     head = ("| city | nodes | K | " + " | ".join(designers) + " |\n|---|---:|---:|"

@@ -148,8 +148,8 @@ def train_in_folder(cfg, out_dir, *, resume: bool = False, city=None, reward=Non
     config = run_config(cfg, model_cfg, reward, label, extra)
     out = Path(out_dir)
     open_training_folder(out, config, command, resume)
-    return train(cfg, out, resume=resume, city=None if cfg.cities else cities.the_city,
-                 reward=reward, command=command, **train_options)
+    return train(cfg, out, resume=resume, city=cities, reward=reward, command=command,
+                 **train_options)
 
 
 def schedule_blocks(cfg) -> int:

@@ -247,8 +247,8 @@ def run_config(cfg: PPOConfig, model_cfg: ModelConfig, reward: RewardConfig, cit
 def prepare_training(cfg: PPOConfig, city=None):
     """The checks before a run touches anything: the device, the model (the `init_from`
     policy's when given), the city or cities (`city` overrides `cfg.city`; `cfg.cities`: every
-    named one loaded and checked against the evaluation set) and the rollout buffers' memory.
-    Returns (model config, device, cities: a `OneCity` or `TrainingCities`)."""
+    named one loaded and checked against the evaluation set; or the cities an earlier call
+    returned) and the rollout buffers' memory. Returns (model config, device, cities: a `OneCity` or `TrainingCities`)."""
     model_cfg = ModelConfig.named(cfg.model)
     if cfg.init_from:
         from transitnet.learn.policy_file import load_policy
@@ -260,7 +260,11 @@ def prepare_training(cfg: PPOConfig, city=None):
                                   f"{cfg.model!r}; pass --model {start.model_config.name}")
     if cfg.device == "cuda" and not torch.cuda.is_available():
         raise TransitnetError("--device cuda: no CUDA device is available here")
-    if cfg.cities:
+    if isinstance(city, (OneCity, TrainingCities)):  # prepared already (train_in_folder)
+        cities = city
+        _check_rollout_memory(cfg, cities.largest_nodes() if cfg.cities
+                              else cities.the_city.n_nodes)
+    elif cfg.cities:
         cities = TrainingCities(cfg.cities, cfg.seed, cfg.episodes_per_city)
         cities.check_named()
         _check_rollout_memory(cfg, cities.largest_nodes())

@@ -4,7 +4,7 @@ a minibatch.
 
 A run on many cities (`learn.training_cities`) has envs of different cities in one rollout:
 observations are (n, F) for each city's n, so they are kept per transition, and every forward
-stacks the states of one city (`_groups`: one group, the whole batch, when the run has one
+stacks the states of one city (`groups`: one group, the whole batch, when the run has one
 city: the arithmetic of a one-city run is unchanged).
 """
 
@@ -88,7 +88,6 @@ class EnvSlot:
         return {"episode": self.episode, "actions": list(self.actions), "ep_return": self.ep_return}
 
 
-
 class Rollout:
     """The buffers of one rollout: T steps of B envs. An env's observation is (n, F) for its
     city's n, so node features and masks are kept per transition (`x[t][b]`, `mask[t][b]`)
@@ -133,11 +132,10 @@ class CityGraphs:
 
 def groups(keys) -> dict:
     """Positions of each key, keys in order of first appearance (one group for one city)."""
-    groups: dict = {}
+    positions: dict = {}
     for i, k in enumerate(keys):
-        groups.setdefault(k, []).append(i)
-    return groups
-
+        positions.setdefault(k, []).append(i)
+    return positions
 
 
 def episode_stats(ep_return: float, info: dict, reward: RewardConfig) -> dict:

@@ -1,4 +1,5 @@
-"""`transitnet city show`: a city's summary (nodes, links, demand, routes, warnings)."""
+"""`transitnet city show|generate|from-instance|build`: inspect a city, or write a city folder
+(synthetic, from a benchmark instance, from open data)."""
 
 from __future__ import annotations
 
@@ -78,6 +79,29 @@ def city_generate(nodes: int = typer.Option(..., "--nodes", help="nodes of the c
     except TransitnetError as exc:
         raise TransitnetError(f"--seed: {exc}") from None
     c = generate_city(nodes, seed, kind)
+    write_city_folder(c, out)
+    console.print(summary_table(c.summary()))
+    console.print(plain(f"wrote {out}; use it as --city {out}"), soft_wrap=True)
+
+
+@city_app.command("from-instance")
+@user_errors
+def city_from_instance(
+        instance: str = typer.Argument(..., help="mandl, mumford0, mumford1, mumford2 or mumford3"),
+        peak_share: Optional[float] = typer.Option(
+            None, "--peak-share", help="share of the instance's daily trips made in the peak "
+            "hour (default 0.10)"),
+        trips_per_node: Optional[float] = typer.Option(
+            None, "--trips-per-node", help="instead: scale the demand to this many trips per "
+            "node and peak hour (the evaluation set uses 50, the generated cities' density)"),
+        out: str = typer.Option(..., "--out", help="the city folder to write (new)")):
+    """A Mandl/Mumford benchmark instance as a city folder for the simulation: its road graph,
+    link times and constraints; demand = the daily trips × --peak-share, or scaled to
+    --trips-per-node (trips per peak hour)."""
+    from transitnet.data.city_folder import write_city_folder
+    from transitnet.data.instance_city import instance_city
+
+    c = instance_city(instance, peak_share=peak_share, trips_per_node=trips_per_node)
     write_city_folder(c, out)
     console.print(summary_table(c.summary()))
     console.print(plain(f"wrote {out}; use it as --city {out}"), soft_wrap=True)

@@ -14,7 +14,9 @@ them. The simulation seed is the
 evaluation's (training draws its own from 2^62 up, `sim.scenario.TRAINING_SEED_BASE`). Then
 one table (`generalization.csv`, `generalization.md`: R_final and demand served, mean ± sample
 std over the design seeds, and the design wall time) and one figure (the R_final gap to the
-genetic algorithm against city size).
+genetic algorithm against city size). Mandl and Mumford1–3 are their instances with the
+demand at the generated cities' density (`data.instance_city`), written once into OUT/cities/
+like the generated cities.
 """
 
 from __future__ import annotations
@@ -55,14 +57,27 @@ def evaluation_cities(out: Path, *, sao_paulo: str | None = None, only=None) -> 
 
     wanted = None if only is None else set(only)
     keep = (lambda name: wanted is None or name in wanted)
-    specs: list[tuple[str, str]] = [(n, n) for n in HELDOUT_REGISTRY if keep(n)]
+    from transitnet.data.instance_city import INSTANCES, evaluation_trips_per_node, instance_city
+
+    (out / "cities").mkdir(parents=True, exist_ok=True)
+    specs: list[tuple[str, str]] = []
+    for n in HELDOUT_REGISTRY:
+        if not keep(n):
+            continue
+        if n in INSTANCES:  # daily trips: at the generated cities' density, as a city folder
+            folder = out / "cities" / n
+            if not folder.exists():
+                write_city_folder(instance_city(
+                    n, trips_per_node=evaluation_trips_per_node()), folder)
+            specs.append((n, str(folder)))
+        else:
+            specs.append((n, n))
     if sao_paulo is not None and keep("sao_paulo"):
         want = {r["name"]: r for r in heldout_cities()}["sao_paulo"]
         if road_graph_hash(load_city(sao_paulo)) != want["road_hash"]:
             raise TransitnetError(f"--sao-paulo {sao_paulo}: not the São Paulo city of the "
                                   f"evaluation set; build it with: {want['made_by']}")
         specs.append(("sao_paulo", str(sao_paulo)))
-    (out / "cities").mkdir(parents=True, exist_ok=True)
     for n, kind, seed in heldout_generated():
         name = generated_name(n, kind, seed)
         if not keep(name):

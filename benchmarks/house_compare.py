@@ -38,7 +38,10 @@ CHANGED_RECORDS = {"command", "city_fingerprint", "city_data"}
 """Records of a run's inputs that issue 19 changed on purpose, left out of the digests: the
 reproducing command of `train` names its preset (`--preset long_rollout …`), and a training
 run's city fingerprint is the one of experiment and benchmark (`run_folder.city_fingerprint`)
-instead of its own short SHA-1. The trained parameters, metrics and checkpoints are compared."""
+instead of its own short SHA-1. The trained parameters, metrics and checkpoints are compared.
+The baseline was re-digested after issue 21 added the settings `cities`, `episodes_per_city`,
+`init_from` (PPO) and `features` (model) to every training record (the parameters, metrics and
+every other file of the grid were first checked identical to the pre-issue-21 outputs)."""
 KEEP = {"travel_time_min", "wait_time_min", "att_min", "route_time_min", "ga_seconds",
         "budget_s"}
 
@@ -154,8 +157,8 @@ def _clean_text(text: str) -> str:
             header = [bool(_TIME_HEADER.search(c.lower())) for c in cells]
         elif len(cells) == len(header):
             line = "|".join("<time>" if t else c for c, t in zip(cells, header))
-        if _TIME_LINE.search(line):
-            line = _NUMBER.sub("<n>", line)
+        if _TIME_LINE.search(line):  # the number and the padding a table gives its width
+            line = re.sub(r" {2,}", " ", _NUMBER.sub("<n>", line))
         out.append(_NUM_TIME.sub("<time>", line))
     return "\n".join(out)
 
@@ -174,12 +177,22 @@ def digest(path: Path) -> str:
         data = _clean_text(data.decode()).encode()
     elif name.endswith(".zip"):
         with zipfile.ZipFile(path) as z:  # member contents, not zip timestamps
-            data = b"".join(n.encode() + z.read(n) for n in sorted(z.namelist()))
+            data = b"".join(n.encode() + _feed_dates(n, z.read(n))
+                            for n in sorted(z.namelist()))
     elif name.endswith(".pt"):
         return _tensor_digest(path)
     elif name == "curve.png":
         return "figure of wall times"  # training curve: drawn from metrics.csv (compared)
     return hashlib.sha256(data).hexdigest()
+
+
+_DATE = re.compile(rb"\b20\d{6}\b")
+
+
+def _feed_dates(member: str, data: bytes) -> bytes:
+    """A GTFS feed's service dates start on the day it is exported (without --start-date):
+    a wall-clock field, masked in feed_info.txt and calendar.txt."""
+    return _DATE.sub(b"<date>", data) if member in ("feed_info.txt", "calendar.txt") else data
 
 
 def _tensor_digest(path: Path) -> str:

@@ -21,6 +21,26 @@ from transitnet.sim.scenario import validate_scenario
 
 
 @dataclass(frozen=True)
+class MCTSConfig:
+    """Settings of the policy-guided tree search (`learn.tree_search`, designer `mcts`)."""
+
+    simulations_per_move: int = 16
+    """Tree simulations (one policy-value forward each) before every decision."""
+    c_puct: float = 1.5
+    """Weight of the prior term in PUCT against the [0, 1]-scaled mean value."""
+    warmup_samples: int = 4
+    """Whole policy episodes (the first greedy) simulated before the tree: they calibrate the
+    critic to R_final and are candidates themselves."""
+    max_evaluations: int | None = None
+    """Fast simulations of complete networks the search may use (warm-up included); None:
+    unbounded (every complete network the tree reaches is simulated once)."""
+    dirichlet_alpha: float | None = None
+    """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
+    dirichlet_share: float = 0.25
+    """Weight of the noise in the root's priors when it is on."""
+
+
+@dataclass(frozen=True)
 class GAConfig:
     """Budget, operators and every tuning value of the genetic designer (`designers.genetic`).
 
@@ -167,6 +187,7 @@ class DesignConfig:
     sim_config: object = None  # transitnet.sim.SimConfig or None (defaults)
     reward: RewardConfig = field(default_factory=RewardConfig)
     ga: GAConfig = field(default_factory=GAConfig)
+    mcts: MCTSConfig = field(default_factory=MCTSConfig)
     progress: bool = True
     # ----- the learned designers (`designers.learned`) ---------------------------------------
     policy: str | None = None

@@ -498,6 +498,34 @@ def _progress_bar(cfg: DesignConfig, seed: int
         yield on_generation
 
 
+def lengthen_short_routes(city: City, config: DesignConfig, routes, seed: int
+                          ) -> tuple[list[tuple], int]:
+    """(routes, number changed): every route below L_min grown at its ends (demand-weighted,
+    like the GA's `extend` mutation) until it has L_min nodes, or, when both ends are dead
+    ends, replaced by a fresh valid route (`new_route`). A learned design ends a route at a dead
+    end however short (paper §3.2); where the city asks for L_min > 2 (Mumford: 10..12) this
+    makes it obey the rule with as little change as possible. Seeded; a route that can be
+    neither grown nor replaced is a TransitnetError."""
+    cfg = config.resolved(city)
+    space = _Space(city, cfg, np.random.default_rng([int(seed), 0x1E6]))
+    rs = [tuple(int(v) for v in r) for r in routes]
+    changed = 0
+    for i, r in enumerate(rs):
+        if len(r) >= space.Lmin:
+            continue
+        changed += 1
+        while r is not None and len(r) < space.Lmin:
+            grown = next((g for g in (space.extend(r) for _ in range(8)) if g is not None), None)
+            r = grown
+        if r is None:
+            r = space.new_route([x for j, x in enumerate(rs) if j != i])
+        if r is None:
+            raise TransitnetError(f"{city.name}: route {i + 1} is below {space.Lmin} nodes and "
+                                  f"no valid route could replace it")
+        rs[i] = r
+    return rs, changed
+
+
 @register("genetic")
 def genetic(city: City, config: DesignConfig, seed: int):
     from transitnet.network.routes import Route, RouteNetwork

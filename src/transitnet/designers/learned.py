@@ -2,6 +2,9 @@
 
 - `learned`: greedy decoding (argmax at every step) — one episode, K fast simulations, all at
   route ends as in training (they do not change the routes: the policy sees no simulation);
+- `mcts`: policy-guided tree search (`learn.tree_search`, settings `DesignConfig.mcts`): PUCT
+  on the policy's priors, the critic's value at the leaves, one fast simulation per complete
+  network it reaches (at most `mcts.max_evaluations`), the best evaluated network returned;
 - `learned_best_of_n`: N networks sampled from the policy, the best by the fast evaluator's
   R_final kept (`DesignConfig.samples` = N, required). Cost per design: N episodes = N × K fast
   simulations (the K-th of each is the complete network's R_final). To give it no more
@@ -51,12 +54,49 @@ def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int 
                                    init=config.init, seed=int(seed), samples=int(samples),
                                    sim_config=config.sim_config, reward_config=config.reward,
                                    sim_seed=sim_seed)
-    if net.city is not city:  # routes on the caller's City object
-        from transitnet.network.routes import RouteNetwork
-
-        net = RouteNetwork(city, net.routes)
+    net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
     info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
     return net, info
+
+
+def _obey_min_nodes(city: City, config: DesignConfig, net, seed: int):
+    """(network on `city`, routes changed): routes below L_min lengthened
+    (`genetic.lengthen_short_routes`); the R_final in info stays the policy's own network's."""
+    from transitnet.designers.genetic import lengthen_short_routes
+    from transitnet.network.routes import RouteNetwork
+
+    routes, changed = lengthen_short_routes(city, config, [r.nodes for r in net.routes], seed)
+    if changed:
+        return RouteNetwork(city, routes), changed
+    return (net if net.city is city else RouteNetwork(city, net.routes)), 0
+
+
+def tree_search_design(city: City, config: DesignConfig, seed: int):
+    """(RouteNetwork, info) of one `mcts` design (info: r_final, simulations, moves, forwards,
+    policy, policy_sha256, sim_seed)."""
+    from transitnet.learn.shipped import open_policy
+    from transitnet.learn.tree_search import TreeSearch
+
+    r = config.resolved(city)
+    opened = open_policy(config.policy, city=city, alpha=config.alpha, init=config.init,
+                         policies_dir=config.policies,
+                         constraints=(r.n_routes, r.min_nodes, r.max_nodes))
+    sim_seed = int(config.ga.fitness_seed_offset) + int(seed)
+    meta = getattr(opened.loaded, "meta", None) or {}
+    search = TreeSearch(opened.loaded.model, opened.city, alpha=config.alpha, init=config.init,
+                        seed=int(seed), sim_seed=sim_seed, config=config.mcts,
+                        sim_config=config.sim_config, reward=config.reward,
+                        mask_rule=(meta.get("ppo") or {}).get("mask_rule", "paper"))
+    net, info = search.run()
+    net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
+    info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
+    return net, info
+
+
+@register("mcts")
+def mcts(city: City, config: DesignConfig, seed: int):
+    """Policy-guided tree search with the configuration's policy."""
+    return tree_search_design(city, config, seed)[0]
 
 
 @register("learned")

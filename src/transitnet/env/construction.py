@@ -41,6 +41,8 @@ under exactly the same constraints.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from transitnet.data.city import City
@@ -103,6 +105,15 @@ class RouteBuilder:
         self.current: list[int] = []
         self.done = True
         self._rng = np.random.default_rng(0)
+
+    def clone(self, rng: np.random.Generator) -> "RouteBuilder":
+        """An independent copy of the construction so far, drawing its next random starts from
+        `rng` (the city and its neighbour lists are shared)."""
+        new = copy.copy(self)
+        new._visited, new._served = self._visited.copy(), self._served.copy()
+        new.routes, new.current = list(self.routes), list(self.current)
+        new._rng = rng
+        return new
 
     # ----- episode ---------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> int:

@@ -36,6 +36,7 @@ road link, and a transit centre without one is rejected at construction.
 from __future__ import annotations
 
 import copy
+import math
 import time
 import warnings
 from functools import lru_cache
@@ -90,7 +91,9 @@ class RouteDesignEnv(gym.Env):
     split of the simulations), `sim_mode` ("fast" | "uxsim"), `sim_seed` (the simulations' seed,
     fixed so a network always earns the same reward), `sim_config` (a `transitnet.sim.SimConfig`),
     `reward` (RewardConfig), `invalid_action` ("raise" | "ignore"), `mask_rule` ("paper" |
-    "fresh_first", see `construction`), `feature_set` ("paper" | "general", see `features`).
+    "fresh_first", see `construction`), `feature_set` ("paper" | "general", see `features`),
+    `simulate` (False: no route-end simulation; a route end then earns NaN and reports σ, τ as
+    None, for searches that score complete networks themselves and count their simulations).
     """
 
     metadata = {"render_modes": []}
@@ -100,7 +103,8 @@ class RouteDesignEnv(gym.Env):
                  init: str = "transit_center", alpha: float = 0.3, sim_mode: str = "fast",
                  sim_seed: int = 0, sim_config=None, reward: RewardConfig | None = None,
                  invalid_action: str = "raise", render_mode: str | None = None,
-                 mask_rule: str = "paper", feature_set: str = "paper"):
+                 mask_rule: str = "paper", feature_set: str = "paper",
+                 simulate: bool = True):
         super().__init__()
         if init not in INITS:
             raise TransitnetError(f"unknown init {init!r}; choose one of {', '.join(INITS)}")
@@ -129,6 +133,7 @@ class RouteDesignEnv(gym.Env):
         self.sim_config = sim_config
         self.reward_config = reward or RewardConfig()
         self.invalid_action = invalid_action
+        self.simulate = bool(simulate)
         self.render_mode = None
 
         c = self.city
@@ -179,6 +184,20 @@ class RouteDesignEnv(gym.Env):
     def edge_attr(self) -> np.ndarray:
         """The edge features (2m × 2 float32) of every observation (read-only by contract)."""
         return self._edge_attr
+
+    def clone(self) -> "RouteDesignEnv":
+        """An independent copy of the episode so far, for tree search: stepping the copy leaves
+        this one unchanged. The city, graph and static features are shared (read-only), the
+        construction, trackers, features and random state copied."""
+        if not self._started:
+            raise TransitnetError("clone() before reset()")
+        new = copy.copy(self)
+        new._np_random = copy.deepcopy(self.np_random)
+        new.builder = self.builder.clone(new._np_random)
+        new.features = self.features.clone()
+        new._coverage, new._overlap = self._coverage.copy(), self._overlap.copy()
+        new.last_sim = None
+        return new
 
     def action_masks(self) -> np.ndarray:
         """Current mask as bool (the sb3-contrib MaskablePPO convention)."""
@@ -266,10 +285,14 @@ class RouteDesignEnv(gym.Env):
             self._overlap.end_route()
             psi, omega = float(self._coverage.value), float(self._overlap.value)
             penalty = cfg.short_penalty(len(finished), self.max_nodes)
-            t0 = time.perf_counter()
-            sigma, tau = self._simulate()
-            self.simulation_s += time.perf_counter() - t0
-            reward = cfg.final(psi, sigma, tau, omega) - penalty
+            if self.simulate:
+                t0 = time.perf_counter()
+                sigma, tau = self._simulate()
+                self.simulation_s += time.perf_counter() - t0
+                reward = cfg.final(psi, sigma, tau, omega) - penalty
+            else:  # a search that scores complete networks itself
+                sigma = tau = None
+                reward = math.nan
             self.features.complete_route(finished)
             if next_start is not None:
                 self._begin_route(next_start)

@@ -50,6 +50,8 @@ Positions stay min-max (a relative layout), the indicator columns are unchanged.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from transitnet.data.city import City
@@ -142,6 +144,16 @@ class FeatureState:
             self.static[:, 4] = self._dn.sum(axis=0)
         self._dn_t = np.ascontiguousarray(self._dn.T)
         self.reset()
+
+    _SHARED = ("city", "feature_set", "static", "_dn", "_row_total", "_col_total", "_dn_t")
+
+    def clone(self) -> "FeatureState":
+        """An independent copy of the episode's sums (the city's static arrays shared)."""
+        new = copy.copy(self)
+        for name, value in vars(self).items():
+            if name not in self._SHARED and isinstance(value, np.ndarray):
+                setattr(new, name, value.copy())
+        return new
 
     def reset(self) -> None:
         n = self.city.n_nodes

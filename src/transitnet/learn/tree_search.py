@@ -1,0 +1,303 @@
+"""Policy-guided Monte Carlo tree search over the design MDP (AlphaTransit-style, issue 22).
+
+The tree's nodes are construction states (`RouteDesignEnv.clone`, no route-end simulations
+inside the tree); an edge is one node appended to the route under construction. Per decision,
+`simulations_per_move` tree simulations each run:
+
+1. **selection** from the root by PUCT: argmax_a Q̄(s, a) + c · P(s, a) · √N(s) / (1 + N(s, a)),
+   P the policy's probabilities over the admissible nodes, Q̄ the mean value of the child scaled
+   to [0, 1] by the tree's lowest and highest values so far (MuZero's normalisation; a child
+   not yet visited has its parent's mean: "first-play urgency" = the parent);
+2. **expansion** of the leaf reached: its state is its parent's, cloned, plus the action; one
+   forward of the policy-value network gives the priors of its children and the critic's value;
+3. **evaluation**: a complete network (K routes) is scored exactly, R_final from one fast
+   simulation (cached per network; these are the search's *simulations*, counted against
+   `max_evaluations`); any other leaf gets the critic's value turned into R_final units (below);
+4. **backup** of that value along the path (visit counts and value sums).
+
+The decision is the root's most visited child (ties: the higher prior); the tree below it is
+kept (tree reuse) and the rest dropped. Optional Dirichlet noise on the root's priors
+(`dirichlet_alpha`; off by default, so a design is a pure function of the policy and the seed).
+
+**The critic in R_final units.** The critic predicts the PPO return-to-go (normalised rewards,
+every route end included), not the R_final of the finished network that the tree compares. So
+the search calibrates it: before the tree, `warmup_samples` whole episodes are decoded from the
+policy (the first greedy, the rest sampled) and simulated; every state on their paths gives a
+pair (critic value, progress) → the R_final its episode reached, and a ridge regression on
+[1, V, p, V·p] (p = steps taken / steps of the episode) maps a critic value to an expected
+R_final. Each complete network the tree evaluates adds its path's pairs and the map is refit.
+The warm-up episodes are ordinary candidates (and counted simulations): the search returns the
+best network it evaluated, so it is never worse than the policy's greedy design.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from transitnet.env.design_env import RouteDesignEnv
+from transitnet.env.reward import RewardConfig, sigma_tau
+from transitnet.errors import TransitnetError
+from transitnet.learn.graphs import CityGraph
+from transitnet.learn.model import ActorCritic, episode_progress, masked_log_softmax_per_graph
+from transitnet.learn.ppo_math import gumbel_argmax
+
+
+@dataclass
+class _Node:
+    prior: float
+    env: RouteDesignEnv | None = None
+    children: dict[int, "_Node"] = field(default_factory=dict)
+    visits: int = 0
+    value_sum: float = 0.0
+    terminal: bool = False
+    exact: float | None = None  # R_final of a complete, evaluated network
+    estimate: float = 0.0  # the value this node was first given (critic or exact)
+    critic: float = 0.0
+    step: int = 0  # actions taken from the episode's start
+
+    @property
+    def mean(self) -> float:
+        return self.value_sum / self.visits if self.visits else self.estimate
+
+
+class _Calibration:
+    """Ridge regression of R_final on [1, V, p, V·p] over the states of evaluated episodes."""
+
+    def __init__(self, ridge: float = 1e-3):
+        self.rows: list[tuple[float, float]] = []
+        self.targets: list[float] = []
+        self.ridge = ridge
+        self.coef = np.zeros(4)
+
+    def add(self, states: list[tuple[float, float]], r_final: float) -> None:
+        self.rows.extend(states)
+        self.targets.extend([r_final] * len(states))
+        x = self._design(np.asarray(self.rows))
+        y = np.asarray(self.targets)
+        a = x.T @ x + self.ridge * len(y) * np.diag([0.0, 1.0, 1.0, 1.0])
+        self.coef = np.linalg.lstsq(a, x.T @ y, rcond=None)[0]
+
+    @staticmethod
+    def _design(vp: np.ndarray) -> np.ndarray:
+        v, p = vp[:, 0], vp[:, 1]
+        return np.stack([np.ones_like(v), v, p, v * p], axis=1)
+
+    def __call__(self, value: float, progress: float) -> float:
+        return float((self._design(np.array([[value, progress]])) @ self.coef)[0])
+
+
+class TreeSearch:
+    """One design by policy-guided tree search (see the module docstring); `run()` returns
+    (RouteNetwork, info)."""
+
+    def __init__(self, model: ActorCritic, city, *, alpha: float, init: str, seed: int,
+                 sim_seed: int, config, sim_config=None, reward: RewardConfig | None = None,
+                 mask_rule: str = "paper", n_routes=None, max_nodes=None, min_nodes=None):
+        self.model, self.cfg = model, config
+        self.reward = reward or RewardConfig()
+        self.alpha, self.sim_seed, self.sim_config = float(alpha), int(sim_seed), sim_config
+        self.seed = int(seed)
+        self.env = RouteDesignEnv(city, init=init, alpha=alpha, sim_mode="fast",
+                                  sim_seed=sim_seed, sim_config=sim_config, reward=self.reward,
+                                  mask_rule=mask_rule, feature_set=model.cfg.features,
+                                  simulate=False, n_routes=n_routes, max_nodes=max_nodes,
+                                  min_nodes=min_nodes)
+        self.city = self.env.city
+        self.graph = CityGraph.from_env(self.env)
+        self.gen = torch.Generator().manual_seed(self.seed)
+        self.rng = np.random.default_rng([self.seed, 0x7EE])
+        self.evaluated: dict[tuple, float] = {}
+        self.simulations = 0
+        self.calibration = _Calibration()
+        self.best: tuple | None = None  # (valid, r_final, -order) , routes
+        self.lo, self.hi = math.inf, -math.inf
+        self._static = None
+        self._steps_total = None
+        self.forwards = 0
+
+    # ----- the network ------------------------------------------------------------------------
+    @torch.no_grad()
+    def _forward(self, env: RouteDesignEnv, obs_x, mask) -> tuple[np.ndarray, float]:
+        """(probabilities over the nodes, 0 where masked; critic value) of one state."""
+        n = self.graph.n_nodes
+        x = torch.from_numpy(np.asarray(obs_x, dtype=np.float32))
+        if self._static is None and self.model.cfg.split:
+            self._static = self.model.static_embedding(x, self.graph)
+        mt = torch.from_numpy(np.asarray(mask, dtype=bool))
+        prog = torch.tensor([episode_progress(env)], dtype=torch.float32)
+        logits, value = self.graph.forward(self.model, x, 1, mask=mt,
+                                           static_embedding=self._static, progress=prog)
+        _, _, batch = self.graph.stacked(1)
+        logp = masked_log_softmax_per_graph(logits, mt, batch, 1).view(n)
+        self.forwards += 1
+        probs = torch.exp(logp).numpy()
+        probs[~np.asarray(mask, dtype=bool)] = 0.0
+        return probs, float(value.view(-1)[0])
+
+    def _evaluate(self, env: RouteDesignEnv) -> float | None:
+        """R_final of the complete network of `env` (one counted fast simulation, cached);
+        None when the budget is spent."""
+        key = tuple(tuple(r) for r in env.builder.routes)
+        if key in self.evaluated:
+            return self.evaluated[key]
+        cap = self.cfg.max_evaluations
+        if cap is not None and self.simulations >= cap:
+            return None
+        from transitnet.sim import evaluate
+
+        net = env.network()
+        kwargs = {} if self.sim_config is None else {"config": self.sim_config}
+        res = evaluate(self.city, net, alpha=self.alpha, mode="fast", seed=self.sim_seed,
+                       **kwargs)
+        sigma, tau = sigma_tau(res)
+        r = float(self.reward.final(res.psi, sigma, tau, res.omega))
+        self.simulations += 1
+        self.evaluated[key] = r
+        valid = not any(env.builder.short_of_min(rt) for rt in env.builder.routes)
+        cand = ((valid, r, -len(self.evaluated)), key)
+        if self.best is None or cand[0] > self.best[0]:
+            self.best = cand
+        return r
+
+    # ----- warm-up: the policy's own episodes calibrate the critic ------------------------------
+    def _episode(self, greedy: bool) -> None:
+        env = self.env.clone()
+        obs = self._obs(env)
+        states = []
+        while not env.builder.done:
+            probs, value = self._forward(env, obs["x"], obs["action_mask"])
+            states.append(value)
+            logp = torch.log(torch.from_numpy(np.maximum(probs, 1e-30))).view(1, -1)
+            logp[0, probs == 0] = -1e9
+            a = int(logp.argmax()) if greedy else int(gumbel_argmax(logp, self.gen)[0])
+            obs, *_ = env.step(a)
+        r = self._evaluate(env)
+        if r is not None:
+            total = len(states)
+            self._steps_total = total
+            self.calibration.add([(v, i / total) for i, v in enumerate(states)], r)
+
+    @staticmethod
+    def _obs(env: RouteDesignEnv) -> dict:
+        mask = env.builder.mask()
+        return {"x": env.features.matrix(mask), "action_mask": mask}
+
+    # ----- the tree -----------------------------------------------------------------------------
+    def _progress(self, node: _Node) -> float:
+        return min(node.step / max(self._steps_total or 1, 1), 1.0)
+
+    def _expand(self, node: _Node) -> float:
+        """Give `node` (its env set) its children's priors and its value; returns the value."""
+        env = node.env
+        if env.builder.done:
+            node.terminal = True
+            r = self._evaluate(env)
+            node.exact = r
+            node.estimate = r if r is not None else node.estimate
+            return node.estimate
+        obs = self._obs(env)
+        probs, value = self._forward(env, obs["x"], obs["action_mask"])
+        node.critic = value
+        node.children = {int(a): _Node(prior=float(probs[a]), step=node.step + 1)
+                         for a in np.flatnonzero(probs > 0)}
+        if not node.children:  # every admissible prior underflowed: keep the mask, uniform
+            cand = np.flatnonzero(obs["action_mask"])
+            node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
+                             for a in cand}
+        node.estimate = self.calibration(value, self._progress(node))
+        return node.estimate
+
+    def _score(self, parent: _Node, child: _Node) -> float:
+        q = child.mean if child.visits else parent.mean
+        span = self.hi - self.lo
+        qn = (q - self.lo) / span if span > 1e-12 else 0.5
+        return qn + self.cfg.c_puct * child.prior * math.sqrt(max(parent.visits, 1)) \
+            / (1 + child.visits)
+
+    def _simulate_once(self, root: _Node) -> None:
+        path = [root]
+        node = root
+        while node.children and not node.terminal:
+            a = max(node.children, key=lambda k: (self._score(node, node.children[k]), -k))
+            child = node.children[a]
+            if child.env is None:
+                child.env = node.env.clone()
+                child.env.step(a)
+                child.estimate = node.mean
+                path.append(child)
+                value = self._expand(child)
+                self._backup(path, value)
+                return
+            path.append(child)
+            node = child
+        value = node.exact if node.terminal and node.exact is not None else node.mean
+        self._backup(path, value)
+
+    def _backup(self, path: list[_Node], value: float) -> None:
+        self.lo, self.hi = min(self.lo, value), max(self.hi, value)
+        for n in path:
+            n.visits += 1
+            n.value_sum += value
+
+    def _root_noise(self, root: _Node) -> None:
+        a = self.cfg.dirichlet_alpha
+        if a is None or len(root.children) < 2:
+            return
+        keys = sorted(root.children)
+        noise = self.rng.dirichlet([a] * len(keys))
+        eps = self.cfg.dirichlet_share
+        for k, z in zip(keys, noise):
+            c = root.children[k]
+            c.prior = (1 - eps) * c.prior + eps * float(z)
+
+    def run(self):
+        from transitnet.network.routes import RouteNetwork
+
+        t0 = time.perf_counter()
+        was_training = self.model.training
+        self.model.eval()
+        try:
+            self.env.reset(seed=self.seed)
+            for i in range(max(int(self.cfg.warmup_samples), 1)):
+                self._episode(greedy=(i == 0))
+            warm = self.simulations
+            root = _Node(prior=1.0, env=self.env.clone())
+            self._expand(root)
+            moves = 0
+            while not root.terminal:
+                self._root_noise(root)
+                for _ in range(int(self.cfg.simulations_per_move)):
+                    self._simulate_once(root)
+                    if root.terminal:
+                        break
+                if root.terminal:
+                    break
+                a = max(root.children, key=lambda k: (root.children[k].visits,
+                                                      root.children[k].prior, -k))
+                child = root.children[a]
+                if child.env is None:  # never visited (a tiny S): step it now
+                    child.env = root.env.clone()
+                    child.env.step(a)
+                    self._expand(child)
+                root.children = {}  # drop the siblings' subtrees
+                root = child
+                moves += 1
+                if root.terminal and root.exact is None:
+                    self._evaluate(root.env)
+        finally:
+            self.model.train(was_training)
+        if self.best is None:
+            raise TransitnetError("tree search evaluated no network (max_evaluations must be "
+                                  "at least 1)")
+        (valid, r_final, _), routes = self.best
+        net = RouteNetwork(self.city, [list(r) for r in routes])
+        path_key = tuple(tuple(r) for r in root.env.builder.routes) if root.env else None
+        return net, {"r_final": r_final, "simulations": self.simulations,
+                     "warmup_simulations": warm, "moves": moves, "forwards": self.forwards,
+                     "tree_path_r_final": self.evaluated.get(path_key),
+                     "valid": bool(valid), "design_s": time.perf_counter() - t0}

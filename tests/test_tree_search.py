@@ -119,3 +119,34 @@ def test_mcts_with_root_noise_is_seeded(policy, city_named):
     a = tree_search_design(city, cfg, 5)[0]
     b = tree_search_design(city, cfg, 5)[0]
     assert [r.nodes for r in a.routes] == [r.nodes for r in b.routes]
+
+
+def test_design_command_searches_at_a_budget(policy, tmp_path, data_dir):
+    import json
+
+    from typer.testing import CliRunner
+
+    from transitnet.cli import app
+
+    run = CliRunner().invoke
+    base = ["design", "--city", "mandl", "--alpha", "0.3", "--init", "random", "--seed", "1"]
+    res = run(app, base + ["--policy", str(policy), "--search", "mcts", "--sim-budget", "9",
+                           "--out", str(tmp_path / "m.json"), "--json", str(tmp_path / "m.info")])
+    assert res.exit_code == 0, res.output
+    got = json.loads((tmp_path / "m.info").read_text())
+    assert got["search"] == "mcts" and 1 <= got["design"]["simulations"] <= 9
+    assert "policy-guided tree search" in res.output
+    res = run(app, base + ["--search", "genetic", "--sim-budget", "30",
+                           "--out", str(tmp_path / "g.json"), "--json", str(tmp_path / "g.info")])
+    assert res.exit_code == 0, res.output
+    got = json.loads((tmp_path / "g.info").read_text())
+    assert got["policy"] is None and got["design"]["simulations"] == 30
+    for extra, message in ((["--policy", str(policy), "--sim-budget", "9"], "give --search"),
+                           (["--search", "genetic"], "needs --sim-budget"),
+                           (["--search", "mcts", "--sim-budget", "9"], "--policy is needed"),
+                           (["--policy", str(policy), "--search", "mcts", "--samples", "3"],
+                            "give one"),
+                           (["--search", "tabu", "--sim-budget", "9"], "unknown search 'tabu'")):
+        bad = run(app, base + extra + ["--out", str(tmp_path / "x.json")])
+        assert bad.exit_code == 2 and message in bad.output, (extra, bad.output)
+        assert not (tmp_path / "x.json").exists()

@@ -59,6 +59,10 @@ def experiment_cmd(
         learned_samples: Optional[int] = typer.Option(
             None, "--learned-samples", help="N of learned_best_of_n (N × K fast simulations per "
             "design; N = ⌊E / K⌋ matches a genetic budget of --ga-evaluations E)"),
+        sim_budget: Optional[int] = typer.Option(
+            None, "--sim-budget", help="fast simulations one design of a searching designer "
+            "(genetic, learned_best_of_n, mcts) may use, counted the same way for all; sets "
+            "--ga-evaluations N and --learned-samples ⌊N / K⌋"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
@@ -87,14 +91,14 @@ def experiment_cmd(
     inits = [i for v in init for i in v.split(",") if i]
     budgets = [b for v in (fleet_budget or []) for b in v.split(",") if b]
     if ga_seconds is None:  # an evaluation budget alone must not be cut short by the clock
-        ga_seconds = 60.0 if ga_evaluations is None else float("inf")
+        ga_seconds = 60.0 if ga_evaluations is None and sim_budget is None else float("inf")
     settings = ExperimentSettings(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
         policy=policy, policies=policies, train_episodes=train_episodes,
-        learned_samples=learned_samples)
+        learned_samples=learned_samples, sim_budget=sim_budget)
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 

@@ -532,4 +532,6 @@ def genetic(city: City, config: DesignConfig, seed: int):
 
     with _progress_bar(config, seed) as on_generation:
         res = genetic_search(city, config, seed, on_generation=on_generation)
-    return RouteNetwork(city, [Route(r, f"route {k + 1}") for k, r in enumerate(res.routes)])
+    net = RouteNetwork(city, [Route(r, f"route {k + 1}") for k, r in enumerate(res.routes)])
+    net.design_info = {"simulations": int(res.evaluations), "generations": int(res.generations)}
+    return net

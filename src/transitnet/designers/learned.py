@@ -55,7 +55,9 @@ def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int 
                                    sim_config=config.sim_config, reward_config=config.reward,
                                    sim_seed=sim_seed)
     net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
-    info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
+    info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed,
+                simulations=int(info["fast_simulations"]))
+    net.design_info = {"simulations": info["simulations"]}
     return net, info
 
 
@@ -90,6 +92,7 @@ def tree_search_design(city: City, config: DesignConfig, seed: int):
     net, info = search.run()
     net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
     info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
+    net.design_info = {"simulations": int(info["simulations"])}
     return net, info
 
 

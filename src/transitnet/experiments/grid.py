@@ -15,6 +15,8 @@ from transitnet.experiments.run_folder import city_fingerprint, json_safe
 from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
+SEARCH_DESIGNERS = ("genetic", "learned_best_of_n", "mcts")
+"""The designers that spend fast simulations searching: `--sim-budget` binds them all."""
 KEY_COLUMNS = ("designer", "alpha", "init", "seed")
 REAL_WORLD_INIT = "existing"
 METRIC_COLUMNS = ("service_rate", "wait_time_min", "transfer_rate", "travel_time_min",
@@ -72,11 +74,30 @@ class ExperimentSettings:
     """`--train-episodes N`: train the missing policies (N episodes each)."""
     learned_samples: int | None = None
     """`--learned-samples N`: the N of learned_best_of_n."""
+    sim_budget: int | None = None
+    """`--sim-budget N`: the fast simulations one design of a searching designer may use
+    (`SEARCH_DESIGNERS`), counted the same way for all: genetic's evaluations, best-of-N's
+    ⌊N / K⌋ networks × K route ends, mcts's complete networks (`with_sim_budget`)."""
     trained_policies: str | None = None
     """Where `--train-episodes` trains when no --policies is given (None: OUT/policies; the
     frontier's budget folders share the top folder's)."""
     learned_policy_files: tuple = ()
     """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
+
+    def with_sim_budget(self, city) -> "ExperimentSettings":
+        """These settings with `sim_budget` turned into each searching designer's own form:
+        `ga_evaluations` = N, `learned_samples` = ⌊N / K⌋ (K = the city's routes; mcts reads
+        `sim_budget` itself)."""
+        n = self.sim_budget
+        if n is None:
+            return self
+        k = int(city.constraints.n_routes)
+        if "learned_best_of_n" in self.designers and n < k:
+            raise TransitnetError(f"--sim-budget {n}: below the {k} fast simulations of one "
+                                  f"network of learned_best_of_n (K = {k} route ends)")
+        return replace(self, ga_evaluations=int(n),
+                       learned_samples=(max(1, n // k) if "learned_best_of_n" in self.designers
+                                        else self.learned_samples))
 
     def budget_at(self, city, alpha: float) -> int | None:
         """B at modal split `alpha` (resolves "existing" on `city`)."""
@@ -130,6 +151,7 @@ class ExperimentSettings:
                                                       "population")}),
                 "sim_config": sim,
                 "reward": self.reward.to_dict(),
+                **({"sim_budget": int(self.sim_budget)} if self.sim_budget is not None else {}),
                 **({"fleet_budget": {"spec": self.fleet_budget,
                                      "vehicles": {fmt_alpha(a): self.budget_at(city, a)
                                                   for a in self.alphas}
@@ -214,9 +236,19 @@ def check_settings(settings: ExperimentSettings) -> None:
     gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)
     if settings.ga_evaluations is not None:
         check_count("--ga-evaluations", settings.ga_evaluations, 1, MAX_EVALUATIONS)
-    if math.isinf(gs) and settings.ga_evaluations is None:
-        raise TransitnetError("--ga-seconds inf needs --ga-evaluations N: every genetic budget "
-                              "must be finite")
+    if settings.sim_budget is not None:
+        check_count("--sim-budget", settings.sim_budget, 1, MAX_EVALUATIONS)
+        given = [o for o, v in (("--ga-evaluations", settings.ga_evaluations),
+                                ("--learned-samples", settings.learned_samples)) if v is not None]
+        if given:
+            raise TransitnetError(f"--sim-budget sets the budget of every searching designer; "
+                                  f"give it or {' / '.join(given)}, not both")
+        if not any(d in SEARCH_DESIGNERS for d in settings.designers):
+            raise TransitnetError(f"--sim-budget: no searching designer in --designers (one of "
+                                  f"{', '.join(SEARCH_DESIGNERS)})")
+    if math.isinf(gs) and settings.ga_evaluations is None and settings.sim_budget is None:
+        raise TransitnetError("--ga-seconds inf needs --ga-evaluations N (or --sim-budget N): "
+                              "every genetic budget must be finite")
     check_count("the genetic population", settings.ga_population, 2, MAX_POPULATION)
     if not isinstance(settings.reward, RewardConfig):
         raise TransitnetError(f"reward settings must be a RewardConfig, got "

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from transitnet.errors import TransitnetError
 
-LEARNED_DESIGNERS = ("learned", "learned_best_of_n")
+LEARNED_DESIGNERS = ("learned", "learned_best_of_n", "mcts")
 TRAINED_POLICIES_FOLDER = "policies"
 """OUT/policies: where `--train-episodes` puts the runs it trains when no --policies is given."""
 
@@ -46,7 +46,8 @@ def check_learned_settings(settings) -> None:
         check_count("--learned-samples", settings.learned_samples, 1, MAX_SAMPLES)
     if settings.train_episodes is not None:
         check_count("--train-episodes", settings.train_episodes, 1, MAX_EPISODES)
-    if "learned_best_of_n" in settings.designers and settings.learned_samples is None:
+    if "learned_best_of_n" in settings.designers and settings.learned_samples is None \
+            and getattr(settings, "sim_budget", None) is None:
         raise TransitnetError("learned_best_of_n needs --learned-samples N (networks sampled per "
                               "design); N = ⌊E / K⌋ uses no more fast simulations than a genetic "
                               "budget of --ga-evaluations E")
@@ -57,7 +58,7 @@ def check_learned_settings(settings) -> None:
                             ("--train-episodes", settings.train_episodes)) if v is not None]
     if given and not uses_learned(settings):
         raise TransitnetError(f"{', '.join(given)}: no learned designer in --designers (add "
-                              f"learned or learned_best_of_n)")
+                              f"learned, learned_best_of_n or mcts)")
     if settings.policy is not None and settings.policies is not None:
         raise TransitnetError("give --policy (one policy for every configuration) or --policies "
                               "DIR (one per configuration), not both")
@@ -257,4 +258,9 @@ def summary_line(settings, city) -> str | None:
               if settings.ga_evaluations else "")
         parts.append(f"learned best-of-N: N = {n} sampled networks, the best by fast R_final"
                      f"{cost}{ga}")
+    if "mcts" in settings.designers:
+        b = getattr(settings, "sim_budget", None)
+        parts.append("policy tree search (mcts): PUCT on the policy's priors, the critic at the "
+                     "leaves, one fast simulation per complete network"
+                     + (f", at most {b} per design" if b else ""))
     return "- " + "; ".join(parts) + " (policy SHA-256 in experiment.json)"

@@ -7,8 +7,10 @@ Layout of the output folder DIR:
   experiment's `RewardConfig`), then every metric key of `transitnet simulate --json` (nested
   objects flattened as `passengers.completed` etc.; lists left out; the simulation's own seed as
   `sim_seed`), then design_s / eval_s and `design_sha256` (the SHA-256 of the design file the
-  row was computed from).
-- `designs/<designer>__<init>__a<alpha>__s<seed>.json`: each design's routes (node ids).
+  row was computed from) and `simulations`.
+- `designs/<designer>__<init>__a<alpha>__s<seed>.json`: each design's routes (node ids);
+  `design_info/<same name>.json`: what its designer reported, `simulations` (the fast
+  simulations it ran: the row's `simulations` column) first.
 - `maps/<same name>.png`, `summary.md`, `bars.png` (+ `bars_<init>.png`): see `reports`.
 - `experiment.json`: the fingerprint of everything a row depends on (`grid.ExperimentSettings.fingerprint`).
 
@@ -25,7 +27,8 @@ Guarantees (each one mechanism, checked before anything is written):
 - **One folder, one running experiment.** The run holds an exclusive OS lock (`flock`) on
   `DIR/.lock` from its first write to its end; a second run on the same DIR stops at once with
   an error naming the folder. Under the lock the run removes the temporary files
-  (`.<name>.<random>.tmp`) that a killed run (SIGKILL) left in DIR, designs/ and maps/.
+  (`.<name>.<random>.tmp`) that a killed run (SIGKILL) left in DIR, designs/, design_info/
+  and maps/.
 - **A row and its design file are one design.** A design is saved (atomically) first and the row
   is computed from the routes read back from that file; a design file that exists is never
   redesigned, its routes are evaluated. Every row records the design file's SHA-256; on resume a
@@ -82,8 +85,11 @@ from transitnet.experiments.pool import run_pool
 from transitnet.experiments.results_table import (flatten_metrics, mean_rows, read_results,
                                                   write_rows)
 from transitnet.experiments.run_folder import (budget_folder, check_kind, check_out_folder,
-                                               claim, fingerprint_changes,
+                                               claim, fingerprint_changes, json_safe,
                                                read_record, refuse_changes, sha256_file)
+
+DESIGN_INFO_FOLDER = "design_info"
+"""DIR/design_info/<design name>.json: what the designer reported (`simulations`, …)."""
 
 # ----------------------------------------------------------------------------------------------
 # fingerprints
@@ -92,7 +98,8 @@ def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
     """Refuse a resume whose inputs differ from the recorded ones, saying what changed."""
     old = read_record(meta_path)
     # absent: no budget; learned: compared entry by entry below
-    missing = [k for k in fp if k not in old and k not in ("fleet_budget", "learned")]
+    missing = [k for k in fp if k not in old
+               and k not in ("fleet_budget", "learned", "sim_budget")]
     if missing:
         raise TransitnetError(f"{meta_path}: no {', '.join(repr(k) for k in missing)} entry "
                               f"(written by another transitnet version?); cannot tell whether "
@@ -128,7 +135,12 @@ def _learned_design_options(settings: ExperimentSettings, job: Job) -> dict:
         return {}
     for alpha, init, path in settings.learned_policy_files:
         if float(alpha) == float(job.alpha) and init == job.init:
-            return {"policy": str(path), "samples": settings.learned_samples}
+            options = {"policy": str(path), "samples": settings.learned_samples}
+            if job.designer == "mcts":
+                from transitnet.designers.base import MCTSConfig
+
+                options["mcts"] = MCTSConfig(max_evaluations=settings.sim_budget)
+            return options
     raise TransitnetError(f"no policy resolved for {job.name} (run it through run_experiment)")
 
 
@@ -151,12 +163,17 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     check = job.designer != "real_world"
     t0 = time.perf_counter()
     design_s = math.nan
+    info_path = out / DESIGN_INFO_FOLDER / f"{job.name}.json"
     if not path.is_file():
         net = design(job.designer, city, cfg_d, job.seed)
         design_s = time.perf_counter() - t0
         if check:  # designed networks obey K, L_min, L_max (never silently)
             r = cfg_d.resolved(city)
             net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
+        info_path.parent.mkdir(parents=True, exist_ok=True)  # before the design: a resume
+        atomic_write_text(info_path, json.dumps(  # finds it whenever it finds the design
+            {"simulations": int(net.design_info.get("simulations", 0)),
+             **json_safe(net.design_info)}, sort_keys=True) + "\n")
         net.save_routes_json(path)
     design_sha = sha256_file(path)
     net = load_routes_json(path, city, check=check)  # evaluate what was saved
@@ -179,6 +196,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
         for s, r in zip(settings.sim_seeds, rewards):
             row[f"reward.sim_seed_{int(s)}"] = r
     row["design_s"] = design_s
+    row["simulations"] = _design_simulations(info_path)
     row["eval_s"] = eval_s
     row[DESIGN_HASH_COLUMN] = design_sha
     if settings.maps:
@@ -188,6 +206,16 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
                  f" · R_final {row['reward']:.2f}")
         plot_map(city, net, out / "maps" / f"{job.name}.png", title=title)
     return row
+
+
+def _design_simulations(info_path: Path):
+    """The fast simulations the design used (its designer's report, saved beside it); NaN for
+    a design made before they were recorded."""
+    try:
+        n = json.loads(info_path.read_text()).get("simulations")
+    except (OSError, ValueError, AttributeError):
+        return math.nan
+    return int(n) if isinstance(n, int) and not isinstance(n, bool) else math.nan
 
 
 def _worker(args):
@@ -225,6 +253,7 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
     if "transit_center" in settings.inits and city.transit_center is None:
         raise TransitnetError(f"{city.name} has no transit centre; use --init random")
     check_budget(settings, city)
+    settings = settings.with_sim_budget(city)
     fp = settings.fingerprint(city)
     from transitnet.experiments import learned
 
@@ -283,7 +312,7 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
 
             warnings.warn(msg, stacklevel=3)
 
-    for folder in (out, out / "designs", out / "maps"):
+    for folder in (out, out / "designs", out / DESIGN_INFO_FOLDER, out / "maps"):
         if folder.is_dir():
             for p in remove_stale_temp_files(folder):
                 say(f"removed {p} (left by an interrupted run)", highlight=False)

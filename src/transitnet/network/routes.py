@@ -96,6 +96,9 @@ class RouteNetwork:
         self.routes: list[Route] = rs
         self.sources: list[str | None] = [None] * len(rs)
         """Per route, the file and line it was read from, where known: `validate` names it."""
+        self.design_info: dict = {}
+        """What the designer that made it reports (e.g. `simulations`: the fast simulations
+        it ran); not part of the routes, not saved with them."""
 
     # ----- construction ----------------------------------------------------------------------
     @classmethod

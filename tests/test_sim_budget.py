@@ -30,13 +30,14 @@ def policy(tmp_path_factory):
 
 def test_every_searching_designer_obeys_one_budget(policy, tmp_path, data_dir):
     out = tmp_path / "exp"
-    args = BASE + ["--designers", "random_walk,genetic,learned,learned_best_of_n,mcts",
+    args = BASE + ["--designers", "random_walk,genetic,learned,learned_best_of_n,mcts,"
+                   "learned_genetic",
                    "--sim-budget", "40", "--policy", str(policy), "--out", str(out)]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     rows = _rows(out)
     used = {(r["designer"], r["seed"]): int(r["simulations"]) for r in rows}
-    assert len(used) == 10
+    assert len(used) == 12
     k = 6  # Mandl's routes
     for (designer, _), n in used.items():
         assert n <= 40, (designer, n)  # no row exceeds its budget
@@ -76,6 +77,7 @@ def test_every_searching_designer_obeys_one_budget(policy, tmp_path, data_dir):
       "--learned-samples", "3"], "not both"),
     (["--designers", "random_walk", "--sim-budget", "30"], "no searching designer"),
     (["--designers", "learned_best_of_n", "--sim-budget", "5"], "below the 6 fast simulations"),
+    (["--designers", "genetic", "--sim-budget", "20"], "below the genetic population of 24"),
 ])
 def test_bad_budgets_are_one_line(policy, tmp_path, data_dir, extra, message):
     out = tmp_path / "bad"
@@ -84,3 +86,54 @@ def test_bad_budgets_are_one_line(policy, tmp_path, data_dir, extra, message):
     assert res.exit_code == 2, res.output
     assert message in res.output
     assert not (out / "results.csv").exists()
+
+
+def test_learned_genetic_seeds_with_the_policy_and_rebuilds_routes(policy, city_named):
+    from dataclasses import replace
+
+    from transitnet.designers import DesignConfig, design
+    from transitnet.designers.base import GAConfig, LearnedGAConfig
+    from transitnet.designers.learned import learned_design, learned_genetic_design
+
+    city = city_named("mandl")
+    cfg = DesignConfig(init="random", alpha=1.0, policy=str(policy), progress=False,
+                       ga=GAConfig(time_budget_s=float("inf"), max_evaluations=60),
+                       learned_ga=LearnedGAConfig(policy_networks=4, rebuild_rate=0.5))
+    net, info = learned_genetic_design(city, cfg, 3)
+    assert info["simulations"] <= 60 and info["policy_rebuilds"] > 0
+    assert "policy" in info["seed_fitness"]  # the policy's networks were in the first population
+    # never below the policy's greedy network (it is the first of the first population; the
+    # GA's fitness seed is the greedy design's selection seed)
+    greedy_net, greedy = learned_design(city, cfg, 3)
+    assert info["r_final"] >= greedy["r_final"] - 1e-9
+    net.validate(None)
+    again = design("learned_genetic", city, cfg, 3)
+    assert [r.nodes for r in again.routes] == [r.nodes for r in net.routes]  # seeded
+    # the plain GA is unchanged by the operator's existence (same seed, same design)
+    plain = [r.nodes for r in design("genetic", city, replace(cfg, policy=None), 3).routes]
+    assert plain == [r.nodes for r in design("genetic", city, replace(cfg, policy=None), 3).routes]
+
+
+def test_a_partial_network_is_completed_by_the_environment(city_named):
+    import numpy as np
+
+    from transitnet.env.design_env import RouteDesignEnv
+    from transitnet.network.coverage import CoverageTracker
+
+    city = city_named("mandl")
+    env = RouteDesignEnv(city, init="random", simulate=False)
+    full, _ = env.reset(seed=1)
+    while not env.builder.done:
+        env.step(int(np.flatnonzero(env.builder.mask())[0]))
+    routes = env.routes
+    obs, _ = env.reset(seed=2, options={"routes": routes[:-1]})
+    assert env.routes == routes[:-1] and len(env.current_route) == 1
+    want = CoverageTracker(city, routes[:-1])
+    assert env.psi == pytest.approx(want.value)  # the built routes count in Ψ
+    while not env.builder.done:
+        env.step(int(np.flatnonzero(env.builder.mask())[0]))
+    assert env.routes[:-1] == routes[:-1] and len(env.routes) == len(routes)
+    with pytest.raises(Exception, match="fewer than"):
+        env.reset(seed=0, options={"routes": routes})
+    with pytest.raises(Exception):
+        env.reset(seed=0, options={"routes": [(0, 14)]})  # not a road path

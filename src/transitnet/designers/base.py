@@ -41,6 +41,19 @@ class MCTSConfig:
 
 
 @dataclass(frozen=True)
+class LearnedGAConfig:
+    """How the policy takes part in the genetic algorithm (designer `learned_genetic`,
+    `learn.policy_operator`); the GA itself is `DesignConfig.ga`."""
+
+    policy_networks: int = 8
+    """Networks the policy decodes into the first population (the first greedy), before the
+    construction rules' and the random ones."""
+    rebuild_rate: float = 0.3
+    """Share of the children whose mutation is the policy rebuilding one route (chosen at
+    random) given the others; the rest mutate as in the plain GA."""
+
+
+@dataclass(frozen=True)
 class GAConfig:
     """Budget, operators and every tuning value of the genetic designer (`designers.genetic`).
 
@@ -188,6 +201,7 @@ class DesignConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     ga: GAConfig = field(default_factory=GAConfig)
     mcts: MCTSConfig = field(default_factory=MCTSConfig)
+    learned_ga: LearnedGAConfig = field(default_factory=LearnedGAConfig)
     progress: bool = True
     # ----- the learned designers (`designers.learned`) ---------------------------------------
     policy: str | None = None

@@ -354,13 +354,20 @@ def random_candidate(space: _Space, rng: np.random.Generator, ga: GAConfig
 
 
 def initial_population(city: City, cfg: DesignConfig, space: _Space, rng: np.random.Generator,
-                       fitness: _CachedFitness) -> tuple[list[CandidateNetwork], dict]:
+                       fitness: _CachedFitness, operator=None
+                       ) -> tuple[list[CandidateNetwork], dict]:
     """Distinct constructed networks (each evaluated: the best per rule is returned), then
-    random networks up to `ga.population`."""
+    random networks up to `ga.population`. With a policy `operator`, its networks come first
+    (`learned_ga.policy_networks`, repaired into the feasible set)."""
     ga = cfg.ga
     population: list[CandidateNetwork] = []
     seed_fitness: dict[str, float] = {}
-    for name, candidate in constructed_candidates(city, cfg, space, rng):
+    seeded = []
+    if operator is not None:
+        seeded = [("policy", space.repair(net))
+                  for net in operator.networks(cfg.learned_ga.policy_networks)]
+        seeded = [(name, c) for name, c in seeded if c is not None]
+    for name, candidate in seeded + constructed_candidates(city, cfg, space, rng):
         if candidate not in population:
             population.append(candidate)
             seed_fitness[name] = max(seed_fitness.get(name, -np.inf), fitness(candidate))
@@ -382,9 +389,17 @@ def tournament(population: list[CandidateNetwork], fits: list[float], rng: np.ra
     return population[max(idx, key=lambda i: fits[i])]
 
 
-def mutated(child: CandidateNetwork, space: _Space, rng: np.random.Generator, ga: GAConfig
-            ) -> CandidateNetwork:
-    """With `ga.mutation_rate` one mutation, then more, each with `ga.repeat_mutation_rate`."""
+def mutated(child: CandidateNetwork, space: _Space, rng: np.random.Generator, ga: GAConfig,
+            operator=None, rebuild_rate: float = 0.0) -> CandidateNetwork:
+    """With `ga.mutation_rate` one mutation, then more, each with `ga.repeat_mutation_rate`.
+    With a policy `operator`, a share `rebuild_rate` of the children instead has one route,
+    drawn at random, rebuilt by the policy given the others (the plain GA draws nothing more
+    from `rng`, so its designs are unchanged)."""
+    if operator is not None and rng.random() < rebuild_rate:
+        i = int(rng.integers(len(child)))
+        new = list(child)
+        new[i] = space.canon(operator.rebuild(child, i))
+        return tuple(new)
     if rng.random() < ga.mutation_rate:
         while True:
             m = space.mutate(child)
@@ -396,14 +411,15 @@ def mutated(child: CandidateNetwork, space: _Space, rng: np.random.Generator, ga
 
 
 def bred_child(population: list[CandidateNetwork], fits: list[float], space: _Space,
-               rng: np.random.Generator, ga: GAConfig) -> CandidateNetwork | None:
+               rng: np.random.Generator, ga: GAConfig, operator=None,
+               rebuild_rate: float = 0.0) -> CandidateNetwork | None:
     """Select, cross over, mutate, repair: one feasible child, or None if unrepairable."""
     first = tournament(population, fits, rng, ga.tournament)
     if rng.random() < ga.crossover_rate:
         child = space.crossover(first, tournament(population, fits, rng, ga.tournament))
     else:
         child = first
-    child = mutated(child, space, rng, ga)
+    child = mutated(child, space, rng, ga, operator, rebuild_rate)
     if not space.acceptable(child):
         child = space.repair(child)
     return child
@@ -411,7 +427,8 @@ def bred_child(population: list[CandidateNetwork], fits: list[float], space: _Sp
 
 def next_generation(population: list[CandidateNetwork], fits: list[float], space: _Space,
                     rng: np.random.Generator, ga: GAConfig, fitness: _CachedFitness,
-                    budget: Budget) -> tuple[list[CandidateNetwork], list[float], int]:
+                    budget: Budget, operator=None, rebuild_rate: float = 0.0
+                    ) -> tuple[list[CandidateNetwork], list[float], int]:
     """Elitism, then distinct evaluated children until the population is full, the budget is
     spent or `ga.child_attempts_per_slot × population` tries are used. Returns the new
     population, its fitness values and the number of elites at its head."""
@@ -424,7 +441,7 @@ def next_generation(population: list[CandidateNetwork], fits: list[float], space
         attempts += 1
         if budget.exhausted():
             break
-        child = bred_child(population, fits, space, rng, ga)
+        child = bred_child(population, fits, space, rng, ga, operator, rebuild_rate)
         if child is None or child in new_pop:
             continue
         new_pop.append(child)
@@ -433,9 +450,12 @@ def next_generation(population: list[CandidateNetwork], fits: list[float], space
 
 
 def genetic_search(city: City, config: DesignConfig, seed: int, *,
-                   on_generation: Callable[[GenerationStats], None] | None = None) -> GAResult:
+                   on_generation: Callable[[GenerationStats], None] | None = None,
+                   operator=None) -> GAResult:
     """Run the genetic algorithm (see the module docstring); `on_generation` is called with the
-    stats after the initial population (generation 0) and after every generation."""
+    stats after the initial population (generation 0) and after every generation. `operator`
+    (a `learn.policy_operator.PolicyOperator`): the policy seeds the first population and
+    rebuilds routes as a mutation (`config.learned_ga`); the designer `learned_genetic`."""
     cfg = config.resolved(city)
     ga = cfg.ga
     rng = np.random.default_rng(seed)
@@ -450,7 +470,8 @@ def genetic_search(city: City, config: DesignConfig, seed: int, *,
             on_generation(GenerationStats(generation, fitness.evaluations, best_fitness,
                                           budget.elapsed_s))
 
-    population, seed_fitness = initial_population(city, cfg, space, rng, fitness)
+    population, seed_fitness = initial_population(city, cfg, space, rng, fitness, operator)
+    rebuild_rate = float(cfg.learned_ga.rebuild_rate) if operator is not None else 0.0
     fits = [fitness(c) for c in population]
     best, best_fitness = population[int(np.argmax(fits))], max(fits)
     generation = 0
@@ -458,7 +479,7 @@ def genetic_search(city: City, config: DesignConfig, seed: int, *,
     while not budget.exhausted():
         generation += 1
         population, fits, n_elites = next_generation(population, fits, space, rng, ga, fitness,
-                                                     budget)
+                                                     budget, operator, rebuild_rate)
         for child, f in zip(population[n_elites:], fits[n_elites:]):  # in the order bred
             if f > best_fitness:
                 best, best_fitness = child, f

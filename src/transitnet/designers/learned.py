@@ -5,6 +5,9 @@
 - `mcts`: policy-guided tree search (`learn.tree_search`, settings `DesignConfig.mcts`): PUCT
   on the policy's priors, the critic's value at the leaves, one fast simulation per complete
   network it reaches (at most `mcts.max_evaluations`), the best evaluated network returned;
+- `learned_genetic`: the genetic algorithm (`DesignConfig.ga`, its budget) with the policy as
+  seeder of the first population and, for a share of the children, as the mutation that
+  rebuilds one route given the others (`learn.policy_operator`, `DesignConfig.learned_ga`);
 - `learned_best_of_n`: N networks sampled from the policy, the best by the fast evaluator's
   R_final kept (`DesignConfig.samples` = N, required). Cost per design: N episodes = N × K fast
   simulations (the K-th of each is the complete network's R_final). To give it no more
@@ -94,6 +97,39 @@ def tree_search_design(city: City, config: DesignConfig, seed: int):
     info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
     net.design_info = {"simulations": int(info["simulations"])}
     return net, info
+
+
+def learned_genetic_design(city: City, config: DesignConfig, seed: int):
+    """(RouteNetwork, info) of one `learned_genetic` design: the genetic algorithm with the
+    policy as seeder and route-rebuilding mutation (`learn.policy_operator`)."""
+    from transitnet.designers.genetic import _progress_bar, genetic_search
+    from transitnet.learn.policy_operator import PolicyOperator
+    from transitnet.learn.shipped import open_policy
+    from transitnet.network.routes import Route, RouteNetwork
+
+    r = config.resolved(city)
+    opened = open_policy(config.policy, city=city, alpha=config.alpha, init=config.init,
+                         policies_dir=config.policies,
+                         constraints=(r.n_routes, r.min_nodes, r.max_nodes))
+    meta = getattr(opened.loaded, "meta", None) or {}
+    op = PolicyOperator(opened.loaded.model, opened.city, alpha=config.alpha, init=config.init,
+                        seed=int(seed), mask_rule=(meta.get("ppo") or {}).get("mask_rule",
+                                                                               "paper"))
+    with _progress_bar(config, seed) as on_generation:
+        res = genetic_search(city, config, seed, on_generation=on_generation, operator=op)
+    net = RouteNetwork(city, [Route(rt, f"route {k + 1}") for k, rt in enumerate(res.routes)])
+    info = {"r_final": float(res.fitness), "simulations": int(res.evaluations),
+            "generations": int(res.generations), "policy_rebuilds": int(op.rebuilds),
+            "seed_fitness": dict(res.seed_fitness), "policy": str(opened.path),
+            "policy_sha256": opened.sha256}
+    net.design_info = {k: info[k] for k in ("simulations", "generations", "policy_rebuilds")}
+    return net, info
+
+
+@register("learned_genetic")
+def learned_genetic(city: City, config: DesignConfig, seed: int):
+    """The genetic algorithm steered by the configuration's policy."""
+    return learned_genetic_design(city, config, seed)[0]
 
 
 @register("mcts")

@@ -116,11 +116,17 @@ class RouteBuilder:
         return new
 
     # ----- episode ---------------------------------------------------------------------------
-    def reset(self, rng: np.random.Generator) -> int:
-        """Start a new network; returns the first route's start node."""
+    def reset(self, rng: np.random.Generator, routes=()) -> int:
+        """Start a new network — with `routes` (node sequences, fewer than K) already built,
+        to complete a partial network — and return the next route's start node."""
         self._rng = rng
-        self.routes = []
+        self.routes = [tuple(int(v) for v in r) for r in routes]
+        if len(self.routes) >= self.n_routes:
+            raise TransitnetError(f"a partial network has fewer than the {self.n_routes} "
+                                  f"routes to build; got {len(self.routes)}")
         self._served[:] = False
+        for r in self.routes:
+            self._served[list(r)] = True
         self.done = False
         return self._start_route()
 

@@ -240,19 +240,45 @@ class RouteDesignEnv(gym.Env):
 
     # ----- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new episode; `options={"routes": [...]}` starts from a partial network (those
+        routes built, the rest of K to build: a policy then completes or rebuilds a network)."""
         super().reset(seed=seed)
         from transitnet.network.coverage import CoverageTracker, OverlapTracker
 
         self.features.reset()
         self._coverage = CoverageTracker(self.city)
         self._overlap = OverlapTracker(self.city)
-        start = self.builder.reset(self.np_random)
+        built = self._partial_routes(options)
+        for r in built:  # a partial network: its routes count as built and completed
+            self._coverage.add_route(r)
+            self._overlap.add_route(r)
+            for v in r:
+                self.features.add_current(v)
+            self.features.complete_route(r)
+        start = self.builder.reset(self.np_random, built)
         self._begin_route(start)
         self._started = True
         self.last_sim = None
         info = self._base_info()
         info["start_node"] = int(start)
         return self._obs(self.builder.mask()), info
+
+    def _partial_routes(self, options) -> list[tuple[int, ...]]:
+        """`reset(options={"routes": [...]})`: routes already built (node indices), each a
+        simple path of the road graph within L_max; the episode builds the rest of K."""
+        routes = (options or {}).get("routes") or []
+        if not routes:
+            return []
+        from transitnet.network.routes import Route, RouteNetwork
+        from transitnet.data.city import DesignConstraints
+
+        rs = [tuple(int(v) for v in r) for r in routes]
+        if len(rs) >= self.n_routes:
+            raise TransitnetError(f"reset(options={{'routes': …}}): a partial network has fewer "
+                                  f"than the {self.n_routes} routes to build; got {len(rs)}")
+        RouteNetwork(self.city, [Route(r) for r in rs]).validate(
+            DesignConstraints(len(rs), 2, self.max_nodes))
+        return rs
 
     def step(self, action):
         if not self._started:

@@ -15,7 +15,7 @@ from transitnet.experiments.run_folder import city_fingerprint, json_safe
 from transitnet.sim.config import SimConfig
 
 ALL_DESIGNERS = ("real_world", "random_walk", "greedy_demand", "greedy_shortest", "genetic")
-SEARCH_DESIGNERS = ("genetic", "learned_best_of_n", "mcts")
+SEARCH_DESIGNERS = ("genetic", "learned_best_of_n", "mcts", "learned_genetic")
 """The designers that spend fast simulations searching: `--sim-budget` binds them all."""
 KEY_COLUMNS = ("designer", "alpha", "init", "seed")
 REAL_WORLD_INIT = "existing"
@@ -246,6 +246,11 @@ def check_settings(settings: ExperimentSettings) -> None:
         if not any(d in SEARCH_DESIGNERS for d in settings.designers):
             raise TransitnetError(f"--sim-budget: no searching designer in --designers (one of "
                                   f"{', '.join(SEARCH_DESIGNERS)})")
+        ga = [d for d in ("genetic", "learned_genetic") if d in settings.designers]
+        if ga and settings.sim_budget < settings.ga_population:
+            raise TransitnetError(f"--sim-budget {settings.sim_budget}: below the genetic "
+                                  f"population of {settings.ga_population} ({ga[0]} evaluates "
+                                  f"its first generation whole)")
     if math.isinf(gs) and settings.ga_evaluations is None and settings.sim_budget is None:
         raise TransitnetError("--ga-seconds inf needs --ga-evaluations N (or --sim-budget N): "
                               "every genetic budget must be finite")

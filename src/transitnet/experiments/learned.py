@@ -29,7 +29,7 @@ from pathlib import Path
 
 from transitnet.errors import TransitnetError
 
-LEARNED_DESIGNERS = ("learned", "learned_best_of_n", "mcts")
+LEARNED_DESIGNERS = ("learned", "learned_best_of_n", "mcts", "learned_genetic")
 TRAINED_POLICIES_FOLDER = "policies"
 """OUT/policies: where `--train-episodes` puts the runs it trains when no --policies is given."""
 

@@ -32,7 +32,8 @@ COST = [(k, METRIC_LABELS[k].title, METRIC_LABELS[k].better)
 DESIGNER_LABELS = {"real_world": "Real-world", "random_walk": "Random walk",
                    "greedy_demand": "Greedy demand", "greedy_shortest": "Greedy shortest",
                    "genetic": "Genetic", "learned": "Learned",
-                   "learned_best_of_n": "Learned best-of-N", "mcts": "Policy tree search"}
+                   "learned_best_of_n": "Learned best-of-N", "mcts": "Policy tree search",
+                   "learned_genetic": "Policy-guided genetic"}
 INIT_LABELS = {"transit_center": "transit centre start", "random": "random start"}
 
 

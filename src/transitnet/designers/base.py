@@ -34,6 +34,10 @@ class MCTSConfig:
     max_evaluations: int | None = None
     """Fast simulations of complete networks the search may use (warm-up included); None:
     unbounded (every complete network the tree reaches is simulated once)."""
+    rollout_mix: float = 0.0
+    """λ of AlphaGo's leaf evaluation: a new leaf's value is (1 − λ) · the calibrated critic
+    + λ · the R_final of a greedy policy rollout from it to a complete network (one counted
+    fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit)."""
     dirichlet_alpha: float | None = None
     """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
     dirichlet_share: float = 0.25

@@ -13,6 +13,8 @@ inside the tree); an edge is one node appended to the route under construction. 
 3. **evaluation**: a complete network (K routes) is scored exactly, R_final from one fast
    simulation (cached per network; these are the search's *simulations*, counted against
    `max_evaluations`); any other leaf gets the critic's value turned into R_final units (below);
+   with `rollout_mix` λ > 0, AlphaGo's mixed evaluation: (1 − λ) · that + λ · the R_final of
+   the policy's greedy completion of the leaf (one more counted simulation);
 4. **backup** of that value along the path (visit counts and value sums).
 
 The decision is the root's most visited child (ties: the higher prior); the tree below it is
@@ -210,7 +212,31 @@ class TreeSearch:
             node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
                              for a in cand}
         node.estimate = self.calibration(value, self._progress(node))
+        lam = float(self.cfg.rollout_mix)
+        if lam > 0:
+            r = self._rollout(env, node.step)
+            if r is not None:
+                node.estimate = (1 - lam) * node.estimate + lam * r
         return node.estimate
+
+    def _rollout(self, env: RouteDesignEnv, step: int) -> float | None:
+        """R_final of the policy's greedy completion of `env` (a copy), or None when the budget
+        is spent; its states join the critic's calibration."""
+        cap = self.cfg.max_evaluations
+        if cap is not None and self.simulations >= cap:
+            return None
+        sim = env.clone()
+        obs = self._obs(sim)
+        states = []
+        while not sim.builder.done:
+            probs, value = self._forward(sim, obs["x"], obs["action_mask"])
+            states.append(value)
+            obs, *_ = sim.step(int(np.argmax(probs)))
+        r = self._evaluate(sim)
+        if r is not None and states:
+            total = step + len(states)
+            self.calibration.add([(v, (step + i) / total) for i, v in enumerate(states)], r)
+        return r
 
     def _score(self, parent: _Node, child: _Node) -> float:
         q = child.mean if child.visits else parent.mean

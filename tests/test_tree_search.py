@@ -150,3 +150,18 @@ def test_design_command_searches_at_a_budget(policy, tmp_path, data_dir):
         bad = run(app, base + extra + ["--out", str(tmp_path / "x.json")])
         assert bad.exit_code == 2 and message in bad.output, (extra, bad.output)
         assert not (tmp_path / "x.json").exists()
+
+
+def test_mcts_with_rollouts_spends_its_budget_and_no_more(policy, city_named):
+    city = city_named("mandl")
+    cfg = DesignConfig(init="random", alpha=1.0, policy=str(policy), progress=False,
+                       mcts=MCTSConfig(simulations_per_move=4, warmup_samples=2,
+                                       max_evaluations=15, rollout_mix=0.5))
+    net, info = tree_search_design(city, cfg, 1)
+    # every expanded leaf is rolled out to a complete network: the budget is used up
+    assert info["simulations"] == 15
+    again, info2 = tree_search_design(city, cfg, 1)
+    assert [r.nodes for r in again.routes] == [r.nodes for r in net.routes]
+    assert info2["r_final"] == info["r_final"] and info2["forwards"] == info["forwards"]
+    wide = replace(cfg, mcts=replace(cfg.mcts, max_evaluations=None))
+    assert tree_search_design(city, wide, 1)[1]["simulations"] >= 15

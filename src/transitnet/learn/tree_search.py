@@ -14,7 +14,9 @@ inside the tree); an edge is one node appended to the route under construction. 
    simulation (cached per network; these are the search's *simulations*, counted against
    `max_evaluations`); any other leaf gets the critic's value turned into R_final units (below);
    with `rollout_mix` λ > 0, AlphaGo's mixed evaluation: (1 − λ) · that + λ · the R_final of
-   the policy's greedy completion of the leaf (one more counted simulation);
+   the policy's greedy completion of the leaf (one more counted simulation). The leaves of one
+   decision's simulations are rolled out together (one batched forward per step) after the
+   round, and their correction added along their paths;
 4. **backup** of that value along the path (visit counts and value sums).
 
 The decision is the root's most visited child (ties: the higher prior); the tree below it is
@@ -212,31 +214,65 @@ class TreeSearch:
             node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
                              for a in cand}
         node.estimate = self.calibration(value, self._progress(node))
-        lam = float(self.cfg.rollout_mix)
-        if lam > 0:
-            r = self._rollout(env, node.step)
-            if r is not None:
-                node.estimate = (1 - lam) * node.estimate + lam * r
         return node.estimate
 
-    def _rollout(self, env: RouteDesignEnv, step: int) -> float | None:
-        """R_final of the policy's greedy completion of `env` (a copy), or None when the budget
-        is spent; its states join the critic's calibration."""
+    @torch.no_grad()
+    def _forward_batch(self, envs: list[RouteDesignEnv]) -> tuple[np.ndarray, np.ndarray]:
+        """(greedy action, critic value) of several states in one batched forward."""
+        b, n = len(envs), self.graph.n_nodes
+        masks = np.stack([e.builder.mask() for e in envs])
+        x = np.concatenate([e.features.matrix(m) for e, m in zip(envs, masks)]).astype(np.float32)
+        xt, mt = torch.from_numpy(x), torch.from_numpy(masks.reshape(-1))
+        if self._static is None and self.model.cfg.split:
+            self._static = self.model.static_embedding(xt[:n], self.graph)
+        prog = torch.tensor([episode_progress(e) for e in envs], dtype=torch.float32)
+        logits, values = self.graph.forward(self.model, xt, b, mask=mt,
+                                            static_embedding=self._static, progress=prog)
+        _, _, batch = self.graph.stacked(b)
+        logp = masked_log_softmax_per_graph(logits, mt, batch, b).view(b, n)
+        self.forwards += b
+        return logp.argmax(dim=1).numpy(), values.view(-1).numpy()
+
+    def _rollouts(self, leaves: list[_Node]) -> list[float | None]:
+        """R_final of the policy's greedy completion of each leaf's state (copies, stepped in
+        lockstep with batched forwards), None once the budget is spent; their states join the
+        critic's calibration."""
+        sims = [leaf.env.clone() for leaf in leaves]
+        states: list[list[float]] = [[] for _ in leaves]
+        live = [i for i, e in enumerate(sims) if not e.builder.done]
+        while live:
+            acts, values = self._forward_batch([sims[i] for i in live])
+            for i, a, v in zip(live, acts, values):
+                states[i].append(float(v))
+                sims[i].step(int(a))
+            live = [i for i in live if not sims[i].builder.done]
+        out = []
+        for leaf, sim, st in zip(leaves, sims, states):
+            r = self._evaluate(sim)
+            if r is not None and st:
+                total = leaf.step + len(st)
+                self.calibration.add([(v, (leaf.step + i) / total) for i, v in enumerate(st)],
+                                     r)
+            out.append(r)
+        return out
+
+    def _mix_rollouts(self, pending: list[tuple[list[_Node], _Node]]) -> None:
+        """AlphaGo's leaf value for the leaves expanded this round: (1 − λ) · the critic's
+        estimate (already backed up) + λ · the rollout's R_final; the difference is added
+        along each leaf's path."""
+        lam = float(self.cfg.rollout_mix)
         cap = self.cfg.max_evaluations
-        if cap is not None and self.simulations >= cap:
-            return None
-        sim = env.clone()
-        obs = self._obs(sim)
-        states = []
-        while not sim.builder.done:
-            probs, value = self._forward(sim, obs["x"], obs["action_mask"])
-            states.append(value)
-            obs, *_ = sim.step(int(np.argmax(probs)))
-        r = self._evaluate(sim)
-        if r is not None and states:
-            total = step + len(states)
-            self.calibration.add([(v, (step + i) / total) for i, v in enumerate(states)], r)
-        return r
+        if lam <= 0 or not pending or (cap is not None and self.simulations >= cap):
+            return
+        for (path, leaf), r in zip(pending, self._rollouts([lf for _, lf in pending])):
+            if r is None:
+                continue
+            mixed = (1 - lam) * leaf.estimate + lam * r
+            delta = mixed - leaf.estimate
+            leaf.estimate = mixed
+            self.lo, self.hi = min(self.lo, mixed), max(self.hi, mixed)
+            for n in path:
+                n.value_sum += delta
 
     def _score(self, parent: _Node, child: _Node) -> float:
         q = child.mean if child.visits else parent.mean
@@ -245,7 +281,9 @@ class TreeSearch:
         return qn + self.cfg.c_puct * child.prior * math.sqrt(max(parent.visits, 1)) \
             / (1 + child.visits)
 
-    def _simulate_once(self, root: _Node) -> None:
+    def _simulate_once(self, root: _Node):
+        """One tree simulation; returns (path, leaf) when it expanded a new non-terminal leaf
+        (for the round's rollouts), else None."""
         path = [root]
         node = root
         while node.children and not node.terminal:
@@ -258,11 +296,12 @@ class TreeSearch:
                 path.append(child)
                 value = self._expand(child)
                 self._backup(path, value)
-                return
+                return None if child.terminal else (path, child)
             path.append(child)
             node = child
         value = node.exact if node.terminal and node.exact is not None else node.mean
         self._backup(path, value)
+        return None
 
     def _backup(self, path: list[_Node], value: float) -> None:
         self.lo, self.hi = min(self.lo, value), max(self.hi, value)
@@ -297,10 +336,14 @@ class TreeSearch:
             moves = 0
             while not root.terminal:
                 self._root_noise(root)
+                pending = []
                 for _ in range(int(self.cfg.simulations_per_move)):
-                    self._simulate_once(root)
+                    leaf = self._simulate_once(root)
+                    if leaf is not None:
+                        pending.append(leaf)
                     if root.terminal:
                         break
+                self._mix_rollouts(pending)
                 if root.terminal:
                     break
                 a = max(root.children, key=lambda k: (root.children[k].visits,

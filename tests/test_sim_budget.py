@@ -93,7 +93,7 @@ def test_learned_genetic_seeds_with_the_policy_and_rebuilds_routes(policy, city_
 
     from transitnet.designers import DesignConfig, design
     from transitnet.designers.base import GAConfig, LearnedGAConfig
-    from transitnet.designers.learned import learned_design, learned_genetic_design
+    from transitnet.designers.learned import learned_genetic_design
 
     city = city_named("mandl")
     cfg = DesignConfig(init="random", alpha=1.0, policy=str(policy), progress=False,
@@ -102,10 +102,8 @@ def test_learned_genetic_seeds_with_the_policy_and_rebuilds_routes(policy, city_
     net, info = learned_genetic_design(city, cfg, 3)
     assert info["simulations"] <= 60 and info["policy_rebuilds"] > 0
     assert "policy" in info["seed_fitness"]  # the policy's networks were in the first population
-    # never below the policy's greedy network (it is the first of the first population; the
-    # GA's fitness seed is the greedy design's selection seed)
-    greedy_net, greedy = learned_design(city, cfg, 3)
-    assert info["r_final"] >= greedy["r_final"] - 1e-9
+    # elitism: never below the best of the policy's networks in the first population
+    assert info["r_final"] >= info["seed_fitness"]["policy"] - 1e-9
     net.validate(None)
     again = design("learned_genetic", city, cfg, 3)
     assert [r.nodes for r in again.routes] == [r.nodes for r in net.routes]  # seeded

@@ -165,3 +165,12 @@ def test_mcts_with_rollouts_spends_its_budget_and_no_more(policy, city_named):
     assert info2["r_final"] == info["r_final"] and info2["forwards"] == info["forwards"]
     wide = replace(cfg, mcts=replace(cfg.mcts, max_evaluations=None))
     assert tree_search_design(city, wide, 1)[1]["simulations"] >= 15
+
+
+def test_simulations_per_move_spend_the_budget_by_hand():
+    assert MCTSConfig(max_evaluations=2000).moves_for(16, 14) == 9  # round(2000 / 224)
+    assert MCTSConfig(max_evaluations=100).moves_for(16, 14) == 4  # at least 4
+    assert MCTSConfig(max_evaluations=10 ** 6).moves_for(16, 14) == 32  # at most 32
+    assert MCTSConfig().moves_for(16, 14) == 16  # no budget
+    assert MCTSConfig(max_evaluations=2000, rollout_mix=0.0).moves_for(16, 14) == 16
+    assert MCTSConfig(max_evaluations=2000, simulations_per_move=3).moves_for(16, 14) == 3

@@ -24,8 +24,10 @@ from transitnet.sim.scenario import validate_scenario
 class MCTSConfig:
     """Settings of the policy-guided tree search (`learn.tree_search`, designer `mcts`)."""
 
-    simulations_per_move: int = 16
-    """Tree simulations (one policy-value forward each) before every decision."""
+    simulations_per_move: int | None = None
+    """Tree simulations (one policy-value forward each) before every decision; None: 16, or
+    with a budget and rollouts the number that spends it over the episode's K · L_max
+    decisions at most, round(max_evaluations / (K · L_max)) within 4..32 (`moves_for`)."""
     c_puct: float = 1.5
     """Weight of the prior term in PUCT against the [0, 1]-scaled mean value."""
     warmup_samples: int = 4
@@ -34,10 +36,19 @@ class MCTSConfig:
     max_evaluations: int | None = None
     """Fast simulations of complete networks the search may use (warm-up included); None:
     unbounded (every complete network the tree reaches is simulated once)."""
-    rollout_mix: float = 0.0
+    rollout_mix: float = 0.5
     """λ of AlphaGo's leaf evaluation: a new leaf's value is (1 − λ) · the calibrated critic
     + λ · the R_final of a greedy policy rollout from it to a complete network (one counted
-    fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit)."""
+    fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit's choice; on
+    Bloomington it spent 5–12 of 2,000 simulations and did not beat best-of-N, README)."""
+
+    def moves_for(self, n_routes: int, max_nodes: int) -> int:
+        """The tree simulations per decision (see `simulations_per_move`)."""
+        if self.simulations_per_move is not None:
+            return int(self.simulations_per_move)
+        if self.max_evaluations is None or self.rollout_mix <= 0:
+            return 16
+        return int(min(32, max(4, round(self.max_evaluations / (n_routes * max_nodes)))))
     dirichlet_alpha: float | None = None
     """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
     dirichlet_share: float = 0.25

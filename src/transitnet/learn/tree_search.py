@@ -331,13 +331,14 @@ class TreeSearch:
             for i in range(max(int(self.cfg.warmup_samples), 1)):
                 self._episode(greedy=(i == 0))
             warm = self.simulations
+            per_move = self.cfg.moves_for(self.env.n_routes, self.env.max_nodes)
             root = _Node(prior=1.0, env=self.env.clone())
             self._expand(root)
             moves = 0
             while not root.terminal:
                 self._root_noise(root)
                 pending = []
-                for _ in range(int(self.cfg.simulations_per_move)):
+                for _ in range(per_move):
                     leaf = self._simulate_once(root)
                     if leaf is not None:
                         pending.append(leaf)
@@ -368,5 +369,6 @@ class TreeSearch:
         path_key = tuple(tuple(r) for r in root.env.builder.routes) if root.env else None
         return net, {"r_final": r_final, "simulations": self.simulations,
                      "warmup_simulations": warm, "moves": moves, "forwards": self.forwards,
+                     "simulations_per_move": per_move,
                      "tree_path_r_final": self.evaluated.get(path_key),
                      "valid": bool(valid), "design_s": time.perf_counter() - t0}

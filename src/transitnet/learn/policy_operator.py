@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from transitnet.env.design_env import RouteDesignEnv
-from transitnet.learn.graphs import CityGraph
-from transitnet.learn.model import ActorCritic, masked_log_softmax_per_graph
+from transitnet.learn.model import ActorCritic
+from transitnet.learn.policy_value import PolicyValue
 from transitnet.learn.ppo_math import gumbel_argmax
 
 
@@ -31,33 +31,25 @@ class PolicyOperator:
                                   mask_rule=mask_rule, feature_set=model.cfg.features,
                                   simulate=False, n_routes=n_routes, max_nodes=max_nodes,
                                   min_nodes=min_nodes)
-        self.graph = CityGraph.from_env(self.env)
+        self.pv = PolicyValue(model, self.env)
         self.gen = torch.Generator().manual_seed(int(seed))
         self.rng = np.random.default_rng([int(seed), 0x0DE])
-        self._static = None
         self.rebuilds = 0
 
-    @torch.no_grad()
-    def _choose(self, obs, greedy: bool) -> int:
-        n = self.graph.n_nodes
-        x = torch.from_numpy(np.asarray(obs["x"], dtype=np.float32))
-        mask = torch.from_numpy(np.asarray(obs["action_mask"], dtype=bool))
-        if self._static is None and self.model.cfg.split:
-            self._static = self.model.static_embedding(x, self.graph)
-        logits, _ = self.graph.forward(self.model, x, 1, mask=mask,
-                                       static_embedding=self._static)
-        _, _, batch = self.graph.stacked(1)
-        logp = masked_log_softmax_per_graph(logits, mask, batch, 1).view(1, n)
-        return int(logp.argmax()) if greedy else int(gumbel_argmax(logp, self.gen)[0])
+    def _choose(self, greedy: bool) -> int:
+        logp, _, _ = self.pv([self.env])
+        if greedy:
+            return int(np.argmax(logp[0]))
+        return int(gumbel_argmax(torch.from_numpy(logp), self.gen)[0])
 
     def _episode(self, greedy: bool, routes=()) -> list[tuple[int, ...]]:
         was = self.model.training
         self.model.eval()
         try:
-            obs, _ = self.env.reset(seed=int(self.rng.integers(2**31)),
-                                    options={"routes": list(routes)} if routes else None)
+            self.env.reset(seed=int(self.rng.integers(2**31)),
+                           options={"routes": list(routes)} if routes else None)
             while not self.env.builder.done:
-                obs, *_ = self.env.step(self._choose(obs, greedy))
+                self.env.step(self._choose(greedy))
         finally:
             self.model.train(was)
         return [tuple(int(v) for v in r) for r in self.env.builder.routes]

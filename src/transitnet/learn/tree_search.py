@@ -46,8 +46,8 @@ import torch
 from transitnet.env.design_env import RouteDesignEnv
 from transitnet.env.reward import RewardConfig, sigma_tau
 from transitnet.errors import TransitnetError
-from transitnet.learn.graphs import CityGraph
-from transitnet.learn.model import ActorCritic, episode_progress, masked_log_softmax_per_graph
+from transitnet.learn.model import ActorCritic
+from transitnet.learn.policy_value import PolicyValue
 from transitnet.learn.ppo_math import gumbel_argmax
 
 
@@ -112,7 +112,7 @@ class TreeSearch:
                                   simulate=False, n_routes=n_routes, max_nodes=max_nodes,
                                   min_nodes=min_nodes)
         self.city = self.env.city
-        self.graph = CityGraph.from_env(self.env)
+        self.pv = PolicyValue(model, self.env)
         self.gen = torch.Generator().manual_seed(self.seed)
         self.rng = np.random.default_rng([self.seed, 0x7EE])
         self.evaluated: dict[tuple, float] = {}
@@ -120,28 +120,15 @@ class TreeSearch:
         self.calibration = _Calibration()
         self.best: tuple | None = None  # (valid, r_final, -order) , routes
         self.lo, self.hi = math.inf, -math.inf
-        self._static = None
         self._steps_total = None
-        self.forwards = 0
 
     # ----- the network ------------------------------------------------------------------------
-    @torch.no_grad()
-    def _forward(self, env: RouteDesignEnv, obs_x, mask) -> tuple[np.ndarray, float]:
+    def _forward(self, env: RouteDesignEnv) -> tuple[np.ndarray, float]:
         """(probabilities over the nodes, 0 where masked; critic value) of one state."""
-        n = self.graph.n_nodes
-        x = torch.from_numpy(np.asarray(obs_x, dtype=np.float32))
-        if self._static is None and self.model.cfg.split:
-            self._static = self.model.static_embedding(x, self.graph)
-        mt = torch.from_numpy(np.asarray(mask, dtype=bool))
-        prog = torch.tensor([episode_progress(env)], dtype=torch.float32)
-        logits, value = self.graph.forward(self.model, x, 1, mask=mt,
-                                           static_embedding=self._static, progress=prog)
-        _, _, batch = self.graph.stacked(1)
-        logp = masked_log_softmax_per_graph(logits, mt, batch, 1).view(n)
-        self.forwards += 1
-        probs = torch.exp(logp).numpy()
-        probs[~np.asarray(mask, dtype=bool)] = 0.0
-        return probs, float(value.view(-1)[0])
+        logp, values, masks = self.pv([env])
+        probs = np.exp(logp[0])
+        probs[~masks[0]] = 0.0
+        return probs, float(values[0])
 
     def _evaluate(self, env: RouteDesignEnv) -> float | None:
         """R_final of the complete network of `env` (one counted fast simulation, cached);
@@ -171,25 +158,18 @@ class TreeSearch:
     # ----- warm-up: the policy's own episodes calibrate the critic ------------------------------
     def _episode(self, greedy: bool) -> None:
         env = self.env.clone()
-        obs = self._obs(env)
         states = []
         while not env.builder.done:
-            probs, value = self._forward(env, obs["x"], obs["action_mask"])
-            states.append(value)
-            logp = torch.log(torch.from_numpy(np.maximum(probs, 1e-30))).view(1, -1)
-            logp[0, probs == 0] = -1e9
-            a = int(logp.argmax()) if greedy else int(gumbel_argmax(logp, self.gen)[0])
-            obs, *_ = env.step(a)
+            logp, values, _ = self.pv([env])
+            states.append(float(values[0]))
+            a = (int(np.argmax(logp[0])) if greedy
+                 else int(gumbel_argmax(torch.from_numpy(logp), self.gen)[0]))
+            env.step(a)
         r = self._evaluate(env)
         if r is not None:
             total = len(states)
             self._steps_total = total
             self.calibration.add([(v, i / total) for i, v in enumerate(states)], r)
-
-    @staticmethod
-    def _obs(env: RouteDesignEnv) -> dict:
-        mask = env.builder.mask()
-        return {"x": env.features.matrix(mask), "action_mask": mask}
 
     # ----- the tree -----------------------------------------------------------------------------
     def _progress(self, node: _Node) -> float:
@@ -204,34 +184,16 @@ class TreeSearch:
             node.exact = r
             node.estimate = r if r is not None else node.estimate
             return node.estimate
-        obs = self._obs(env)
-        probs, value = self._forward(env, obs["x"], obs["action_mask"])
+        probs, value = self._forward(env)
         node.critic = value
         node.children = {int(a): _Node(prior=float(probs[a]), step=node.step + 1)
                          for a in np.flatnonzero(probs > 0)}
         if not node.children:  # every admissible prior underflowed: keep the mask, uniform
-            cand = np.flatnonzero(obs["action_mask"])
+            cand = np.flatnonzero(env.builder.mask())
             node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
                              for a in cand}
         node.estimate = self.calibration(value, self._progress(node))
         return node.estimate
-
-    @torch.no_grad()
-    def _forward_batch(self, envs: list[RouteDesignEnv]) -> tuple[np.ndarray, np.ndarray]:
-        """(greedy action, critic value) of several states in one batched forward."""
-        b, n = len(envs), self.graph.n_nodes
-        masks = np.stack([e.builder.mask() for e in envs])
-        x = np.concatenate([e.features.matrix(m) for e, m in zip(envs, masks)]).astype(np.float32)
-        xt, mt = torch.from_numpy(x), torch.from_numpy(masks.reshape(-1))
-        if self._static is None and self.model.cfg.split:
-            self._static = self.model.static_embedding(xt[:n], self.graph)
-        prog = torch.tensor([episode_progress(e) for e in envs], dtype=torch.float32)
-        logits, values = self.graph.forward(self.model, xt, b, mask=mt,
-                                            static_embedding=self._static, progress=prog)
-        _, _, batch = self.graph.stacked(b)
-        logp = masked_log_softmax_per_graph(logits, mt, batch, b).view(b, n)
-        self.forwards += b
-        return logp.argmax(dim=1).numpy(), values.view(-1).numpy()
 
     def _rollouts(self, leaves: list[_Node]) -> list[float | None]:
         """R_final of the policy's greedy completion of each leaf's state (copies, stepped in
@@ -241,8 +203,8 @@ class TreeSearch:
         states: list[list[float]] = [[] for _ in leaves]
         live = [i for i, e in enumerate(sims) if not e.builder.done]
         while live:
-            acts, values = self._forward_batch([sims[i] for i in live])
-            for i, a, v in zip(live, acts, values):
+            logp, values, _ = self.pv([sims[i] for i in live])
+            for i, a, v in zip(live, logp.argmax(axis=1), values):
                 states[i].append(float(v))
                 sims[i].step(int(a))
             live = [i for i in live if not sims[i].builder.done]
@@ -368,7 +330,7 @@ class TreeSearch:
         net = RouteNetwork(self.city, [list(r) for r in routes])
         path_key = tuple(tuple(r) for r in root.env.builder.routes) if root.env else None
         return net, {"r_final": r_final, "simulations": self.simulations,
-                     "warmup_simulations": warm, "moves": moves, "forwards": self.forwards,
+                     "warmup_simulations": warm, "moves": moves, "forwards": self.pv.forwards,
                      "simulations_per_move": per_move,
                      "tree_path_r_final": self.evaluated.get(path_key),
                      "valid": bool(valid), "design_s": time.perf_counter() - t0}

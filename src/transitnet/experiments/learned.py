@@ -260,7 +260,12 @@ def summary_line(settings, city) -> str | None:
                      f"{cost}{ga}")
     if "mcts" in settings.designers:
         b = getattr(settings, "sim_budget", None)
-        parts.append("policy tree search (mcts): PUCT on the policy's priors, the critic at the "
-                     "leaves, one fast simulation per complete network"
+        parts.append("policy tree search (mcts): PUCT on the policy's priors, leaves valued by "
+                     "the critic mixed with the R_final of a greedy policy rollout (λ = 0.5), "
+                     "one fast simulation per complete network"
                      + (f", at most {b} per design" if b else ""))
+    if "learned_genetic" in settings.designers:
+        parts.append("policy-guided genetic (learned_genetic): the genetic algorithm with the "
+                     "policy's networks in its first population and the policy rebuilding one "
+                     "route as a mutation of 30 % of the children")
     return "- " + "; ".join(parts) + " (policy SHA-256 in experiment.json)"

@@ -41,7 +41,9 @@ run's city fingerprint is the one of experiment and benchmark (`run_folder.city_
 instead of its own short SHA-1. The trained parameters, metrics and checkpoints are compared.
 The baseline was re-digested after issue 21 added the settings `cities`, `episodes_per_city`,
 `init_from` (PPO) and `features` (model) to every training record (the parameters, metrics and
-every other file of the grid were first checked identical to the pre-issue-21 outputs)."""
+every other file of the grid were first checked identical to the pre-issue-21 outputs), and
+again after issue 22 added the `simulations` column of results.csv, the `design_info/` files
+and new keys of `design --json` (designs, metrics, parameters identical before and after)."""
 KEEP = {"travel_time_min", "wait_time_min", "att_min", "route_time_min", "ga_seconds",
         "budget_s"}
 

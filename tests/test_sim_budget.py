@@ -133,5 +133,7 @@ def test_a_partial_network_is_completed_by_the_environment(city_named):
     assert env.routes[:-1] == routes[:-1] and len(env.routes) == len(routes)
     with pytest.raises(Exception, match="fewer than"):
         env.reset(seed=0, options={"routes": routes})
+    with pytest.raises(Exception, match="reset"):  # a refused reset leaves no half episode
+        env.step(0)
     with pytest.raises(Exception):
         env.reset(seed=0, options={"routes": [(0, 14)]})  # not a road path

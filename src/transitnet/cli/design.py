@@ -149,14 +149,11 @@ def _search(city, cfg, seed: int, search: str, sim_budget: int | None):
         budget = "" if sim_budget is None else f" of {sim_budget}"
         return net, info, (f"policy-guided tree search ({info['moves']} decisions, "
                            f"{info['simulations']}{budget} simulations)")
-    from transitnet.designers.genetic import genetic_search
-    from transitnet.network.routes import RouteNetwork
+    from transitnet.designers.genetic import genetic_network
 
     ga = replace(cfg, ga=GAConfig(time_budget_s=float("inf"), max_evaluations=sim_budget))
-    res = genetic_search(city, ga, seed)
-    net = RouteNetwork(city, res.routes)
-    info = {"r_final": float(res.fitness), "simulations": int(res.evaluations),
-            "generations": int(res.generations),
+    net, res = genetic_network(city, ga, seed)
+    info = {"r_final": float(res.fitness), **net.design_info,
             "sim_seed": int(ga.ga.fitness_seed_offset) + int(seed)}
     return net, info, f"genetic algorithm ({res.generations} generations)"
 

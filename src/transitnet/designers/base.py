@@ -39,8 +39,12 @@ class MCTSConfig:
     rollout_mix: float = 0.5
     """λ of AlphaGo's leaf evaluation: a new leaf's value is (1 − λ) · the calibrated critic
     + λ · the R_final of a greedy policy rollout from it to a complete network (one counted
-    fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit's choice; on
-    Bloomington it spent 5–12 of 2,000 simulations and did not beat best-of-N, README)."""
+    fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit's choice: the
+    search then simulates only the complete networks its tree reaches, few of the budget)."""
+    dirichlet_alpha: float | None = None
+    """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
+    dirichlet_share: float = 0.25
+    """Weight of the noise in the root's priors when it is on."""
 
     def moves_for(self, n_routes: int, max_nodes: int) -> int:
         """The tree simulations per decision (see `simulations_per_move`)."""
@@ -49,10 +53,6 @@ class MCTSConfig:
         if self.max_evaluations is None or self.rollout_mix <= 0:
             return 16
         return int(min(32, max(4, round(self.max_evaluations / (n_routes * max_nodes)))))
-    dirichlet_alpha: float | None = None
-    """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
-    dirichlet_share: float = 0.25
-    """Weight of the noise in the root's priors when it is on."""
 
 
 @dataclass(frozen=True)

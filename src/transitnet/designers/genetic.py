@@ -547,12 +547,19 @@ def lengthen_short_routes(city: City, config: DesignConfig, routes, seed: int
     return rs, changed
 
 
-@register("genetic")
-def genetic(city: City, config: DesignConfig, seed: int):
+def genetic_network(city: City, config: DesignConfig, seed: int, *, operator=None):
+    """(RouteNetwork, GAResult) of one genetic design (with its progress bar when the config
+    asks for one); the network's `design_info` has its simulations and generations. `operator`:
+    see `genetic_search` (designer `learned_genetic`)."""
     from transitnet.network.routes import Route, RouteNetwork
 
     with _progress_bar(config, seed) as on_generation:
-        res = genetic_search(city, config, seed, on_generation=on_generation)
+        res = genetic_search(city, config, seed, on_generation=on_generation, operator=operator)
     net = RouteNetwork(city, [Route(r, f"route {k + 1}") for k, r in enumerate(res.routes)])
     net.design_info = {"simulations": int(res.evaluations), "generations": int(res.generations)}
-    return net
+    return net, res
+
+
+@register("genetic")
+def genetic(city: City, config: DesignConfig, seed: int):
+    return genetic_network(city, config, seed)[0]

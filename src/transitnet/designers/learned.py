@@ -40,18 +40,27 @@ def load_policy_file(path):
     return read_policy(path)
 
 
-def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int = 1,
-                   policy_path=None):
-    """(RouteNetwork, info) of one learned design; info adds policy, policy_sha256 and
-    sim_seed (the selection simulations' seed) to `design_with_policy`'s info. `policy_path`
-    (a policy.pt) overrides the configuration's policy."""
-    from transitnet.learn.decode import design_with_policy
+def _open_policy(city: City, config: DesignConfig, policy_path=None):
+    """(OpenedPolicy, mask rule it was trained with) of the configuration's policy (or
+    `policy_path`), checked against the city and fitted to the constraints."""
     from transitnet.learn.shipped import open_policy
 
     r = config.resolved(city)
     opened = open_policy(policy_path if policy_path is not None else config.policy, city=city,
                          alpha=config.alpha, init=config.init, policies_dir=config.policies,
                          constraints=(r.n_routes, r.min_nodes, r.max_nodes))
+    meta = getattr(opened.loaded, "meta", None) or {}
+    return opened, (meta.get("ppo") or {}).get("mask_rule", "paper")
+
+
+def learned_design(city: City, config: DesignConfig, seed: int, *, samples: int = 1,
+                   policy_path=None):
+    """(RouteNetwork, info) of one learned design; info adds policy, policy_sha256 and
+    sim_seed (the selection simulations' seed) to `design_with_policy`'s info. `policy_path`
+    (a policy.pt) overrides the configuration's policy."""
+    from transitnet.learn.decode import design_with_policy
+
+    opened, _ = _open_policy(city, config, policy_path)
     sim_seed = int(config.ga.fitness_seed_offset) + int(seed)
     net, info = design_with_policy(opened.loaded, opened.city, alpha=config.alpha,
                                    init=config.init, seed=int(seed), samples=int(samples),
@@ -79,19 +88,14 @@ def _obey_min_nodes(city: City, config: DesignConfig, net, seed: int):
 def tree_search_design(city: City, config: DesignConfig, seed: int):
     """(RouteNetwork, info) of one `mcts` design (info: r_final, simulations, moves, forwards,
     policy, policy_sha256, sim_seed)."""
-    from transitnet.learn.shipped import open_policy
     from transitnet.learn.tree_search import TreeSearch
 
-    r = config.resolved(city)
-    opened = open_policy(config.policy, city=city, alpha=config.alpha, init=config.init,
-                         policies_dir=config.policies,
-                         constraints=(r.n_routes, r.min_nodes, r.max_nodes))
+    opened, mask_rule = _open_policy(city, config)
     sim_seed = int(config.ga.fitness_seed_offset) + int(seed)
-    meta = getattr(opened.loaded, "meta", None) or {}
     search = TreeSearch(opened.loaded.model, opened.city, alpha=config.alpha, init=config.init,
                         seed=int(seed), sim_seed=sim_seed, config=config.mcts,
                         sim_config=config.sim_config, reward=config.reward,
-                        mask_rule=(meta.get("ppo") or {}).get("mask_rule", "paper"))
+                        mask_rule=mask_rule)
     net, info = search.run()
     net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
     info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
@@ -102,27 +106,17 @@ def tree_search_design(city: City, config: DesignConfig, seed: int):
 def learned_genetic_design(city: City, config: DesignConfig, seed: int):
     """(RouteNetwork, info) of one `learned_genetic` design: the genetic algorithm with the
     policy as seeder and route-rebuilding mutation (`learn.policy_operator`)."""
-    from transitnet.designers.genetic import _progress_bar, genetic_search
+    from transitnet.designers.genetic import genetic_network
     from transitnet.learn.policy_operator import PolicyOperator
-    from transitnet.learn.shipped import open_policy
-    from transitnet.network.routes import Route, RouteNetwork
 
-    r = config.resolved(city)
-    opened = open_policy(config.policy, city=city, alpha=config.alpha, init=config.init,
-                         policies_dir=config.policies,
-                         constraints=(r.n_routes, r.min_nodes, r.max_nodes))
-    meta = getattr(opened.loaded, "meta", None) or {}
+    opened, mask_rule = _open_policy(city, config)
     op = PolicyOperator(opened.loaded.model, opened.city, alpha=config.alpha, init=config.init,
-                        seed=int(seed), mask_rule=(meta.get("ppo") or {}).get("mask_rule",
-                                                                               "paper"))
-    with _progress_bar(config, seed) as on_generation:
-        res = genetic_search(city, config, seed, on_generation=on_generation, operator=op)
-    net = RouteNetwork(city, [Route(rt, f"route {k + 1}") for k, rt in enumerate(res.routes)])
-    info = {"r_final": float(res.fitness), "simulations": int(res.evaluations),
-            "generations": int(res.generations), "policy_rebuilds": int(op.rebuilds),
+                        seed=int(seed), mask_rule=mask_rule)
+    net, res = genetic_network(city, config, seed, operator=op)
+    net.design_info["policy_rebuilds"] = int(op.rebuilds)
+    info = {"r_final": float(res.fitness), **net.design_info,
             "seed_fitness": dict(res.seed_fitness), "policy": str(opened.path),
             "policy_sha256": opened.sha256}
-    net.design_info = {k: info[k] for k in ("simulations", "generations", "policy_rebuilds")}
     return net, info
 
 

@@ -245,17 +245,18 @@ class RouteDesignEnv(gym.Env):
         super().reset(seed=seed)
         from transitnet.network.coverage import CoverageTracker, OverlapTracker
 
+        self._started = False  # until this reset has succeeded (a refused partial network)
         self.features.reset()
         self._coverage = CoverageTracker(self.city)
         self._overlap = OverlapTracker(self.city)
         built = self._partial_routes(options)
+        start = self.builder.reset(self.np_random, built)  # refuses K or more routes first
         for r in built:  # a partial network: its routes count as built and completed
             self._coverage.add_route(r)
             self._overlap.add_route(r)
             for v in r:
                 self.features.add_current(v)
             self.features.complete_route(r)
-        start = self.builder.reset(self.np_random, built)
         self._begin_route(start)
         self._started = True
         self.last_sim = None
@@ -272,10 +273,7 @@ class RouteDesignEnv(gym.Env):
         from transitnet.network.routes import Route, RouteNetwork
         from transitnet.data.city import DesignConstraints
 
-        rs = [tuple(int(v) for v in r) for r in routes]
-        if len(rs) >= self.n_routes:
-            raise TransitnetError(f"reset(options={{'routes': …}}): a partial network has fewer "
-                                  f"than the {self.n_routes} routes to build; got {len(rs)}")
+        rs = [tuple(int(v) for v in r) for r in routes]  # their count: `builder.reset` checks
         RouteNetwork(self.city, [Route(r) for r in rs]).validate(
             DesignConstraints(len(rs), 2, self.max_nodes))
         return rs

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from transitnet.env.design_env import RouteDesignEnv
-from transitnet.env.reward import RewardConfig, sigma_tau
+from transitnet.env.reward import RewardConfig, terminal_reward
 from transitnet.errors import TransitnetError
 from transitnet.learn.model import ActorCritic
 from transitnet.learn.policy_value import PolicyValue
@@ -61,7 +61,6 @@ class _Node:
     terminal: bool = False
     exact: float | None = None  # R_final of a complete, evaluated network
     estimate: float = 0.0  # the value this node was first given (critic or exact)
-    critic: float = 0.0
     step: int = 0  # actions taken from the episode's start
 
     @property
@@ -139,14 +138,10 @@ class TreeSearch:
         cap = self.cfg.max_evaluations
         if cap is not None and self.simulations >= cap:
             return None
-        from transitnet.sim import evaluate
-
-        net = env.network()
-        kwargs = {} if self.sim_config is None else {"config": self.sim_config}
-        res = evaluate(self.city, net, alpha=self.alpha, mode="fast", seed=self.sim_seed,
-                       **kwargs)
-        sigma, tau = sigma_tau(res)
-        r = float(self.reward.final(res.psi, sigma, tau, res.omega))
+        value, _, _ = terminal_reward(self.city, env.network(), alpha=self.alpha, mode="fast",
+                                      seed=self.sim_seed, reward=self.reward,
+                                      sim_config=self.sim_config)
+        r = float(value)
         self.simulations += 1
         self.evaluated[key] = r
         valid = not any(env.builder.short_of_min(rt) for rt in env.builder.routes)
@@ -185,7 +180,6 @@ class TreeSearch:
             node.estimate = r if r is not None else node.estimate
             return node.estimate
         probs, value = self._forward(env)
-        node.critic = value
         node.children = {int(a): _Node(prior=float(probs[a]), step=node.step + 1)
                          for a in np.flatnonzero(probs > 0)}
         if not node.children:  # every admissible prior underflowed: keep the mask, uniform
@@ -304,11 +298,7 @@ class TreeSearch:
                     leaf = self._simulate_once(root)
                     if leaf is not None:
                         pending.append(leaf)
-                    if root.terminal:
-                        break
                 self._mix_rollouts(pending)
-                if root.terminal:
-                    break
                 a = max(root.children, key=lambda k: (root.children[k].visits,
                                                       root.children[k].prior, -k))
                 child = root.children[a]

@@ -3,8 +3,8 @@
 The static benchmark scores route sets by the instance's trip matrix as weights, so its scale
 never matters there. The simulation, the environment and the designers read a city's demand as
 trips per *peak hour* (`City.demand`), and the instances give *daily* trips (their README): read
-as an hour, Mumford1's 1.9 million trips flood a 70-node city, 9 % of the riders are served
-whatever the network, and every design looks alike. So an instance becomes a city by one of two
+as an hour, Mumford1's 1.9 million trips flood a 70-node city: the construction baselines
+all serve 7–10 % of them (README), and designs hardly differ. So an instance becomes a city by one of two
 stated rules, OD by OD (the pattern is the instance's):
 
 - `peak_share`: the peak hour carries this share of the day's trips (`PEAK_HOUR_SHARE_OF_DAILY`,

@@ -174,3 +174,111 @@ def test_simulations_per_move_spend_the_budget_by_hand():
     assert MCTSConfig().moves_for(16, 14) == 16  # no budget
     assert MCTSConfig(max_evaluations=2000, rollout_mix=0.0).moves_for(16, 14) == 16
     assert MCTSConfig(max_evaluations=2000, simulations_per_move=3).moves_for(16, 14) == 3
+
+
+def test_the_critic_calibration_is_the_ridge_fit_of_all_rows_added_so_far():
+    from transitnet.learn.tree_search import _Calibration
+
+    rng = np.random.default_rng(0)
+    cal = _Calibration(ridge=1e-3)
+    rows, ys = [], []
+    for ep in range(5):  # episodes of different lengths and outcomes
+        st = [(float(v), float(p)) for v, p in rng.uniform(-1, 1, size=(3 + ep, 2))]
+        r = float(rng.uniform(20, 40))
+        cal.add(st, r)
+        rows += st
+        ys += [r] * len(st)
+    v, p = np.array(rows).T
+    x = np.stack([np.ones_like(v), v, p, v * p], axis=1)
+    a = x.T @ x + 1e-3 * len(ys) * np.diag([0.0, 1.0, 1.0, 1.0])
+    coef = np.linalg.solve(a, x.T @ np.array(ys))
+    np.testing.assert_allclose(cal.coef, coef, rtol=1e-9, atol=1e-9)
+    assert cal(0.5, 0.25) == pytest.approx(coef @ [1, 0.5, 0.25, 0.125])
+    cal.add([], 99.0)  # an episode whose states were all known adds nothing
+    np.testing.assert_allclose(cal.coef, coef, rtol=1e-9, atol=1e-9)
+
+
+def _search(policy, city, **mcts):
+    from transitnet.designers.learned import _open_policy
+    from transitnet.learn.tree_search import TreeSearch
+
+    cfg = DesignConfig(init="random", alpha=0.3, policy=str(policy), progress=False)
+    opened, mask_rule = _open_policy(city, cfg)
+    ts = TreeSearch(opened.loaded.model, opened.city, alpha=0.3, init="random", seed=3,
+                    sim_seed=1003, config=MCTSConfig(**mcts), mask_rule=mask_rule)
+    ts.model.eval()
+    ts.env.reset(seed=3)
+    return ts
+
+
+def _greedy_completion(ts, env):
+    env = env.clone()
+    while not env.builder.done:
+        logp, _, _ = ts.pv([env])
+        env.step(int(np.argmax(logp[0])))
+    return tuple(tuple(r) for r in env.builder.routes)
+
+
+def test_a_rollout_that_meets_an_earlier_greedy_path_takes_its_network(policy, city_named):
+    from transitnet.learn.tree_search import _Node
+
+    ts = _search(policy, city_named("mandl"))
+    ts._episode(greedy=True)  # the greedy episode: every state on it knows its completion
+    greedy_key = next(iter(ts.evaluated))
+    # a leaf on the greedy path, 5 steps in: its rollout needs no forward and no simulation
+    env, t = ts.env.clone(), ts._trie
+    for _ in range(5):
+        logp, _, _ = ts.pv([env])
+        a = int(np.argmax(logp[0]))
+        env.step(a)
+        t = t.child(a)
+    assert t.result is not None and t.result[0] == greedy_key
+    forwards, sims = ts.pv.forwards, ts.simulations
+    on_path = _Node(prior=1.0, env=env, trie=t, step=5)
+    assert ts._rollouts([on_path]) == [ts.evaluated[greedy_key]]
+    assert (ts.pv.forwards, ts.simulations) == (forwards, sims)
+    # a leaf off the path: its rollout is the policy's greedy completion of it, computed
+    off = ts.env.clone()
+    cand = np.flatnonzero(off.builder.mask())
+    logp, _, _ = ts.pv([off])
+    a = int(cand[np.argsort(logp[0][cand])[0]])  # the least likely first node
+    off.step(a)
+    expected = _greedy_completion(ts, off)
+    leaf = _Node(prior=1.0, env=off, trie=ts._trie.child(a), step=1)
+    (r,) = ts._rollouts([leaf])
+    assert r == ts.evaluated[expected] and ts.simulations == sims + (expected != greedy_key)
+    assert leaf.trie.result[0] == expected  # ... and now known to the next rollout
+
+
+def test_one_round_expands_distinct_leaves_in_batched_waves(policy, city_named):
+    from transitnet.learn.tree_search import _Node
+
+    ts = _search(policy, city_named("mandl"), rollout_mix=0.0)
+    ts._episode(greedy=True)
+    root = _Node(prior=1.0, env=ts.env.clone(), trie=ts._trie)
+    ts._expand([root])
+    calls = []
+    orig = ts.pv.__call__
+
+    class Counting:
+        forwards = 0
+
+        def __call__(self, envs):
+            calls.append(len(envs))
+            return orig(envs)
+
+    ts.pv = Counting()
+    ts._round(root, 12)
+
+    def expanded(node):
+        return [c for c in node.children.values() if c.env is not None] + \
+            [g for c in node.children.values() for g in expanded(c)]
+
+    got = expanded(root)
+    assert len(got) == 12 and len({id(n) for n in got}) == 12
+    assert not any(n.pending for n in got)
+    assert root.visits == 12 == sum(c.visits for c in root.children.values())  # 12 descents
+    assert sum(calls) == 12 and len(calls) < 12  # batched: fewer forwards than leaves
+    # virtual losses are all undone: a node's visits are its own backup and its children's
+    for n in got:
+        assert n.visits == 1 + sum(c.visits for c in n.children.values())

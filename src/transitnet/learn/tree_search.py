@@ -62,6 +62,9 @@ class _Node:
     exact: float | None = None  # R_final of a complete, evaluated network
     estimate: float = 0.0  # the value this node was first given (critic or exact)
     step: int = 0  # actions taken from the episode's start
+    trie: "_Greedy | None" = None  # this state in the greedy-completion trie
+    pending: bool = False  # selected this round, its forward not yet done (virtual loss on)
+    blocked: int = -1  # the round in which every child below it was found pending
 
     @property
     def mean(self) -> float:
@@ -69,21 +72,25 @@ class _Node:
 
 
 class _Calibration:
-    """Ridge regression of R_final on [1, V, p, V·p] over the states of evaluated episodes."""
+    """Ridge regression of R_final on [1, V, p, V·p] over the states of evaluated episodes,
+    kept as its normal equations (XᵀX, Xᵀy, n): adding an episode costs its own rows only."""
 
     def __init__(self, ridge: float = 1e-3):
-        self.rows: list[tuple[float, float]] = []
-        self.targets: list[float] = []
+        self.xtx = np.zeros((4, 4))
+        self.xty = np.zeros(4)
+        self.n = 0
         self.ridge = ridge
         self.coef = np.zeros(4)
 
     def add(self, states: list[tuple[float, float]], r_final: float) -> None:
-        self.rows.extend(states)
-        self.targets.extend([r_final] * len(states))
-        x = self._design(np.asarray(self.rows))
-        y = np.asarray(self.targets)
-        a = x.T @ x + self.ridge * len(y) * np.diag([0.0, 1.0, 1.0, 1.0])
-        self.coef = np.linalg.lstsq(a, x.T @ y, rcond=None)[0]
+        if not states:
+            return
+        x = self._design(np.asarray(states, dtype=float))
+        self.xtx += x.T @ x
+        self.xty += x.sum(axis=0) * float(r_final)
+        self.n += len(x)
+        a = self.xtx + self.ridge * self.n * np.diag([0.0, 1.0, 1.0, 1.0])
+        self.coef = np.linalg.lstsq(a, self.xty, rcond=None)[0]
 
     @staticmethod
     def _design(vp: np.ndarray) -> np.ndarray:
@@ -91,7 +98,30 @@ class _Calibration:
         return np.stack([np.ones_like(v), v, p, v * p], axis=1)
 
     def __call__(self, value: float, progress: float) -> float:
-        return float((self._design(np.array([[value, progress]])) @ self.coef)[0])
+        c = self.coef
+        return float(c[0] + c[1] * value + c[2] * progress + c[3] * value * progress)
+
+
+_BLOCKED = object()  # `_select`: every path from the root ends at a pending leaf
+
+
+class _Greedy:
+    """A state in the trie of action sequences from the tree's first state, with what the
+    policy's greedy completion of it is known to reach: `result` = (network key, steps left).
+    Greedy decoding is deterministic, so a rollout that reaches a state on an earlier
+    rollout's path stops there and takes that rollout's network (no forwards, no simulation)."""
+
+    __slots__ = ("next", "result")
+
+    def __init__(self):
+        self.next: dict[int, _Greedy] = {}
+        self.result: tuple[tuple, int] | None = None
+
+    def child(self, action: int) -> "_Greedy":
+        t = self.next.get(action)
+        if t is None:
+            t = self.next[action] = _Greedy()
+        return t
 
 
 class TreeSearch:
@@ -120,15 +150,10 @@ class TreeSearch:
         self.best: tuple | None = None  # (valid, r_final, -order) , routes
         self.lo, self.hi = math.inf, -math.inf
         self._steps_total = None
+        self._trie = _Greedy()  # greedy completions, from the state after reset
+        self._round_id = 0
 
     # ----- the network ------------------------------------------------------------------------
-    def _forward(self, env: RouteDesignEnv) -> tuple[np.ndarray, float]:
-        """(probabilities over the nodes, 0 where masked; critic value) of one state."""
-        logp, values, masks = self.pv([env])
-        probs = np.exp(logp[0])
-        probs[~masks[0]] = 0.0
-        return probs, float(values[0])
-
     def _evaluate(self, env: RouteDesignEnv) -> float | None:
         """R_final of the complete network of `env` (one counted fast simulation, cached);
         None when the budget is spent."""
@@ -153,61 +178,98 @@ class TreeSearch:
     # ----- warm-up: the policy's own episodes calibrate the critic ------------------------------
     def _episode(self, greedy: bool) -> None:
         env = self.env.clone()
-        states = []
+        states, trail = [], [self._trie]
         while not env.builder.done:
             logp, values, _ = self.pv([env])
             states.append(float(values[0]))
             a = (int(np.argmax(logp[0])) if greedy
                  else int(gumbel_argmax(torch.from_numpy(logp), self.gen)[0]))
             env.step(a)
+            trail.append(trail[-1].child(a))
         r = self._evaluate(env)
+        if greedy:  # the greedy episode is every one of its states' greedy completion
+            self._record(trail, env)
         if r is not None:
             total = len(states)
             self._steps_total = total
             self.calibration.add([(v, i / total) for i, v in enumerate(states)], r)
 
+    @staticmethod
+    def _record(trail: list[_Greedy], env: RouteDesignEnv) -> None:
+        key = tuple(tuple(r) for r in env.builder.routes)
+        for i, t in enumerate(trail):
+            t.result = (key, len(trail) - 1 - i)
+
     # ----- the tree -----------------------------------------------------------------------------
     def _progress(self, node: _Node) -> float:
         return min(node.step / max(self._steps_total or 1, 1), 1.0)
 
-    def _expand(self, node: _Node) -> float:
-        """Give `node` (its env set) its children's priors and its value; returns the value."""
-        env = node.env
-        if env.builder.done:
-            node.terminal = True
-            r = self._evaluate(env)
-            node.exact = r
-            node.estimate = r if r is not None else node.estimate
-            return node.estimate
-        probs, value = self._forward(env)
-        node.children = {int(a): _Node(prior=float(probs[a]), step=node.step + 1)
-                         for a in np.flatnonzero(probs > 0)}
-        if not node.children:  # every admissible prior underflowed: keep the mask, uniform
-            cand = np.flatnonzero(env.builder.mask())
-            node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
-                             for a in cand}
-        node.estimate = self.calibration(value, self._progress(node))
+    def _expand_terminal(self, node: _Node) -> float:
+        node.terminal = True
+        r = self._evaluate(node.env)
+        node.exact = r
+        node.estimate = r if r is not None else node.estimate
         return node.estimate
+
+    def _expand(self, nodes: list[_Node]) -> list[float]:
+        """Give non-terminal `nodes` (their env set) their children's priors and their values,
+        one batched forward for all; returns the values (critic, in R_final units)."""
+        if not nodes:
+            return []
+        logp, values, masks = self.pv([n.env for n in nodes])
+        out = []
+        for node, lp, value, mask in zip(nodes, logp, values, masks):
+            probs = np.exp(lp)
+            probs[~mask] = 0.0
+            node.children = {int(a): _Node(prior=float(probs[a]), step=node.step + 1)
+                             for a in np.flatnonzero(probs > 0)}
+            if not node.children:  # every admissible prior underflowed: keep the mask, uniform
+                cand = np.flatnonzero(mask)
+                node.children = {int(a): _Node(prior=1.0 / len(cand), step=node.step + 1)
+                                 for a in cand}
+            node.estimate = self.calibration(float(value), self._progress(node))
+            out.append(node.estimate)
+        return out
 
     def _rollouts(self, leaves: list[_Node]) -> list[float | None]:
         """R_final of the policy's greedy completion of each leaf's state (copies, stepped in
-        lockstep with batched forwards), None once the budget is spent; their states join the
+        lockstep with batched forwards; a copy that reaches a state of an earlier rollout
+        stops and takes its network), None once the budget is spent; the new states join the
         critic's calibration."""
-        sims = [leaf.env.clone() for leaf in leaves]
+        n = len(leaves)
+        sims: list[RouteDesignEnv | None] = [None] * n
+        trails = [[leaf.trie] for leaf in leaves]
         states: list[list[float]] = [[] for _ in leaves]
-        live = [i for i, e in enumerate(sims) if not e.builder.done]
+        joined: list[tuple[tuple, int] | None] = [leaf.trie.result for leaf in leaves]
+        live = [i for i in range(n) if joined[i] is None]
+        for i in live:
+            sims[i] = leaves[i].env.clone()
         while live:
             logp, values, _ = self.pv([sims[i] for i in live])
             for i, a, v in zip(live, logp.argmax(axis=1), values):
+                a = int(a)
                 states[i].append(float(v))
-                sims[i].step(int(a))
-            live = [i for i in live if not sims[i].builder.done]
+                sims[i].step(a)
+                t = trails[i][-1].child(a)
+                trails[i].append(t)
+                if t.result is not None:
+                    joined[i] = t.result
+            live = [i for i in live if joined[i] is None and not sims[i].builder.done]
         out = []
-        for leaf, sim, st in zip(leaves, sims, states):
-            r = self._evaluate(sim)
+        for i, leaf in enumerate(leaves):
+            if joined[i] is None:  # completed here
+                self._record(trails[i], sims[i])
+                key, left = tuple(tuple(r) for r in sims[i].builder.routes), 0
+                r = self._evaluate(sims[i])
+            else:
+                key, left = joined[i]
+                for k, t in enumerate(trails[i][:-1]):
+                    t.result = (key, left + len(trails[i]) - 1 - k)
+                r = self.evaluated.get(key)
+            st = states[i]
             if r is not None and st:
-                total = leaf.step + len(st)
-                self.calibration.add([(v, (leaf.step + i) / total) for i, v in enumerate(st)],
+                total = leaf.step + len(st) + left
+                self.calibration.add([(v, (leaf.step + k) / total) for k, v in enumerate(st)],
                                      r)
             out.append(r)
         return out
@@ -237,27 +299,76 @@ class TreeSearch:
         return qn + self.cfg.c_puct * child.prior * math.sqrt(max(parent.visits, 1)) \
             / (1 + child.visits)
 
-    def _simulate_once(self, root: _Node):
-        """One tree simulation; returns (path, leaf) when it expanded a new non-terminal leaf
-        (for the round's rollouts), else None."""
+    def _select(self, root: _Node):
+        """One tree simulation's descent. A new leaf is stepped and, if it completes the
+        network, scored exactly and backed up; otherwise it gets a virtual loss (one visit at
+        the tree's lowest value along its path, so the round's next descents look elsewhere)
+        and is returned as (path, leaf) for the round's batched forward; a leaf already pending
+        is passed over (its siblings compete), and a node with nothing left below it this
+        round too (the descent restarts). None when the descent ended on a terminal state,
+        `_BLOCKED` (no simulation) when nothing is left to pick until the pending are expanded."""
         path = [root]
         node = root
         while node.children and not node.terminal:
-            a = max(node.children, key=lambda k: (self._score(node, node.children[k]), -k))
+            free = [k for k, c in node.children.items()
+                    if not c.pending and c.blocked != self._round_id]
+            if not free:  # nothing left to pick below this node this round: try again above
+                if node is root:
+                    return _BLOCKED
+                node.blocked = self._round_id
+                path, node = [root], root
+                continue
+            a = max(free, key=lambda k: (self._score(node, node.children[k]), -k))
             child = node.children[a]
             if child.env is None:
                 child.env = node.env.clone()
                 child.env.step(a)
+                child.trie = node.trie.child(a)
                 child.estimate = node.mean
                 path.append(child)
-                value = self._expand(child)
-                self._backup(path, value)
-                return None if child.terminal else (path, child)
+                if child.env.builder.done:
+                    self._backup(path, self._expand_terminal(child))
+                    return None
+                child.pending = True
+                self._virtual(path, +1)
+                return path, child
             path.append(child)
             node = child
         value = node.exact if node.terminal and node.exact is not None else node.mean
         self._backup(path, value)
         return None
+
+    def _virtual(self, path: list[_Node], sign: int) -> None:
+        loss = self.lo if math.isfinite(self.lo) else 0.0
+        for n in path:
+            n.visits += sign
+            n.value_sum += sign * loss
+
+    def _round(self, root: _Node, n: int) -> None:
+        """`n` tree simulations in waves: descents under virtual loss until nothing is left to
+        pick, one forward for the wave's new leaves, their backups; then the round's leaves'
+        rollouts (AlphaGo's mix)."""
+        self._round_id += 1
+        done, picked = 0, []
+        while done < n:
+            wave = []
+            while done < n:
+                got = self._select(root)
+                if got is _BLOCKED:
+                    break
+                done += 1
+                if got is not None:
+                    wave.append(got)
+            if not wave:  # the tree below the root is exhausted (the episode's end is near)
+                break
+            for path, _ in wave:
+                self._virtual(path, -1)
+            for (path, leaf), value in zip(wave, self._expand([lf for _, lf in wave])):
+                leaf.pending = False
+                self._backup(path, value)
+            picked += wave
+            self._round_id += 1  # the wave's leaves are expanded: nothing is blocked now
+        self._mix_rollouts(picked)
 
     def _backup(self, path: list[_Node], value: float) -> None:
         self.lo, self.hi = min(self.lo, value), max(self.hi, value)
@@ -288,24 +399,23 @@ class TreeSearch:
                 self._episode(greedy=(i == 0))
             warm = self.simulations
             per_move = self.cfg.moves_for(self.env.n_routes, self.env.max_nodes)
-            root = _Node(prior=1.0, env=self.env.clone())
-            self._expand(root)
+            root = _Node(prior=1.0, env=self.env.clone(), trie=self._trie)
+            self._expand([root])
             moves = 0
             while not root.terminal:
                 self._root_noise(root)
-                pending = []
-                for _ in range(per_move):
-                    leaf = self._simulate_once(root)
-                    if leaf is not None:
-                        pending.append(leaf)
-                self._mix_rollouts(pending)
+                self._round(root, per_move)
                 a = max(root.children, key=lambda k: (root.children[k].visits,
                                                       root.children[k].prior, -k))
                 child = root.children[a]
                 if child.env is None:  # never visited (a tiny S): step it now
                     child.env = root.env.clone()
                     child.env.step(a)
-                    self._expand(child)
+                    child.trie = root.trie.child(a)
+                    if child.env.builder.done:
+                        self._expand_terminal(child)
+                    else:
+                        self._expand([child])
                 root.children = {}  # drop the siblings' subtrees
                 root = child
                 moves += 1

@@ -115,7 +115,8 @@ def learned_genetic_design(city: City, config: DesignConfig, seed: int):
     net, res = genetic_network(city, config, seed, operator=op)
     net.design_info["policy_rebuilds"] = int(op.rebuilds)
     info = {"r_final": float(res.fitness), **net.design_info,
-            "seed_fitness": dict(res.seed_fitness), "policy": str(opened.path),
+            "seed_fitness": dict(res.seed_fitness), "forwards": int(op.pv.forwards),
+            "policy": str(opened.path),
             "policy_sha256": opened.sha256}
     return net, info
 

@@ -282,3 +282,25 @@ def test_one_round_expands_distinct_leaves_in_batched_waves(policy, city_named):
     # virtual losses are all undone: a node's visits are its own backup and its children's
     for n in got:
         assert n.visits == 1 + sum(c.visits for c in n.children.values())
+
+
+def test_under_a_fleet_budget_every_search_scores_the_budgeted_network(policy, city_named):
+    """The winner is what the budget rewards: the R_final a search reports for its design is
+    the fast R_final of that network held to the fleet budget (not the unbudgeted one)."""
+    from transitnet.env.reward import terminal_reward
+    from transitnet.sim import SimConfig
+
+    city = city_named("mandl")
+    tight = SimConfig(fleet_budget=6)
+    cfg = DesignConfig(init="random", alpha=1.0, policy=str(policy), progress=False,
+                       sim_config=tight,
+                       mcts=MCTSConfig(simulations_per_move=4, warmup_samples=2,
+                                       max_evaluations=20))
+    for net, info in (tree_search_design(city, cfg, 0),
+                      learned_design(city, cfg, 0, samples=3)):
+        seed = info["sim_seed"]
+        budgeted = terminal_reward(city, net, alpha=1.0, seed=seed, sim_config=tight)
+        free = terminal_reward(city, net, alpha=1.0, seed=seed)
+        assert budgeted[2].fleet_size <= 6 < free[2].fleet_size
+        assert info["r_final"] == pytest.approx(float(budgeted[0]))
+        assert float(free[0]) != pytest.approx(float(budgeted[0]))

@@ -64,7 +64,7 @@ def test_every_searching_designer_obeys_one_budget(policy, tmp_path, data_dir):
     assert {(r["designer"], r["seed"]): int(r["simulations"]) for r in _rows(out)} == used
     assert {p: p.stat().st_mtime_ns for p in (out / "designs").iterdir()} == stamps
     # another budget is another experiment
-    other = runner.invoke(app, args[:-4] + ["--sim-budget", "50", "--policy", str(policy),
+    other = runner.invoke(app, args[:-6] + ["--sim-budget", "50", "--policy", str(policy),
                                             "--out", str(out)])
     assert other.exit_code == 2 and "sim_budget" in other.output
 
@@ -137,3 +137,49 @@ def test_a_partial_network_is_completed_by_the_environment(city_named):
         env.step(0)
     with pytest.raises(Exception):
         env.reset(seed=0, options={"routes": [(0, 14)]})  # not a road path
+
+
+def test_several_budgets_draw_the_anytime_curve(policy, tmp_path, data_dir):
+    """`--sim-budget 32 60`: the searching designers once per budget in sim_budget_<N>/, the
+    others once in without_budget/, and anytime.csv/.md/.png over all of them; a rerun
+    resumes (nothing designed again)."""
+    out = tmp_path / "any"
+    args = BASE + ["--designers", "random_walk,genetic,learned_best_of_n", "--policy",
+                   str(policy), "--sim-budget", "32", "60", "--out", str(out)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    for sub, designers in (("sim_budget_32", {"genetic", "learned_best_of_n"}),
+                           ("sim_budget_60", {"genetic", "learned_best_of_n"}),
+                           ("without_budget", {"random_walk"})):
+        rows = _rows(out / sub)
+        assert {r["designer"] for r in rows} == designers and len(rows) == 2 * len(designers)
+    with open(out / "anytime.csv", newline="") as fh:
+        every = list(csv.DictReader(fh))
+    assert len(every) == 10
+    for r in every:
+        if r["designer"] == "random_walk":
+            assert r["sim_budget"] == ""
+        else:
+            assert int(r["simulations"]) <= int(r["sim_budget"])
+    assert {int(r["simulations"]) for r in every if r["designer"] == "learned_best_of_n"} \
+        == {30, 60}  # ⌊32 / 6⌋ · 6 and ⌊60 / 6⌋ · 6
+    md = (out / "anytime.md").read_text()
+    assert "| Genetic | 32 | 2 |" in md and "| Genetic | 60 | 2 |" in md
+    assert "| Random walk | — | 2 |" in md
+    assert (out / "anytime.png").stat().st_size > 10_000
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("designs/*.json")}
+    again = runner.invoke(app, args)
+    assert again.exit_code == 0, again.output
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("designs/*.json")} == stamps
+    # a plain experiment's folder is not an anytime curve's, and the reverse
+    bad = runner.invoke(app, BASE + ["--designers", "genetic", "--sim-budget", "30",
+                                     "--out", str(out)])
+    assert bad.exit_code == 2 and "anytime curve" in bad.output
+    for extra, message in ((["--sim-budget", "30", "60", "--fleet-budget", "8", "9"],
+                            "not both"),
+                           (["--sim-budget", "30", "x"], "is not a whole number"),
+                           (["--sim-budget", "10", "60"], "below the genetic population")):
+        bad = runner.invoke(app, BASE + ["--designers", "genetic"] + extra
+                            + ["--out", str(tmp_path / "bad")])
+        assert bad.exit_code == 2 and message in bad.output, (extra, bad.output)
+        assert not (tmp_path / "bad").exists()

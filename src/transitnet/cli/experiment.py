@@ -59,10 +59,12 @@ def experiment_cmd(
         learned_samples: Optional[int] = typer.Option(
             None, "--learned-samples", help="N of learned_best_of_n (N × K fast simulations per "
             "design; N = ⌊E / K⌋ matches a genetic budget of --ga-evaluations E)"),
-        sim_budget: Optional[int] = typer.Option(
+        sim_budget: Optional[list[str]] = typer.Option(
             None, "--sim-budget", help="fast simulations one design of a searching designer "
-            "(genetic, learned_best_of_n, mcts) may use, counted the same way for all; sets "
-            "--ga-evaluations N and --learned-samples ⌊N / K⌋"),
+            "(genetic, learned_best_of_n, mcts, learned_genetic) may use, counted the same way "
+            "for all; sets --ga-evaluations N and --learned-samples ⌊N / K⌋; several "
+            "(--sim-budget 500 2000 8000) run one experiment each in OUT/sim_budget_<N>/ and "
+            "draw the anytime curve (OUT/anytime.md, anytime.png)"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
@@ -90,28 +92,40 @@ def experiment_cmd(
     seeds = [_list_value("--sim-seed", x, int) for x in sim_seed]
     inits = [i for v in init for i in v.split(",") if i]
     budgets = [b for v in (fleet_budget or []) for b in v.split(",") if b]
+    sim_budgets = list(dict.fromkeys(_list_value("--sim-budget", b, int)
+                                     for v in (sim_budget or []) for b in v.split(",") if b))
+    if len(sim_budgets) > 1 and len(dict.fromkeys(budgets)) > 1:
+        raise TransitnetError("give several --sim-budget values or several --fleet-budget "
+                              "values, not both (an anytime curve or a frontier per folder)")
     if ga_seconds is None:  # an evaluation budget alone must not be cut short by the clock
-        ga_seconds = 60.0 if ga_evaluations is None and sim_budget is None else float("inf")
+        ga_seconds = 60.0 if ga_evaluations is None and not sim_budgets else float("inf")
     settings = ExperimentSettings(
         city=city, alphas=tuple(dict.fromkeys(alphas)), inits=tuple(dict.fromkeys(inits)),
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
         policy=policy, policies=policies, train_episodes=train_episodes,
-        learned_samples=learned_samples, sim_budget=sim_budget)
+        learned_samples=learned_samples,
+        sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None)
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 
+    if budgets:
+        from dataclasses import replace
+
+        settings = replace(settings, fleet_budget=budgets[0] if len(budgets) == 1 else None)
+    if len(sim_budgets) > 1:  # the anytime curve
+        from transitnet.experiments.anytime import run_anytime
+
+        run_anytime(out, settings, sim_budgets, console=console)
+        sys.stdout.write((Path(out) / "anytime.md").read_text())
+        return
     if len(budgets) > 1:  # the cost–service frontier
         from transitnet.experiments.runner import run_frontier
 
         run_frontier(out, settings, budgets, console=console)
         sys.stdout.write((Path(out) / "frontier.md").read_text())
         return
-    if budgets:
-        from dataclasses import replace
-
-        settings = replace(settings, fleet_budget=budgets[0])
     run_experiment(out, settings, console=console)
     sys.stdout.write((Path(out) / "summary.md").read_text())
 

@@ -58,7 +58,7 @@ def check_learned_settings(settings) -> None:
                             ("--train-episodes", settings.train_episodes)) if v is not None]
     if given and not uses_learned(settings):
         raise TransitnetError(f"{', '.join(given)}: no learned designer in --designers (add "
-                              f"learned, learned_best_of_n or mcts)")
+                              f"one of {', '.join(LEARNED_DESIGNERS)})")
     if settings.policy is not None and settings.policies is not None:
         raise TransitnetError("give --policy (one policy for every configuration) or --policies "
                               "DIR (one per configuration), not both")

@@ -1,8 +1,9 @@
 """A run folder (`--out DIR`) belongs to one kind of run, and while a run works in it, to that run.
 
 - **One kind per folder.** `experiment`, `frontier` (experiment with several fleet budgets),
-  `benchmark` and `train` each keep their own files; a folder's kind is read from the record its
-  run writes (experiment.json, frontier.csv or budget_<B>/, benchmark.json, config.json /
+  `anytime` (with several simulation budgets), `benchmark` and `train` each keep their own
+  files; a folder's kind is read from the record its run writes (experiment.json,
+  frontier.csv or budget_<B>/, anytime.csv or sim_budget_<N>/, benchmark.json, config.json /
   checkpoint.pt) and, before that record exists (e.g. while an experiment trains its
   policies), from the kind noted in DIR/.lock. A run of another kind is refused with one line
   naming the folder and what it holds, before anything in it is touched.
@@ -38,12 +39,15 @@ LOCK_NAME = ".lock"
 KINDS = {
     "experiment": ("an experiment", ("experiment.json",)),
     "frontier": ("a cost–service frontier", ("frontier.csv",)),
+    "anytime": ("an anytime curve", ("anytime.csv",)),
     "benchmark": ("a benchmark", ("benchmark.json",)),
     "train": ("a training run", ("config.json", "checkpoint.pt")),
 }
 """kind -> (what the messages call it, the files that record it)."""
 FRONTIER_PREFIX = "budget_"
 """A frontier's per-budget experiments: DIR/budget_<B>/ (`budget_folder`)."""
+ANYTIME_PREFIX = "sim_budget_"
+"""An anytime curve's per-budget experiments: DIR/sim_budget_<N>/ (`sim_budget_folder`)."""
 
 _HELD: set[int] = set()
 """Descriptors of the locks this process holds (closed by `forget_locks_in_child`)."""
@@ -73,13 +77,14 @@ def folder_kinds(out) -> dict[str, str]:
         for name in files:
             if (out / name).is_file():
                 found.setdefault(kind, name)
-    try:
-        budgets = sorted(p.name for p in out.iterdir()
-                         if p.name.startswith(FRONTIER_PREFIX) and p.is_dir())
-    except OSError:
-        budgets = []
-    if budgets:
-        found.setdefault("frontier", budgets[0] + "/")
+    for kind, prefix in (("frontier", FRONTIER_PREFIX), ("anytime", ANYTIME_PREFIX)):
+        try:
+            subs = sorted(p.name for p in out.iterdir()
+                          if p.name.startswith(prefix) and p.is_dir())
+        except OSError:
+            subs = []
+        if subs:
+            found.setdefault(kind, subs[0] + "/")
     if not found:
         noted = _read_record(out / LOCK_NAME).get("kind")
         if noted in KINDS:
@@ -249,6 +254,11 @@ def design_name(key: tuple) -> str:
 def budget_folder(out: Path, budget) -> Path:
     """The sub-experiment of one budget: DIR/budget_<B> (DIR/budget_existing)."""
     return Path(out) / f"{FRONTIER_PREFIX}{budget}"
+
+
+def sim_budget_folder(out: Path, n: int) -> Path:
+    """The sub-experiment of one simulation budget: DIR/sim_budget_<N>."""
+    return Path(out) / f"{ANYTIME_PREFIX}{int(n)}"
 
 
 def sha256_file(path) -> str:

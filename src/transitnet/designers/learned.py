@@ -99,7 +99,9 @@ def tree_search_design(city: City, config: DesignConfig, seed: int):
     net, info = search.run()
     net, info["lengthened_routes"] = _obey_min_nodes(city, config, net, seed)
     info.update(policy=str(opened.path), policy_sha256=opened.sha256, sim_seed=sim_seed)
-    net.design_info = {"simulations": int(info["simulations"])}
+    net.design_info = {"simulations": int(info["simulations"]), "forwards": int(info["forwards"]),
+                       "moves": int(info["moves"]),
+                       "simulations_per_move": int(info["simulations_per_move"])}
     return net, info
 
 

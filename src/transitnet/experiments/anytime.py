@@ -147,6 +147,8 @@ def plot_anytime(rows: list[dict], path, *, city: str = "") -> bool:
     """Per configuration: R_final (± sample std) and design time against the budget (log
     axes), one line per searching designer; the designers without a budget as flat lines."""
     from transitnet.experiments.reports import DESIGNER_LABELS, INIT_LABELS
+    from matplotlib.ticker import NullFormatter, NullLocator, ScalarFormatter
+
     from transitnet.outputs.figures import colormap, new_figure, save_png
 
     pts = anytime_points(rows)
@@ -166,7 +168,8 @@ def plot_anytime(rows: list[dict], path, *, city: str = "") -> bool:
             if not ks:
                 continue
             c = cmap(order.index(d) % 10)
-            x = [k[3] for k in ks]
+            nudge = 1.0 + 0.04 * (order.index(d) - (len(order) - 1) / 2)  # bars side by side
+            x = [k[3] * nudge for k in ks]
             ax_r.errorbar(x, [pts[k]["reward"] for k in ks], yerr=[pts[k]["reward_sd"] for k in ks],
                           marker="o", ms=4, capsize=3, color=c, label=DESIGNER_LABELS.get(d, d))
             ax_t.plot(x, [pts[k]["design_s"] for k in ks], marker="o", ms=4, color=c,
@@ -177,10 +180,14 @@ def plot_anytime(rows: list[dict], path, *, city: str = "") -> bool:
                          else cmap((len(order) + j) % 10), label=DESIGNER_LABELS.get(k[2], k[2]))
         for ax in (ax_r, ax_t):
             ax.set_xscale("log")
+            ax.xaxis.set_minor_locator(NullLocator())
             ax.set_xticks(budgets, [str(b) for b in budgets])
+            ax.set_xlim(min(budgets) / 1.5, max(budgets) * 1.5)
             ax.set_xlabel("simulation budget N (fast simulations per design)")
             ax.grid(alpha=0.3)
         ax_t.set_yscale("log")
+        ax_t.yaxis.set_major_formatter(ScalarFormatter())
+        ax_t.yaxis.set_minor_formatter(NullFormatter())
         ax_r.set_title(f"R_final ↑ · α = {a}, {INIT_LABELS.get(init, init)}", fontsize=10)
         ax_t.set_title(f"design wall time (s) · α = {a}, {INIT_LABELS.get(init, init)}",
                        fontsize=10)

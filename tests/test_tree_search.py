@@ -304,3 +304,35 @@ def test_under_a_fleet_budget_every_search_scores_the_budgeted_network(policy, c
         assert budgeted[2].fleet_size <= 6 < free[2].fleet_size
         assert info["r_final"] == pytest.approx(float(budgeted[0]))
         assert float(free[0]) != pytest.approx(float(budgeted[0]))
+
+
+def test_mcts_roots_its_tree_at_the_best_start_draw(policy, city_named):
+    """With random starts and `start_draws` D, the D draws' greedy networks are simulated and
+    the tree grows from the best one's draw; the design is never below any of them."""
+    from transitnet.designers.learned import _open_policy
+    from transitnet.learn.decode import design_with_policy
+    from transitnet.learn.tree_search import TreeSearch
+
+    city = city_named("mandl")
+    cfg = DesignConfig(init="random", alpha=1.0, policy=str(policy), progress=False,
+                       mcts=MCTSConfig(simulations_per_move=4, warmup_samples=1,
+                                       max_evaluations=40, start_draws=3))
+    opened, mask_rule = _open_policy(city, cfg)
+    ts = TreeSearch(opened.loaded.model, opened.city, alpha=1.0, init="random", seed=2,
+                    sim_seed=1002, config=cfg.mcts, mask_rule=mask_rule)
+    net, info = ts.run()
+    seeds = [2] + [int(x) for x in np.random.SeedSequence([2, 0xD1A7]).generate_state(2)]
+    greedy = {s: design_with_policy(opened.loaded, opened.city, alpha=1.0, init="random",
+                                    seed=s, samples=1, sim_seed=1002)[1]["r_final"]
+              for s in seeds}
+    assert info["root_seed"] == max(seeds, key=lambda s: (greedy[s], -seeds.index(s)))
+    assert info["r_final"] >= max(greedy.values()) - 1e-9
+    assert info["warmup_simulations"] <= 3
+    # one draw is the design seed's own: the search as without the setting
+    one = replace(cfg, mcts=replace(cfg.mcts, start_draws=1))
+    plain = replace(cfg, mcts=MCTSConfig(simulations_per_move=4, warmup_samples=1,
+                                         max_evaluations=40))
+    a, info_a = tree_search_design(city, one, 2)
+    b, info_b = tree_search_design(city, plain, 2)
+    assert [r.nodes for r in a.routes] == [r.nodes for r in b.routes]
+    assert info_a["root_seed"] == 2 and info_a["forwards"] == info_b["forwards"]

@@ -41,6 +41,12 @@ class MCTSConfig:
     + λ · the R_final of a greedy policy rollout from it to a complete network (one counted
     fast simulation, while the budget lasts). 0: the critic alone (AlphaTransit's choice: the
     search then simulates only the complete networks its tree reaches, few of the budget)."""
+    start_draws: int = 1
+    """With random starts (`init="random"`), the environment draws the K routes' start nodes,
+    so the tree searches the node choices of one draw. With D > 1, D draws (the design seed's
+    and D − 1 derived env seeds) are each decoded greedily and simulated (counted), and the
+    tree is rooted at the draw whose greedy network scored best. 1: the design seed's draw
+    alone. No effect from the transit centre (nothing is drawn)."""
     dirichlet_alpha: float | None = None
     """Dirichlet noise on the root's priors (AlphaZero uses 0.3); None: no noise."""
     dirichlet_share: float = 0.25

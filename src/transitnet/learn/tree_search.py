@@ -152,6 +152,7 @@ class TreeSearch:
         self._steps_total = None
         self._trie = _Greedy()  # greedy completions, from the state after reset
         self._round_id = 0
+        self.root_seed = self.seed  # the env seed the tree is rooted at (`start_draws`)
 
     # ----- the network ------------------------------------------------------------------------
     def _evaluate(self, env: RouteDesignEnv) -> float | None:
@@ -176,7 +177,7 @@ class TreeSearch:
         return r
 
     # ----- warm-up: the policy's own episodes calibrate the critic ------------------------------
-    def _episode(self, greedy: bool) -> None:
+    def _episode(self, greedy: bool) -> float | None:
         env = self.env.clone()
         states, trail = [], [self._trie]
         while not env.builder.done:
@@ -193,6 +194,33 @@ class TreeSearch:
             total = len(states)
             self._steps_total = total
             self.calibration.add([(v, i / total) for i, v in enumerate(states)], r)
+        return r
+
+    def _choose_start_draw(self) -> None:
+        """Reset the root environment at the design seed — or, with `start_draws` D > 1 and
+        random starts, at the best of D start draws by their greedy networks' R_final — and
+        decode the root's greedy episode (the first warm-up; its path fills the trie)."""
+        draws = max(int(self.cfg.start_draws), 1)
+        if draws == 1 or self.env.init != "random":
+            self.env.reset(seed=self.seed)
+            self._episode(greedy=True)
+            return
+        more = np.random.SeedSequence([self.seed, 0xD1A7]).generate_state(draws - 1)
+        best = None
+        for s in [self.seed] + [int(x) for x in more]:
+            cap = self.cfg.max_evaluations
+            if cap is not None and self.simulations >= cap:
+                break
+            self.env.reset(seed=s)
+            self._trie = _Greedy()
+            r = self._episode(greedy=True)
+            r = -math.inf if r is None else r
+            if best is None or r > best[0]:
+                best = (r, s, self._trie)
+        _, seed, trie = best
+        self.env.reset(seed=seed)
+        self._trie = trie
+        self.root_seed = seed
 
     @staticmethod
     def _record(trail: list[_Greedy], env: RouteDesignEnv) -> None:
@@ -394,9 +422,9 @@ class TreeSearch:
         was_training = self.model.training
         self.model.eval()
         try:
-            self.env.reset(seed=self.seed)
-            for i in range(max(int(self.cfg.warmup_samples), 1)):
-                self._episode(greedy=(i == 0))
+            self._choose_start_draw()
+            for i in range(1, max(int(self.cfg.warmup_samples), 1)):
+                self._episode(greedy=False)
             warm = self.simulations
             per_move = self.cfg.moves_for(self.env.n_routes, self.env.max_nodes)
             root = _Node(prior=1.0, env=self.env.clone(), trie=self._trie)
@@ -431,6 +459,6 @@ class TreeSearch:
         path_key = tuple(tuple(r) for r in root.env.builder.routes) if root.env else None
         return net, {"r_final": r_final, "simulations": self.simulations,
                      "warmup_simulations": warm, "moves": moves, "forwards": self.pv.forwards,
-                     "simulations_per_move": per_move,
+                     "simulations_per_move": per_move, "root_seed": int(self.root_seed),
                      "tree_path_r_final": self.evaluated.get(path_key),
                      "valid": bool(valid), "design_s": time.perf_counter() - t0}

@@ -183,3 +183,21 @@ def test_several_budgets_draw_the_anytime_curve(policy, tmp_path, data_dir):
                             + ["--out", str(tmp_path / "bad")])
         assert bad.exit_code == 2 and message in bad.output, (extra, bad.output)
         assert not (tmp_path / "bad").exists()
+
+
+def test_the_tree_search_settings_are_part_of_the_fingerprint(policy, tmp_path, data_dir):
+    out = tmp_path / "m"
+    args = BASE + ["--designers", "mcts", "--designs", "1", "--policy", str(policy),
+                   "--sim-budget", "12"]
+    res = runner.invoke(app, args + ["--mcts-start-draws", "2", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    fp = json.loads((out / "experiment.json").read_text())
+    assert fp["mcts_config"]["start_draws"] == 2 and "max_evaluations" not in fp["mcts_config"]
+    info = json.loads(next((out / "design_info").glob("mcts__*.json")).read_text())
+    assert info["simulations"] <= 12
+    other = runner.invoke(app, args + ["--out", str(out)])  # D = 1 now: another experiment
+    assert other.exit_code == 2 and "start_draws" in other.output, other.output
+    bad = runner.invoke(app, BASE + ["--designers", "genetic", "--sim-budget", "30",
+                                     "--mcts-start-draws", "3", "--out", str(tmp_path / "b")])
+    assert bad.exit_code == 2 and "no mcts in --designers" in bad.output
+    assert not (tmp_path / "b").exists()

@@ -65,6 +65,10 @@ def experiment_cmd(
             "for all; sets --ga-evaluations N and --learned-samples ⌊N / K⌋; several "
             "(--sim-budget 500 2000 8000) run one experiment each in OUT/sim_budget_<N>/ and "
             "draw the anytime curve (OUT/anytime.md, anytime.png)"),
+        mcts_start_draws: int = typer.Option(
+            1, "--mcts-start-draws", help="mcts with random starts: root the tree at the best "
+            "of D start draws by their greedy networks (D counted simulations; 1: the design "
+            "seed's draw)"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design with every designer, evaluate every design, write results.csv, summary.md, figures.
 
@@ -105,7 +109,7 @@ def experiment_cmd(
         eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
         policy=policy, policies=policies, train_episodes=train_episodes,
-        learned_samples=learned_samples,
+        learned_samples=learned_samples, mcts_start_draws=mcts_start_draws,
         sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None)
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path

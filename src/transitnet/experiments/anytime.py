@@ -50,8 +50,8 @@ def plan_anytime(out: Path, settings: ExperimentSettings,
     runs = [(n, sim_budget_folder(out, n), replace(settings, designers=search, sim_budget=n))
             for n in budgets]
     if fixed:
-        st = replace(settings, designers=fixed, sim_budget=None,
-                     ga_seconds=60.0)  # (no genetic designer there: not used)
+        st = replace(settings, designers=fixed, sim_budget=None, mcts_start_draws=1,
+                     ga_seconds=60.0)  # (no genetic designer, no mcts there: not used)
         if not any(d in LEARNED_DESIGNERS for d in fixed):  # the policy is the searchers'
             st = replace(st, policy=None, policies=None, train_episodes=None)
         runs.append((None, Path(out) / FIXED_FOLDER, st))

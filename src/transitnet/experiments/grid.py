@@ -78,6 +78,8 @@ class ExperimentSettings:
     """`--sim-budget N`: the fast simulations one design of a searching designer may use
     (`SEARCH_DESIGNERS`), counted the same way for all: genetic's evaluations, best-of-N's
     ⌊N / K⌋ networks × K route ends, mcts's complete networks (`with_sim_budget`)."""
+    mcts_start_draws: int = 1
+    """`--mcts-start-draws D`: `MCTSConfig.start_draws` of the mcts designs."""
     trained_policies: str | None = None
     """Where `--train-episodes` trains when no --policies is given (None: OUT/policies; the
     frontier's budget folders share the top folder's)."""
@@ -120,6 +122,13 @@ class ExperimentSettings:
         return GAConfig(time_budget_s=float(self.ga_seconds), max_evaluations=self.ga_evaluations,
                         population=int(self.ga_population))
 
+    def mcts_config(self):
+        """The `MCTSConfig` of the mcts designs (budget from these settings)."""
+        from transitnet.designers.base import MCTSConfig
+
+        return MCTSConfig(max_evaluations=self.sim_budget,
+                          start_draws=int(self.mcts_start_draws))
+
     def fingerprint(self, city=None) -> dict:
         """Everything that fixes what a row means (a resumed run must match it exactly).
 
@@ -152,6 +161,11 @@ class ExperimentSettings:
                 "sim_config": sim,
                 "reward": self.reward.to_dict(),
                 **({"sim_budget": int(self.sim_budget)} if self.sim_budget is not None else {}),
+                # the tree search's settings (its budget is sim_budget's)
+                **({"mcts_config": json_safe({k: v for k, v in
+                                              asdict(self.mcts_config()).items()
+                                              if k != "max_evaluations"})}
+                   if "mcts" in self.designers else {}),
                 **({"fleet_budget": {"spec": self.fleet_budget,
                                      "vehicles": {fmt_alpha(a): self.budget_at(city, a)
                                                   for a in self.alphas}
@@ -255,6 +269,9 @@ def check_settings(settings: ExperimentSettings) -> None:
         raise TransitnetError("--ga-seconds inf needs --ga-evaluations N (or --sim-budget N): "
                               "every genetic budget must be finite")
     check_count("the genetic population", settings.ga_population, 2, MAX_POPULATION)
+    check_count("--mcts-start-draws", settings.mcts_start_draws, 1, 1000)
+    if settings.mcts_start_draws != 1 and "mcts" not in settings.designers:
+        raise TransitnetError("--mcts-start-draws: no mcts in --designers")
     if not isinstance(settings.reward, RewardConfig):
         raise TransitnetError(f"reward settings must be a RewardConfig, got "
                               f"{type(settings.reward).__name__}")

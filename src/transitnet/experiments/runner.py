@@ -137,9 +137,7 @@ def _learned_design_options(settings: ExperimentSettings, job: Job) -> dict:
         if float(alpha) == float(job.alpha) and init == job.init:
             options = {"policy": str(path), "samples": settings.learned_samples}
             if job.designer == "mcts":
-                from transitnet.designers.base import MCTSConfig
-
-                options["mcts"] = MCTSConfig(max_evaluations=settings.sim_budget)
+                options["mcts"] = settings.mcts_config()
             return options
     raise TransitnetError(f"no policy resolved for {job.name} (run it through run_experiment)")
 

@@ -53,6 +53,7 @@ def test_every_searching_designer_obeys_one_budget(policy, tmp_path, data_dir):
     fp = json.loads((out / "experiment.json").read_text())
     assert fp["sim_budget"] == 40 and fp["ga_budget"]["evaluations"] == 40
     assert fp["learned"]["best_of_n_samples"] == 6
+    assert "mcts_config" not in fp  # mcts at its defaults: a folder from before resumes
     info = json.loads(next((out / "design_info").glob("mcts__*s0.json")).read_text())
     assert info["simulations"] == used[("mcts", "0")]
     # a resume reads the counts back (the designs are not made again)

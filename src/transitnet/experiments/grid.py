@@ -129,6 +129,14 @@ class ExperimentSettings:
         return MCTSConfig(max_evaluations=self.sim_budget,
                           start_draws=int(self.mcts_start_draws))
 
+    def _mcts_settings(self) -> dict:
+        """The mcts settings that differ from `MCTSConfig`'s defaults (budget aside)."""
+        from transitnet.designers.base import MCTSConfig
+
+        default = asdict(MCTSConfig())
+        return json_safe({k: v for k, v in asdict(self.mcts_config()).items()
+                          if k != "max_evaluations" and v != default[k]})
+
     def fingerprint(self, city=None) -> dict:
         """Everything that fixes what a row means (a resumed run must match it exactly).
 
@@ -161,11 +169,10 @@ class ExperimentSettings:
                 "sim_config": sim,
                 "reward": self.reward.to_dict(),
                 **({"sim_budget": int(self.sim_budget)} if self.sim_budget is not None else {}),
-                # the tree search's settings (its budget is sim_budget's)
-                **({"mcts_config": json_safe({k: v for k, v in
-                                              asdict(self.mcts_config()).items()
-                                              if k != "max_evaluations"})}
-                   if "mcts" in self.designers else {}),
+                # the tree search's settings (its budget is sim_budget's); absent at their
+                # defaults, so a folder written before they were recorded resumes
+                **({"mcts_config": self._mcts_settings()}
+                   if "mcts" in self.designers and self._mcts_settings() else {}),
                 **({"fleet_budget": {"spec": self.fleet_budget,
                                      "vehicles": {fmt_alpha(a): self.budget_at(city, a)
                                                   for a in self.alphas}

@@ -202,3 +202,22 @@ def test_the_tree_search_settings_are_part_of_the_fingerprint(policy, tmp_path, 
                                      "--mcts-start-draws", "3", "--out", str(tmp_path / "b")])
     assert bad.exit_code == 2 and "no mcts in --designers" in bad.output
     assert not (tmp_path / "b").exists()
+
+
+def test_a_frontier_at_a_simulation_budget_runs_and_resumes(tmp_path, data_dir):
+    """`--sim-budget N --fleet-budget B1 B2` with the real network: its real-world-only run
+    (budget_existing) is not refused for a budget it does not use, and a rerun resumes (the
+    pre-checks fingerprint the sub-experiments with their budget applied, as they were run)."""
+    out = tmp_path / "fr"
+    args = ["experiment", "--city", "bloomington", "--alpha", "1.0", "--init", "random",
+            "--designs", "1", "--designers", "real_world,genetic", "--eval-mode", "fast",
+            "--no-maps", "--sim-budget", "30", "--fleet-budget", "20", "30", "--out", str(out)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert {r["designer"] for r in _rows(out / "budget_existing")} == {"real_world"}
+    assert [int(r["simulations"]) for r in _rows(out / "budget_20")
+            if r["designer"] == "genetic"] == [30]
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("designs/*.json")}
+    again = runner.invoke(app, args)
+    assert again.exit_code == 0, again.output
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("designs/*.json")} == stamps

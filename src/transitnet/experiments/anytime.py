@@ -17,9 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from transitnet.errors import TransitnetError
-from transitnet.experiments.grid import (SEARCH_DESIGNERS, ExperimentSettings, check_budget,
-                                         check_settings)
-from transitnet.experiments.learned import LEARNED_DESIGNERS
+from transitnet.experiments.grid import SEARCH_DESIGNERS, ExperimentSettings, check_settings
 from transitnet.experiments.run_folder import (check_kind, check_out_folder, claim,
                                                sim_budget_folder)
 
@@ -50,11 +48,7 @@ def plan_anytime(out: Path, settings: ExperimentSettings,
     runs = [(n, sim_budget_folder(out, n), replace(settings, designers=search, sim_budget=n))
             for n in budgets]
     if fixed:
-        st = replace(settings, designers=fixed, sim_budget=None, mcts_start_draws=1,
-                     ga_seconds=60.0)  # (no genetic designer, no mcts there: not used)
-        if not any(d in LEARNED_DESIGNERS for d in fixed):  # the policy is the searchers'
-            st = replace(st, policy=None, policies=None, train_episodes=None)
-        runs.append((None, Path(out) / FIXED_FOLDER, st))
+        runs.append((None, Path(out) / FIXED_FOLDER, settings.only(fixed)))
     for _, _, st in runs:
         check_settings(st)
     return runs
@@ -63,8 +57,7 @@ def plan_anytime(out: Path, settings: ExperimentSettings,
 def run_anytime(out_dir, settings: ExperimentSettings, budgets, *, console=None) -> list[dict]:
     """Run (or resume) the sub-experiments of `plan_anytime`, then write anytime.csv/.md/.png."""
     from transitnet.env.design_env import resolve_city
-    from transitnet.experiments import learned
-    from transitnet.experiments.runner import check_resume, run_experiment
+    from transitnet.experiments.runner import check_sub_experiment, run_experiment
 
     out = Path(out_dir)
     check_out_folder(out)
@@ -72,13 +65,7 @@ def run_anytime(out_dir, settings: ExperimentSettings, budgets, *, console=None)
     runs = plan_anytime(out, settings, budgets)
     city = resolve_city(settings.city)
     for _, sub, st in runs:  # every sub-experiment checked before the first folder is written
-        check_budget(st, city)
-        st = st.with_sim_budget(city)
-        check_kind(sub, "experiment")
-        if (sub / "experiment.json").is_file():
-            check_resume(sub / "experiment.json", st.fingerprint(city), sub)
-        if learned.uses_learned(st):
-            learned.check_policy_files(learned.plan_policies(st, city, sub))
+        check_sub_experiment(sub, st, city)
     with claim(out, "anytime"):
         rows = []
         for n, sub, st in runs:

@@ -86,6 +86,23 @@ class ExperimentSettings:
     learned_policy_files: tuple = ()
     """((α, init, policy path), ...): resolved by `run_experiment` before the designs run."""
 
+    def only(self, designers) -> "ExperimentSettings":
+        """These settings for a sub-experiment of `designers` alone (a frontier's real-network
+        run, an anytime curve's designers without a budget): the simulation budget and the
+        tree search's settings dropped when none of them searches, the policy options when
+        none is learned — settings they do not use must not refuse them."""
+        from transitnet.experiments.learned import LEARNED_DESIGNERS
+
+        designers = tuple(designers)
+        st = replace(self, designers=designers)
+        if not any(d in SEARCH_DESIGNERS for d in designers):
+            ga_seconds = (60.0 if math.isinf(float(self.ga_seconds))
+                          and self.ga_evaluations is None else self.ga_seconds)
+            st = replace(st, sim_budget=None, mcts_start_draws=1, ga_seconds=ga_seconds)
+        if not any(d in LEARNED_DESIGNERS for d in designers):
+            st = replace(st, policy=None, policies=None, train_episodes=None)
+        return st
+
     def with_sim_budget(self, city) -> "ExperimentSettings":
         """These settings with `sim_budget` turned into each searching designer's own form:
         `ga_evaluations` = N, `learned_samples` = ⌊N / K⌋ (K = the city's routes; mcts reads

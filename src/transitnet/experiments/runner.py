@@ -379,6 +379,22 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
 # ----------------------------------------------------------------------------------------------
 # the cost–service frontier: one experiment per fleet budget
 # ----------------------------------------------------------------------------------------------
+def check_sub_experiment(sub: Path, settings: ExperimentSettings, city) -> None:
+    """What `run_experiment(sub, settings)` would refuse, refused before a frontier or an
+    anytime curve writes its first sub-folder: a bad fleet budget, a folder of another kind, a
+    resume with changed settings (fingerprinted as the run will be, its budget applied), a
+    damaged policy file."""
+    from transitnet.experiments import learned
+
+    check_budget(settings, city)
+    check_kind(sub, "experiment")
+    if (sub / "experiment.json").is_file():
+        check_resume(sub / "experiment.json", settings.with_sim_budget(city).fingerprint(city),
+                     sub)
+    if learned.uses_learned(settings):
+        learned.check_policy_files(learned.plan_policies(settings, city, sub))
+
+
 def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None) -> list[dict]:
     """Run (or resume) one experiment per fleet budget, each in `budget_folder(out, B)` with
     every guarantee of `run_experiment`, then write the frontier of all of them into DIR:
@@ -405,18 +421,10 @@ def run_frontier(out_dir, settings: ExperimentSettings, budgets, *, console=None
         settings = replace(settings, trained_policies=str(out / "policies"))
     runs = [(b, replace(settings, fleet_budget=b)) for b in budgets]
     if "real_world" in settings.designers and EXISTING_BUDGET not in budgets:
-        runs.append((EXISTING_BUDGET, replace(settings, fleet_budget=EXISTING_BUDGET,
-                                              designers=("real_world",))))
-    from transitnet.experiments import learned
-
+        runs.append((EXISTING_BUDGET, replace(settings.only(("real_world",)),
+                                              fleet_budget=EXISTING_BUDGET)))
     for b, st in runs:  # every budget checked before the first folder is written
-        check_budget(st, city)
-        sub = budget_folder(out, b)
-        check_kind(sub, "experiment")
-        if (sub / "experiment.json").is_file():  # a changed setting: refused before budget 1 runs
-            check_resume(sub / "experiment.json", st.fingerprint(city), sub)
-        if learned.uses_learned(st):
-            learned.check_policy_files(learned.plan_policies(st, city, sub))
+        check_sub_experiment(budget_folder(out, b), st, city)
     with claim(out, "frontier"):  # the top folder too: one frontier at a time writes its files
         all_rows = []
         for b, st in runs:

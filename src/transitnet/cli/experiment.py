@@ -114,10 +114,10 @@ def experiment_cmd(
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 
-    if budgets:
+    if len(budgets) == 1:  # one budget: a plain experiment (or anytime curve) under it
         from dataclasses import replace
 
-        settings = replace(settings, fleet_budget=budgets[0] if len(budgets) == 1 else None)
+        settings = replace(settings, fleet_budget=budgets[0])
     if len(sim_budgets) > 1:  # the anytime curve
         from transitnet.experiments.anytime import run_anytime
 

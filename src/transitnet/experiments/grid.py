@@ -168,6 +168,7 @@ class ExperimentSettings:
                            ("cost_per_vehicle_km", 0.0)):
             if k in sim and sim[k] == default:
                 sim.pop(k)
+        mcts = self._mcts_settings() if "mcts" in self.designers else {}
         return {"transitnet_version": __version__,
                 "city": (city_fingerprint(city, self.city) if city is not None
                          else {"name": self.city}),
@@ -188,8 +189,7 @@ class ExperimentSettings:
                 **({"sim_budget": int(self.sim_budget)} if self.sim_budget is not None else {}),
                 # the tree search's settings (its budget is sim_budget's); absent at their
                 # defaults, so a folder written before they were recorded resumes
-                **({"mcts_config": self._mcts_settings()}
-                   if "mcts" in self.designers and self._mcts_settings() else {}),
+                **({"mcts_config": mcts} if mcts else {}),
                 **({"fleet_budget": {"spec": self.fleet_budget,
                                      "vehicles": {fmt_alpha(a): self.budget_at(city, a)
                                                   for a in self.alphas}

@@ -206,9 +206,8 @@ class TreeSearch:
             self._episode(greedy=True)
             return
         more = np.random.SeedSequence([self.seed, 0xD1A7]).generate_state(draws - 1)
-        best = None
+        best, cap = None, self.cfg.max_evaluations
         for s in [self.seed] + [int(x) for x in more]:
-            cap = self.cfg.max_evaluations
             if cap is not None and self.simulations >= cap:
                 break
             self.env.reset(seed=s)

@@ -35,7 +35,14 @@ def experiment_cmd(
             "or no time limit when --ga-evaluations is given (designs that repeat exactly)"),
         ga_evaluations: Optional[int] = typer.Option(None, "--ga-evaluations",
                                                      help="genetic-algorithm simulation budget per design"),
-        jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes"),
+        jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes (with "
+                                 "--backend ray and no --ray-address: the local cluster's CPUs)"),
+        backend: str = typer.Option("local", "--backend", help="local (a process pool of "
+                                    "--jobs workers) or ray (every design a Ray task; needs "
+                                    "pip install 'transitnet[ray]')"),
+        ray_address: Optional[str] = typer.Option(
+            None, "--ray-address", help="with --backend ray: the cluster to join (HOST:PORT, "
+            "ray://HOST:10001 or auto); default: start a local one"),
         maps: bool = typer.Option(True, "--maps/--no-maps", help="draw a map of every design"),
         link_times: LinkTimes = "congested",
         bus_queueing: BusQueueing = True,
@@ -108,6 +115,7 @@ def experiment_cmd(
         n_designs=designs, designers=tuple(d.strip() for d in designers.split(",") if d.strip()),
         eval_mode=eval_mode, sim_seeds=tuple(seeds), ga_seconds=ga_seconds,
         ga_evaluations=ga_evaluations, maps=maps, jobs=jobs, sim=sim,
+        backend=backend, ray_address=ray_address,
         policy=policy, policies=policies, train_episodes=train_episodes,
         learned_samples=learned_samples, mcts_start_draws=mcts_start_draws,
         sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None)

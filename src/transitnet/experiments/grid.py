@@ -57,6 +57,11 @@ class ExperimentSettings:
     maps: bool = True
     jobs: int = 1
     progress: bool = True
+    backend: str = "local"
+    """`--backend local|ray`: where the designs run (`pool` or `ray_backend`); not part of the
+    fingerprint, because a row does not depend on it."""
+    ray_address: str | None = None
+    """`--ray-address ADDR`: the Ray cluster to join (None: start a local one with `jobs` CPUs)."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Simulation settings of the evaluation (and of the genetic designer's objective)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -197,6 +202,16 @@ class ExperimentSettings:
                    if self.fleet_budget is not None else {})}
 
 
+def check_backend(backend: str, ray_address: str | None) -> None:
+    """--backend is local or ray; --ray-address only with ray (one line each)."""
+    from transitnet.experiments.ray_backend import BACKENDS
+
+    if backend not in BACKENDS:
+        raise TransitnetError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and backend != "ray":
+        raise TransitnetError("--ray-address needs --backend ray")
+
+
 @dataclass(frozen=True)
 class Job:
     designer: str
@@ -270,6 +285,7 @@ def check_settings(settings: ExperimentSettings) -> None:
     for seed in settings.sim_seeds:
         scenario_check("--sim-seed", lambda: validate_evaluation_seed(seed))
     check_count("--jobs", settings.jobs, 1, MAX_JOBS)
+    check_backend(settings.backend, settings.ray_address)
     # every genetic budget is finite and stated: at most a week, at most 10^8 simulations
     gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)
     if settings.ga_evaluations is not None:

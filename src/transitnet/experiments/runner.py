@@ -123,7 +123,8 @@ def design_config_for(settings: ExperimentSettings, job: Job):
     return DesignConfig(init=init, alpha=float(job.alpha), sim_mode="fast",
                         sim_config=settings.sim, reward=settings.reward,
                         ga=settings.genetic_config(),
-                        progress=settings.progress and settings.jobs == 1,
+                        progress=(settings.progress and settings.jobs == 1
+                                  and settings.backend == "local"),
                         **_learned_design_options(settings, job))
 
 
@@ -223,6 +224,72 @@ def _worker(args):
     return job, run_job(resolve_city(settings.city), settings, job, Path(out))
 
 
+def _job_files(job: Job) -> list[str]:
+    """The files of a design a resumed task takes with it (its info, then its design)."""
+    return [f"{DESIGN_INFO_FOLDER}/{job.name}.json", f"designs/{job.name}.json"]
+
+
+def _file_order(rel: str) -> int:
+    """The driver writes a task's design info, then its design, then anything else (its map),
+    so that a design file found on resume always has its info beside it."""
+    return 0 if rel.startswith(DESIGN_INFO_FOLDER + "/") else 1 if rel.startswith("designs/") else 2
+
+
+def _eval_link_tables(city, settings: ExperimentSettings) -> dict:
+    """The fast evaluation's car link tables of the grid (α × simulation seed), computed here
+    once and sent to the cluster with the city (the searches' own tables are cached per node)."""
+    from transitnet.sim.linktable import table_entry
+
+    if settings.eval_mode != "fast" or settings.sim.link_times != "uxsim":
+        return {}
+    return dict(table_entry(city, a, s, settings.sim_at(city, a))
+                for a in settings.alphas for s in settings.sim_seeds)
+
+
+def _run_on_ray(todo: list, city, settings: ExperimentSettings, out: Path, record,
+                console) -> None:
+    """The jobs as Ray tasks (`ray_backend`): each designs and evaluates on a worker, the
+    driver writes what it returns and records its row."""
+    from transitnet.experiments import ray_backend as rb
+
+    shared = {"city": city, "settings": settings, "tables": _eval_link_tables(city, settings),
+              "policies": {str(p): Path(p).read_bytes()
+                           for _, _, p in settings.learned_policy_files}}
+    tasks = [(job, rb.read_files(out, _job_files(job))) for job in todo]
+
+    def on_result(job: Job, row: dict, files: dict) -> None:
+        rb.place_files(out, files)
+        record(job, row)
+
+    rb.run_tasks(tasks, _ray_task, shared=shared, record=on_result,
+                 labels=[j.name for j in todo], console=console)
+
+
+def _ray_task(shared: dict, task):
+    """One job on a Ray worker: its design made (or the one sent re-read) and evaluated in a
+    temporary folder; returns the row and the bytes of the files the driver does not hold."""
+    from transitnet.experiments import ray_backend as rb
+    from transitnet.experiments.learned import LEARNED_DESIGNERS
+    from transitnet.sim.linktable import preload
+
+    job, existing = task
+    settings, city = shared["settings"], shared["city"]
+    if shared["policies"]:
+        here = rb.node_policy_files(shared["policies"])
+        settings = replace(settings, learned_policy_files=tuple(
+            (a, i, here[str(p)]) for a, i, p in settings.learned_policy_files))
+    if job.designer in LEARNED_DESIGNERS:
+        rb.one_torch_thread()
+    preload(shared["tables"])
+    with rb.task_folder() as d:
+        folder = Path(d)
+        rb.place_files(folder, existing)
+        row = run_job(city, settings, job, folder)
+        files = rb.written_files(folder)
+    new = {k: files[k] for k in sorted(files, key=_file_order) if existing.get(k) != files[k]}
+    return job, row, new
+
+
 # ----------------------------------------------------------------------------------------------
 # the experiment
 # ----------------------------------------------------------------------------------------------
@@ -253,6 +320,14 @@ def run_experiment(out_dir, settings: ExperimentSettings | None = None, *, conso
     check_budget(settings, city)
     settings = settings.with_sim_budget(city)
     fp = settings.fingerprint(city)
+    if settings.backend == "ray":  # joined (and every node's transitnet checked) before any write
+        from transitnet.experiments.ray_backend import connect
+
+        line = connect(settings.ray_address, settings.jobs)
+        if console is not None:
+            from transitnet.outputs.console_text import plain
+
+            console.print(plain(line), highlight=False)
     from transitnet.experiments import learned
 
     policy_plan = learned.plan_policies(settings, city, out) if learned.uses_learned(settings) \
@@ -355,7 +430,9 @@ def _run_locked(out: Path, settings: ExperimentSettings, city, fp: dict, console
         say(f"  {job.name}: R_final {row['reward']:.3f}  service {row.get('service_rate', 0):.1f}%"
             f"  ({row['design_s']:.1f} s design, {row['eval_s']:.1f} s eval)")
 
-    if settings.jobs == 1 or len(todo) <= 1:
+    if settings.backend == "ray":
+        _run_on_ray(todo, city, settings, out, record, console)
+    elif settings.jobs == 1 or len(todo) <= 1:
         try:
             for job in todo:
                 record(job, run_job(city, settings, job, out))

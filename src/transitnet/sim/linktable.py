@@ -147,5 +147,20 @@ def car_link_table(city, alpha: float, seed: int, config: SimConfig = SimConfig(
     return out
 
 
+def table_entry(city, alpha: float, seed: int, config: SimConfig = SimConfig()):
+    """(key, (table, bin_s)) of a scenario's table, for another process's `preload` (the Ray
+    backend sends the tables of an experiment's evaluations once)."""
+    return _key(city, alpha, seed, config), car_link_table(city, alpha, seed, config)
+
+
+def preload(entries: dict) -> None:
+    """Put tables computed elsewhere (`table_entry`) into this process's memory cache."""
+    for key, value in entries.items():
+        if key not in _MEM:
+            _MEM[key] = value
+            while len(_MEM) > _MEM_MAX:
+                _MEM.popitem(last=False)
+
+
 def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(name)) or "city"

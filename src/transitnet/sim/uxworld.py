@@ -27,11 +27,17 @@ def cpp_available() -> bool:
 
 def build_world(city, config: SimConfig, *, cpp: bool, seed: int, tmax: float | None = None,
                 name: str = "transitnet"):
-    """A UXsim World with the city's nodes and both directions of every link."""
+    """A UXsim World with the city's nodes and both directions of every link.
+
+    UXsim's World sets matplotlib's global font family when it is made; that is undone here
+    (`rc_context`), else every figure drawn later in the process changed its font, and an
+    experiment's maps differed with whether a UXsim run had come first in their process."""
+    import matplotlib
     import uxsim
 
     tmax = config.horizon_s if tmax is None else tmax
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
+            matplotlib.rc_context():
         warnings.simplefilter("ignore")
         W = uxsim.World(name=name, deltan=config.delta_n, reaction_time=config.reaction_time_s,
                         tmax=tmax, print_mode=0, save_mode=0, show_mode=0, show_progress=0,

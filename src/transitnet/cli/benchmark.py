@@ -33,6 +33,14 @@ def benchmark_cmd(
                                                    help="route sets scored per instance and seed"),
         population: Optional[int] = typer.Option(None, "--population",
                                                  help="population (default 16 GA, 60 NSGA-II)"),
+        jobs: int = typer.Option(1, "--jobs", help="runs in parallel processes (with --backend "
+                                 "ray and no --ray-address: the local cluster's CPUs)"),
+        backend: str = typer.Option("local", "--backend", help="local or ray (every instance "
+                                    "× designer × seed a Ray task; pip install "
+                                    "'transitnet[ray]')"),
+        ray_address: Optional[str] = typer.Option(
+            None, "--ray-address", help="with --backend ray: the cluster to join (HOST:PORT, "
+            "ray://HOST:10001 or auto); default: start a local one"),
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design on Mandl/Mumford0–3 with the literature's static objective; tables beside the
     best published values, route sets (JSON + Mumford text), fronts (CSV + figure)."""
@@ -54,7 +62,8 @@ def benchmark_cmd(
 
         torch.set_num_threads(1)  # the route chooser trains: one thread, the results repeat
     console = Console(stderr=True)
-    run_benchmark(out, settings, log=lambda m: console.print(plain(m), highlight=False))
+    run_benchmark(out, settings, log=lambda m: console.print(plain(m), highlight=False),
+                  jobs=jobs, backend=backend, ray_address=ray_address, console=console)
     from pathlib import Path
 
     typer.echo((Path(out) / "summary.md").read_text())

@@ -544,8 +544,19 @@ def write_tables(out: Path, settings: BenchmarkSettings, records: list[dict]) ->
 # ----------------------------------------------------------------------------------------------
 # the command
 # ----------------------------------------------------------------------------------------------
-def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print) -> list[dict]:
-    """Run (or resume) the benchmark into `out_dir`; returns the run records in plan order."""
+def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print, jobs: int = 1,
+                  backend: str = "local", ray_address: str | None = None,
+                  console=None) -> list[dict]:
+    """Run (or resume) the benchmark into `out_dir`; returns the run records in plan order.
+
+    `jobs` > 1 runs the runs in a process pool; `backend="ray"` runs each (instance, designer,
+    seed) as a Ray task (`ray_backend`: the driver alone writes DIR), on the cluster at
+    `ray_address` or on a local one of `jobs` CPUs."""
+    from transitnet.data.limits import MAX_JOBS, check_count
+    from transitnet.experiments.grid import check_backend
+
+    check_count("--jobs", jobs, 1, MAX_JOBS)
+    check_backend(backend, ray_address)
     out = Path(out_dir)
     check_out_folder(out)
     check_kind(out, "benchmark")  # an experiment's or training run's folder is not touched
@@ -554,6 +565,10 @@ def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print) -> list[di
         if c.total_demand <= 0:
             raise TransitnetError(f"{c.name}: no demand, nothing to benchmark")
     fp = fingerprint(settings, cities)
+    if backend == "ray":  # joined and checked before anything is written
+        from transitnet.experiments.ray_backend import connect
+
+        log(connect(ray_address, jobs))
     with claim(out, "benchmark"):
         remove_stale_temp_files(out)
         for sub in ("runs", "routes", "fronts"):
@@ -564,22 +579,78 @@ def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print) -> list[di
             check_fingerprint(meta, fp, out)
         else:
             atomic_write_text(meta, json.dumps(fp, indent=1) + "\n")
-        records: list[dict] = []
-        for inst, designer, seed in settings.plan():
+        plan = settings.plan()
+        done: dict[str, dict] = {}
+        todo = []
+        for inst, designer, seed in plan:
             key = settings.key(inst, designer, seed)
             rec, probs = finished_run(out, key, cities[inst])
             for p in probs:
                 log(p)
             if rec is None:
+                todo.append((inst, designer, seed))
+            else:
+                log(f"{key}: done before, re-evaluated, kept")
+                done[key] = rec
+
+        def record(key: str, rec: dict) -> None:
+            s = next(iter(rec["sets"].values()))["cost"]
+            log(f"{key}: C_p {s['att_min']:.3f}, C_o {s['route_time_min']:.0f}, "
+                f"{rec['evaluations']} evaluations, {rec['wall_s']:.1f} s")
+            done[key] = rec
+            write_tables(out, settings, [done[settings.key(*t)] for t in plan
+                                         if settings.key(*t) in done])
+
+        if not todo and done:
+            write_tables(out, settings, [done[settings.key(*t)] for t in plan])
+        if backend == "ray":
+            from transitnet.experiments import ray_backend as rb
+
+            def placed(key: str, rec: dict, files: dict) -> None:
+                rb.place_files(out, files)  # the run record last: it marks the run finished
+                record(key, rec)
+
+            rb.run_tasks(todo, _ray_run, shared={"settings": settings, "cities": cities},
+                         record=placed, labels=[settings.key(*t) for t in todo],
+                         console=console, what="runs")
+        elif jobs > 1 and len(todo) > 1:
+            from transitnet.experiments.pool import run_pool
+
+            run_pool([(str(out), settings, t) for t in todo], _pool_run, jobs=jobs,
+                     record=record)
+        else:
+            for inst, designer, seed in todo:
+                key = settings.key(inst, designer, seed)
                 log(f"{key}: running ({settings.objective}, budget "
                     f"{settings.budget_s or settings.budget_evals}"
                     f"{' s' if settings.budget_s else ' evaluations'})")
-                rec = run_one(out, settings, cities[inst], inst, designer, seed)
-                s = next(iter(rec["sets"].values()))["cost"]
-                log(f"{key}: C_p {s['att_min']:.3f}, C_o {s['route_time_min']:.0f}, "
-                    f"{rec['evaluations']} evaluations, {rec['wall_s']:.1f} s")
-            else:
-                log(f"{key}: done before, re-evaluated, kept")
-            records.append(rec)
-            write_tables(out, settings, records)
-        return records
+                record(key, run_one(out, settings, cities[inst], inst, designer, seed))
+        return [done[settings.key(*t)] for t in plan]
+
+
+def _pool_run(args):
+    """One run in a `--jobs` worker process (it writes its files; the parent records it)."""
+    out, settings, (inst, designer, seed) = args
+    if designer.startswith("learned"):
+        import torch
+
+        torch.set_num_threads(1)
+    rec = run_one(Path(out), settings, _load(inst), inst, designer, seed)
+    return settings.key(inst, designer, seed), rec
+
+
+def _ray_run(shared: dict, task):
+    """One run as a Ray task: made in a temporary folder on the worker; returns its record and
+    the bytes of its files, the run record last."""
+    from transitnet.experiments import ray_backend as rb
+
+    inst, designer, seed = task
+    settings = shared["settings"]
+    if designer.startswith("learned"):
+        rb.one_torch_thread()
+    with rb.task_folder() as d:
+        folder = Path(d)
+        rec = run_one(folder, settings, shared["cities"][inst], inst, designer, seed)
+        files = rb.written_files(folder)
+    order = sorted(files, key=lambda rel: rel.startswith("runs/"))
+    return settings.key(inst, designer, seed), rec, {k: files[k] for k in order}

@@ -259,6 +259,7 @@ def run_tasks(tasks: list, worker, *, shared: dict, record, labels: list[str],
                         continue
                     record(*result)
                     progress.update(done=1)
+            progress.update(running=0 if not pending else None)
         if interrupted or errors:
             for ref in pending:
                 ray.cancel(ref, force=True)

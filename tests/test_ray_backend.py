@@ -91,7 +91,7 @@ def test_driver_killed_then_resumed_on_ray_loses_nothing(tmp_path, data_dir):
     assert 1 <= len(kept) < 5
     again = _cli(args)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert f"already in" in again.stdout + again.stderr
+    assert "already in" in again.stdout + again.stderr
     res = runner.invoke(app, [*grid, "--out", str(ref)])
     assert res.exit_code == 0, res.output
     assert _rows(out / "results.csv") == _rows(ref / "results.csv")

@@ -203,3 +203,23 @@ def test_summary_table_says_when_cars_were_not_simulated():
     assert cells["fast", True].endswith("not simulated (fast mode)")
     assert cells["uxsim", False].endswith("not simulated (uxsim_cars off)")
     assert "not simulated" not in cells["uxsim", True]
+
+
+def test_uxsim_runs_leave_matplotlibs_settings_alone():
+    """UXsim's analyzer sets matplotlib's global font family (made with the C++ World, or at
+    the Python engine's first step); transitnet undoes it, so a figure drawn after a UXsim run
+    looks like one drawn before (an experiment's maps were in another font when UXsim had run
+    first in their process, and differed between backends)."""
+    import matplotlib
+
+    from transitnet.sim.uxworld import cpp_available
+
+    city = line_city(4)
+    net = RouteNetwork(city, [[0, 1, 2, 3]])
+    before = dict(matplotlib.rcParams)
+    for engine in ("python", "cpp") if cpp_available() else ("python",):
+        build_world(city, SimConfig(), cpp=engine == "cpp", seed=0)
+        evaluate(city, net, alpha=0.3, mode="uxsim", seed=0,
+                 config=SimConfig(uxsim_engine=engine, horizon_s=1200.0,
+                                   demand_start_s=0.0, demand_end_s=600.0))
+        assert dict(matplotlib.rcParams) == before, engine

@@ -90,7 +90,8 @@ def car_only_platoons(city, alpha: float, seed: int, config: SimConfig):
 
 def compute_car_link_table(city, alpha: float, seed: int, config: SimConfig):
     """Run UXsim with cars only and bin the link travel times. Returns (table, bin_s, info)."""
-    from transitnet.sim.uxworld import add_cars, build_world, cpp_available, link_actual_times
+    from transitnet.sim.uxworld import (add_cars, build_world, cpp_available,
+                                        link_actual_times, quiet_uxsim)
 
     bin_s = float(config.table_bin_s)
     n_bins = int(np.ceil(config.horizon_s / bin_s))
@@ -99,8 +100,9 @@ def compute_car_link_table(city, alpha: float, seed: int, config: SimConfig):
     if platoons.n_platoons == 0:
         return np.repeat(ff[:, None], n_bins, axis=1), bin_s, platoons.to_json()
     W = build_world(city, config, cpp=cpp_available(), seed=seed)
-    add_cars(W, platoons)
-    W.exec_simulation()
+    with quiet_uxsim():
+        add_cars(W, platoons)
+        W.exec_simulation()
     tt = link_actual_times(W, 2 * city.n_links)  # (2m, TSIZE)
     dt = float(W.DELTAT)
     steps = tt.shape[1]

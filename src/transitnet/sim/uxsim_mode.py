@@ -25,16 +25,13 @@ passengers and boarding are the shared transit logic; only the mover differs.
 
 from __future__ import annotations
 
-import contextlib
 import heapq
-import io
-import warnings
 
 import numpy as np
 
 from transitnet.sim.passengers import car_platoons, cars_not_simulated
 from transitnet.sim.transit import ALIGHT, BOARD
-from transitnet.sim.uxworld import add_cars, build_world, cpp_available
+from transitnet.sim.uxworld import add_cars, build_world, cpp_available, quiet_uxsim
 
 
 class _EventSink:
@@ -231,8 +228,7 @@ def run_uxsim(sc, state):
                     seed=sc.seed if c.uxsim_random_seed is None else c.uxsim_random_seed)
     sink = _EventSink(state)
     fleet = sc.fleet
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
-        warnings.simplefilter("ignore")
+    with quiet_uxsim():
         lazy = engine == "python"
         if c.uxsim_cars and not lazy:
             add_cars(W, platoons)
@@ -252,8 +248,7 @@ def run_uxsim(sc, state):
     next_car = 0 if (c.uxsim_cars and lazy) else car_t.shape[0]
     try:
         while True:
-            with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
-                warnings.simplefilter("ignore")
+            with quiet_uxsim():
                 t_end = W.T * float(W.DELTAT) + chunk + float(W.DELTAT)
                 while next_car < car_t.shape[0] and car_t[next_car] < t_end:
                     W.addVehicle(car_o[next_car], car_d[next_car], float(car_t[next_car]))

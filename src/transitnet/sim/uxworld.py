@@ -25,20 +25,30 @@ def cpp_available() -> bool:
     return True
 
 
+@contextlib.contextmanager
+def quiet_uxsim():
+    """Calls into UXsim without its prints and warnings, and without its one change to global
+    state: its analyzer (made with the C++ World, or by the Python engine's first step) sets
+    matplotlib's font family, so every figure drawn later in the process changed its font and
+    an experiment's maps differed with whether a UXsim run came first in their process.
+    matplotlib's settings are restored on exit (`rc_context`)."""
+    import matplotlib
+
+    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
+            matplotlib.rc_context():
+        warnings.simplefilter("ignore")
+        yield
+
+
 def build_world(city, config: SimConfig, *, cpp: bool, seed: int, tmax: float | None = None,
                 name: str = "transitnet"):
     """A UXsim World with the city's nodes and both directions of every link.
 
-    UXsim's World sets matplotlib's global font family when it is made; that is undone here
-    (`rc_context`), else every figure drawn later in the process changed its font, and an
-    experiment's maps differed with whether a UXsim run had come first in their process."""
-    import matplotlib
+    Made under `quiet_uxsim` (UXsim's C++ World sets matplotlib's font when it is made)."""
     import uxsim
 
     tmax = config.horizon_s if tmax is None else tmax
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
-            matplotlib.rc_context():
-        warnings.simplefilter("ignore")
+    with quiet_uxsim():
         W = uxsim.World(name=name, deltan=config.delta_n, reaction_time=config.reaction_time_s,
                         tmax=tmax, print_mode=0, save_mode=0, show_mode=0, show_progress=0,
                         vehicle_logging_timestep_interval=-1, random_seed=int(seed), cpp=cpp)

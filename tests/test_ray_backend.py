@@ -220,3 +220,75 @@ def test_benchmark_on_ray_gives_the_local_route_sets(tmp_path, data_dir):
     res = runner.invoke(app, [*args, "--jobs", "2", "--out", str(pool)])
     assert res.exit_code == 0, res.output
     assert _files(pool, ("routes",)) == a
+
+
+# ----------------------------------------------------------------------------------------------
+# training with rollout workers
+# ----------------------------------------------------------------------------------------------
+TRAIN = r"""
+import json, sys
+from pathlib import Path
+import torch
+torch.set_num_threads(1)
+from transitnet.learn.ppo import PPOConfig, train
+
+root = Path(sys.argv[1])
+cfg = PPOConfig(city="mandl", alpha=0.3, init="random", episodes=6, n_envs=4,
+                rollout_steps=32, minibatch_size=16, update_epochs=2, rollout_workers=2,
+                checkpoint_every=1)
+whole = train(cfg, root / "whole", tensorboard=False)
+train(cfg, root / "cut", tensorboard=False, stop_after_updates=2)  # as if killed there
+resumed = train(cfg, root / "cut", resume=True, tensorboard=False)
+a, b = whole.model.state_dict(), resumed.model.state_dict()
+from transitnet.learn.policy_file import load_policy
+print(json.dumps({"workers": load_policy(whole.policy_path).meta["ppo"]["rollout_workers"],
+                  "updates": [whole.updates, resumed.updates],
+                  "same": all(torch.equal(a[k], b[k]) for k in a),
+                  "changed": any(not torch.equal(a[k], torch.zeros_like(a[k])) for k in a),
+                  "episodes": [whole.episodes, resumed.episodes]}))
+"""
+
+
+def test_training_with_rollout_workers_repeats_and_resumes_exactly(tmp_path, data_dir):
+    """Two runs with 2 rollout workers and one seed: one whole, one stopped after 2 updates
+    (its checkpoint) and resumed with fresh actors: the same parameters, bit for bit."""
+    proc = subprocess.run([sys.executable, "-c", TRAIN, str(tmp_path)], capture_output=True,
+                          text=True, timeout=600, env=dict(os.environ))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith('{"workers"')))
+    assert out["updates"][0] == out["updates"][1] > 2
+    assert out["episodes"][0] == out["episodes"][1] >= 6
+    assert out["same"] and out["changed"]
+
+    def rows(run):
+        with open(tmp_path / run / "metrics.csv", newline="") as fh:
+            return [{k: v for k, v in r.items() if k != "wall_time_s"}
+                    for r in csv.DictReader(fh)]
+    assert rows("whole") == rows("cut")
+    assert out["workers"] == 2  # recorded with the policy
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--rollout-workers", "2"], "add --backend ray"),
+    (["--backend", "ray"], "add --rollout-workers N"),
+    (["--rollout-workers", "5", "--backend", "ray", "--envs", "4"], "--rollout-workers"),
+    (["--ray-address", "127.0.0.1:6379"], "--ray-address needs --backend ray"),
+])
+def test_bad_rollout_worker_options_are_one_line(tmp_path, data_dir, extra, message):
+    out = tmp_path / "run"
+    res = runner.invoke(app, ["train", "--city", "mandl", "--alpha", "0.3", "--init", "random",
+                              "--episodes", "4", *extra, "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert message in res.output and len(res.output.strip().splitlines()) == 1, res.output
+    assert not (out / "config.json").exists()
+
+
+def test_a_resume_with_another_worker_count_is_refused(tmp_path, data_dir):
+    out = tmp_path / "run"
+    base = ["train", "--city", "mandl", "--alpha", "0.3", "--init", "random", "--episodes", "2",
+            "--envs", "2", "--rollout-steps", "16", "--minibatch-size", "8", "--out", str(out)]
+    res = runner.invoke(app, base)
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, [*base, "--resume", "--rollout-workers", "2", "--backend", "ray"])
+    assert res.exit_code == 2, res.output
+    assert "rollout_workers" in res.output and "different configuration" in res.output

@@ -48,6 +48,14 @@ def train_cmd(city: Optional[str] = typer.Option(None, "--city", help="registry 
               gae_lambda: float = typer.Option(0.95, "--gae-lambda", help="GAE λ (paper: 0.95)"),
               mask_rule: Literal[MASK_RULES] = typer.Option("paper", "--mask-rule",
                                             help="paper | fresh_first (docs/model.md §15.5)"),
+              rollout_workers: int = typer.Option(
+                  0, "--rollout-workers", help="step the envs in N Ray actors (with --backend "
+                  "ray; 0: in this process); a seeded run repeats for the same N"),
+              backend: str = typer.Option("local", "--backend", help="local, or ray (needs "
+                                          "--rollout-workers N; pip install 'transitnet[ray]')"),
+              ray_address: Optional[str] = typer.Option(
+                  None, "--ray-address", help="with --backend ray: the cluster to join "
+                  "(HOST:PORT, ray://HOST:10001 or auto); default: a local one of N CPUs"),
               out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
               resume: bool = typer.Option(False, "--resume",
                                           help="continue the run in --out from its last checkpoint")):
@@ -60,7 +68,8 @@ def train_cmd(city: Optional[str] = typer.Option(None, "--city", help="registry 
                  update_epochs=update_epochs, minibatch_size=minibatch_size,
                  rollout_steps=rollout_steps, mask_rule=mask_rule, gamma=gamma,
                  gae_lambda=gae_lambda, cities=cities, episodes_per_city=episodes_per_city,
-                 init_from=init_from)
+                 init_from=init_from, rollout_workers=rollout_workers, backend=backend,
+                 ray_address=ray_address)
 
 
 @user_errors

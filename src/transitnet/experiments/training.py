@@ -73,6 +73,8 @@ def train_command_line(cfg, out, *, preset: str = DEFAULT_PRESET,
         args += ["--gamma", f"{cfg.gamma:g}", "--gae-lambda", f"{cfg.gae_lambda:g}"]
     if cfg.mask_rule != paper.mask_rule:
         args += ["--mask-rule", cfg.mask_rule]
+    if cfg.rollout_workers:
+        args += ["--rollout-workers", str(cfg.rollout_workers), "--backend", "ray"]
     return shlex.join(args + ["--out", str(out)])
 
 
@@ -186,7 +188,8 @@ def _progress(console, episodes: int):
 def run_training(console, *, city, alpha, init, episodes, out, resume=False, model="default",
                  seed=0, device="cpu", envs=8, preset=DEFAULT_PRESET, update_epochs=None,
                  minibatch_size=None, rollout_steps=None, mask_rule="paper", gamma=0.99,
-                 gae_lambda=0.95, cities=None, episodes_per_city=None, init_from=None):
+                 gae_lambda=0.95, cities=None, episodes_per_city=None, init_from=None,
+                 rollout_workers=0, backend="local", ray_address=None):
     """One training run into the run folder `out` (resumed with `resume`), its progress and
     its summary lines on `console`; returns the `TrainResult`. `city` (one city) or `cities`
     (`--cities` specs, learn.training_cities) names what it trains on."""
@@ -223,6 +226,14 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     if out_path.exists() and not out_path.is_dir():
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
     check_kind(out_path, "train")  # an experiment's or benchmark's folder is not touched
+    from transitnet.experiments.grid import check_backend
+
+    check_backend(backend, ray_address)
+    if rollout_workers and backend != "ray":
+        raise TransitnetError("--rollout-workers runs the envs in Ray actors: add --backend ray")
+    if backend == "ray" and not rollout_workers:
+        raise TransitnetError("--backend ray trains with rollout workers: add "
+                              "--rollout-workers N (N >= 1)")
     if episodes_per_city is not None and cities is None:
         raise TransitnetError("--episodes-per-city is for --cities (a run on one city keeps it)")
     more = {"cities": cities} if cities is not None else {}
@@ -230,6 +241,8 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
         more["episodes_per_city"] = episodes_per_city
     if init_from is not None:
         more["init_from"] = init_from
+    if rollout_workers:
+        more["rollout_workers"] = rollout_workers
     cfg = PPOConfig(city=city if city is not None else "", alpha=alpha, init=init,
                     episodes=episodes, seed=seed, model=model, device=device, n_envs=envs,
                     mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda, **shape, **more)
@@ -237,7 +250,7 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     bar, started, on_update = _progress(console, episodes)
     try:
         res = train_in_folder(cfg, out_path, resume=resume, city=c, command=command,
-                              progress=on_update)
+                              progress=on_update, ray_address=ray_address)
     finally:
         if started:
             bar.stop()

@@ -105,6 +105,9 @@ class PPOConfig:
     cities: str = ""
     episodes_per_city: int = DEFAULT_EPISODES_PER_CITY
     init_from: str = ""  # a policy file whose weights the run starts from (fine-tuning)
+    # rollouts in N Ray actors (learn.rollout_workers; 0: in this process). Part of the run's
+    # identity: a seeded run repeats for the same N, not across N
+    rollout_workers: int = 0
 
     def __post_init__(self):
         if self.init not in INITS:
@@ -138,6 +141,7 @@ class PPOConfig:
             raise TransitnetError(f"learning rate must be positive, got {self.learning_rate}")
         if self.cities:
             parse_city_specs(self.cities)  # a malformed spec is refused before anything runs
+        check_count("--rollout-workers", self.rollout_workers, 0, self.n_envs)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -276,12 +280,14 @@ def prepare_training(cfg: PPOConfig, city=None):
 
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
           command: str | None = None, progress=None, stop_after_updates: int | None = None,
-          tensorboard: bool = True, observer=None) -> TrainResult:
+          tensorboard: bool = True, observer=None, ray_address: str | None = None) -> TrainResult:
     """Train a policy; see the module docstring. `city` overrides `cfg.city` (a City object,
     e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
     called after every update. `stop_after_updates` ends the run early after that many updates
     in total, as if it had been killed right after its last checkpoint (for the resume test).
     `observer(model, row)` too is called after every update (e.g. to keep snapshots).
+    With `cfg.rollout_workers` N > 0 the envs step in N Ray actors (`learn.rollout_workers`;
+    `ray_address`: the cluster to join, else a local one of N CPUs).
     Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`).
 
     The run folder's own rules (one kind, one running run, config.json and the refusal of a
@@ -309,23 +315,31 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                               sim_seed=cfg.sim_seed, reward=reward, mask_rule=cfg.mask_rule,
                               feature_set=model_cfg.features)
 
-    slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in range(cfg.n_envs)]
+    workers = None  # rollouts in Ray actors: the envs live there, not in `slots`
+    if cfg.rollout_workers:
+        from transitnet.learn.rollout_workers import RayRollouts
+
+        workers = RayRollouts(cfg, reward, cities, ray_address=ray_address)
+        slots = []
+    else:
+        slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in range(cfg.n_envs)]
     graphs = CityGraphs(device)
     multi = isinstance(cities, TrainingCities)
     normalizer = RewardNormalizer(cfg.n_envs, cfg.gamma, cfg.norm_reward)
     recent: deque = deque(maxlen=cfg.metrics_window)  # finished episodes' stats
     if resume and ckpt_path.exists():
         update, global_step, episodes_done, wall_offset = _load_checkpoint(
-            ckpt_path, model, optimizer, gen, normalizer, slots, recent)
+            ckpt_path, model, optimizer, gen, normalizer, slots, recent, workers)
         rows = _read_metrics(out / "metrics.csv", update)
     else:
         update, global_step, episodes_done, wall_offset = 0, 0, 0, 0.0
         rows: list[dict] = []
         for slot in slots:
             slot.reset()
+        first = workers.reset() if workers is not None else [s.obs["x"] for s in slots]
         # input statistics start from the first states (then: every rollout, after its update,
         # so a rollout and its update see the same normalisation)
-        model.update_input_stats(torch.from_numpy(np.concatenate([s.obs["x"] for s in slots])))
+        model.update_input_stats(torch.from_numpy(np.concatenate(first)))
     _write_metrics(out / "metrics.csv", rows)
     if multi:
         _keep_city_metrics(out / CITY_METRICS, update)
@@ -334,7 +348,11 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     buf = Rollout(cfg.rollout_steps // cfg.n_envs, cfg.n_envs)
     timings = {"rollout_forward_s": 0.0, "env_step_s": 0.0, "simulation_s": 0.0,
                "update_s": 0.0}
-    sim_before = sum(s.simulation_s for s in slots)  # not the replays of a resume
+    def simulation_s() -> float:
+        return workers.simulation_s() if workers is not None else sum(s.simulation_s
+                                                                      for s in slots)
+
+    sim_before = simulation_s()  # not the replays of a resume
     t_start = time.perf_counter()
 
     while episodes_done < cfg.episodes:
@@ -343,11 +361,20 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         # 1. rollout: n_envs × steps_per_env transitions; 2. GAE advantages (bootstrapped from
         # the value of the next observation); 3. the PPO update; 4. metrics, checkpoint
         ended: list[dict] = []
-        finished, static_emb = collect_rollout(model, graphs, slots, gen, normalizer, reward,
-                                                recent, buf, device, timings, ended)
+        if workers is not None:
+            t0 = time.perf_counter()
+            finished, next_value, held = workers.collect(model, buf, normalizer, recent,
+                                                         timings, ended)
+            timings["rollout_wall_s"] = (timings.get("rollout_wall_s", 0.0)
+                                         + time.perf_counter() - t0)
+            graphs.add_missing(buf.key, lambda key: make_env(cities.city(key)))
+        else:
+            finished, static_emb = collect_rollout(model, graphs, slots, gen, normalizer,
+                                                   reward, recent, buf, device, timings, ended)
+            next_value = bootstrap_value(model, graphs, slots, static_emb, device)
+            held = [s.key for s in slots]
         episodes_done += finished
         global_step += buf.T * buf.B
-        next_value = bootstrap_value(model, graphs, slots, static_emb, device)
         advantages = compute_gae(buf.rew, buf.val, buf.done, next_value, cfg.gamma,
                                  cfg.gae_lambda)
         t0 = time.perf_counter()
@@ -355,7 +382,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
                                           advantages, advantages + buf.val)
         timings["update_s"] += time.perf_counter() - t0
         update += 1
-        graphs.keep({s.key for s in slots})
+        graphs.keep(set(held))
         if multi:
             _append_city_metrics(out / CITY_METRICS, update, ended)
 
@@ -371,7 +398,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         done = episodes_done >= cfg.episodes
         if update % cfg.checkpoint_every == 0 or done:
             _save_checkpoint(ckpt_path, model, optimizer, gen, normalizer, slots, recent, update,
-                             global_step, episodes_done, row["wall_time_s"])
+                             global_step, episodes_done, row["wall_time_s"], workers)
         if progress is not None:
             progress(row, done)
         if observer is not None:
@@ -379,7 +406,9 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
 
     if writer is not None:
         writer.close()
-    timings["simulation_s"] = sum(s.simulation_s for s in slots) - sim_before
+    timings["simulation_s"] = simulation_s() - sim_before
+    if workers is not None:
+        workers.close()
     timings["env_step_s"] -= timings["simulation_s"]  # env steps without their simulations
     policy_path = out / "policy.pt"
     if episodes_done >= cfg.episodes:
@@ -403,9 +432,10 @@ def _adam(model: nn.Module, learning_rate: float):
         return torch.optim.Adam(model.parameters(), lr=learning_rate, eps=1e-5)
 
 
-def _load_checkpoint(path: Path, model, optimizer, gen, normalizer, slots, recent):
-    """Restore a checkpoint into the run's objects (envs replayed); returns (update,
-    global_step, episodes_done, wall_time_s)."""
+def _load_checkpoint(path: Path, model, optimizer, gen, normalizer, slots, recent,
+                     workers=None):
+    """Restore a checkpoint into the run's objects (envs replayed, in the rollout workers when
+    the run has them); returns (update, global_step, episodes_done, wall_time_s)."""
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint is one message
@@ -416,6 +446,10 @@ def _load_checkpoint(path: Path, model, optimizer, gen, normalizer, slots, recen
     gen.set_state(ck["generator"])
     torch.set_rng_state(ck["torch_rng"])
     normalizer.load(ck["normalizer"])
+    if workers is not None:
+        if len(ck.get("workers", [])) != len(workers.actors):
+            raise TransitnetError(f"{path}: a checkpoint of another number of rollout workers")
+        workers.restore(ck["envs"], ck["workers"])
     for slot, s in zip(slots, ck["envs"]):
         slot.replay(s["episode"], s["actions"], s["ep_return"])
     recent.extend(ck["recent"])
@@ -483,10 +517,12 @@ def metrics_row(update: int, episodes: int, steps: int, recent, stats: dict,
 
 # ----- helpers -------------------------------------------------------------------------------
 def _save_checkpoint(path, model, optimizer, gen, normalizer, slots, recent, update, global_step,
-                     episodes_done, wall_time_s) -> None:
+                     episodes_done, wall_time_s, workers=None) -> None:
+    held = workers.state() if workers is not None else {"envs": [s.state() for s in slots]}
     payload = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
                "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
-               "normalizer": normalizer.state(), "envs": [s.state() for s in slots],
+               "normalizer": normalizer.state(), "envs": held["envs"],
+               **({"workers": held["workers"]} if workers is not None else {}),
                "recent": list(recent), "update": update, "global_step": global_step,
                "episodes_done": episodes_done, "wall_time_s": wall_time_s}
     with atomic_path(path) as tmp:

@@ -125,6 +125,14 @@ class CityGraphs:
     def __contains__(self, key) -> bool:
         return key in self._graphs
 
+    def add_missing(self, key_rows, make_env) -> None:
+        """The graph of every city in `key_rows` (a rollout's keys) not held yet, built from
+        `make_env(key)` (a driver whose envs live in rollout workers)."""
+        for row in key_rows:
+            for key in row:
+                if key not in self._graphs:
+                    self._graphs[key] = CityGraph.from_env(make_env(key), self.device)
+
     def keep(self, keys) -> None:
         for k in [k for k in self._graphs if k not in keys]:
             del self._graphs[k]

@@ -105,7 +105,11 @@ class RolloutActor:
         next_value = bootstrap_value(self.model, self.graphs, self.slots, static_emb,
                                      self.device)
         self.graphs.keep({s.key for s in self.slots})
-        return {"x": buf.x, "mask": buf.mask, "key": buf.key, "prog": buf.prog,
+        x, mask = buf.x, buf.mask
+        if len({k for row in buf.key for k in row}) == 1:  # one city: two arrays, which Ray
+            x = torch.stack([torch.stack(row) for row in x]).numpy()  # sends without pickling
+            mask = torch.stack([torch.stack(row) for row in mask]).numpy()  # every tensor
+        return {"x": x, "mask": mask, "key": buf.key, "prog": buf.prog,
                 "act": buf.act, "logp": buf.logp, "val": buf.val, "rew": np.stack(raw.rows),
                 "done": buf.done, "finished": finished, "recent": recent, "ended": ended,
                 "next_value": next_value, "keys": [s.key for s in self.slots],
@@ -174,6 +178,9 @@ class RayRollouts:
         keys: list = [None] * buf.B
         for block, part in zip(self.blocks, parts):
             cols = torch.as_tensor(block)
+            if isinstance(part["x"], np.ndarray):  # one city: (T, b, n, F) and (T, b, n)
+                part["x"] = torch.from_numpy(np.array(part["x"]))
+                part["mask"] = torch.from_numpy(np.array(part["mask"]))
             for t in range(buf.T):
                 for j, b in enumerate(block):
                     buf.x[t][b], buf.mask[t][b] = part["x"][t][j], part["mask"][t][j]

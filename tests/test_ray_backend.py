@@ -230,8 +230,10 @@ import json, sys
 from pathlib import Path
 import torch
 torch.set_num_threads(1)
+from transitnet.experiments.ray_backend import connect
 from transitnet.learn.ppo import PPOConfig, train
 
+connect(None, 2)  # as `train_in_folder` does (a bare `train` would start a local one itself)
 root = Path(sys.argv[1])
 cfg = PPOConfig(city="mandl", alpha=0.3, init="random", episodes=6, n_envs=4,
                 rollout_steps=32, minibatch_size=16, update_epochs=2, rollout_workers=2,

@@ -11,7 +11,7 @@ from typing import Literal, Optional
 import typer
 
 from transitnet.cli.errors import user_errors
-from transitnet.cli.options import OBJECTIVES
+from transitnet.cli.options import OBJECTIVES, Backend, RayAddress
 
 
 @user_errors
@@ -35,12 +35,8 @@ def benchmark_cmd(
                                                  help="population (default 16 GA, 60 NSGA-II)"),
         jobs: int = typer.Option(1, "--jobs", help="runs in parallel processes (with --backend "
                                  "ray and no --ray-address: the local cluster's CPUs)"),
-        backend: str = typer.Option("local", "--backend", help="local or ray (every instance "
-                                    "× designer × seed a Ray task; pip install "
-                                    "'transitnet[ray]')"),
-        ray_address: Optional[str] = typer.Option(
-            None, "--ray-address", help="with --backend ray: the cluster to join (HOST:PORT, "
-            "ray://HOST:10001 or auto); default: start a local one"),
+        backend: Backend = "local",
+        ray_address: RayAddress = None,
         out: str = typer.Option(..., "--out", help="output folder (rerun to resume)")):
     """Design on Mandl/Mumford0–3 with the literature's static objective; tables beside the
     best published values, route sets (JSON + Mumford text), fronts (CSV + figure)."""

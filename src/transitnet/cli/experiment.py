@@ -11,8 +11,8 @@ import typer
 from transitnet.cli.errors import user_errors
 from transitnet.cli.options import MODES
 from transitnet.cli.parsing import ListOptionsCommand
-from transitnet.cli.options import (BusQueueing, CostPerVehicleHour, CostPerVehicleKm, LinkTimes,
-                                    UxsimSteps)
+from transitnet.cli.options import (Backend, BusQueueing, CostPerVehicleHour, CostPerVehicleKm, LinkTimes,
+                                    RayAddress, UxsimSteps)
 from transitnet.cli.support import console
 from transitnet.errors import TransitnetError
 
@@ -37,12 +37,8 @@ def experiment_cmd(
                                                      help="genetic-algorithm simulation budget per design"),
         jobs: int = typer.Option(1, "--jobs", help="designs run in parallel processes (with "
                                  "--backend ray and no --ray-address: the local cluster's CPUs)"),
-        backend: str = typer.Option("local", "--backend", help="local (a process pool of "
-                                    "--jobs workers) or ray (every design a Ray task; needs "
-                                    "pip install 'transitnet[ray]')"),
-        ray_address: Optional[str] = typer.Option(
-            None, "--ray-address", help="with --backend ray: the cluster to join (HOST:PORT, "
-            "ray://HOST:10001 or auto); default: start a local one"),
+        backend: Backend = "local",
+        ray_address: RayAddress = None,
         maps: bool = typer.Option(True, "--maps/--no-maps", help="draw a map of every design"),
         link_times: LinkTimes = "congested",
         bus_queueing: BusQueueing = True,

@@ -8,7 +8,7 @@ from typing import Literal, Optional
 import typer
 
 from transitnet.cli.errors import user_errors
-from transitnet.cli.options import DEVICES, INITS, MASK_RULES, MODELS
+from transitnet.cli.options import DEVICES, INITS, MASK_RULES, MODELS, Backend, RayAddress
 from transitnet.cli.support import console
 from transitnet.experiments.training import DEFAULT_PRESET, PRESET_NAMES, run_training
 
@@ -51,11 +51,8 @@ def train_cmd(city: Optional[str] = typer.Option(None, "--city", help="registry 
               rollout_workers: int = typer.Option(
                   0, "--rollout-workers", help="step the envs in N Ray actors (with --backend "
                   "ray; 0: in this process); a seeded run repeats for the same N"),
-              backend: str = typer.Option("local", "--backend", help="local, or ray (needs "
-                                          "--rollout-workers N; pip install 'transitnet[ray]')"),
-              ray_address: Optional[str] = typer.Option(
-                  None, "--ray-address", help="with --backend ray: the cluster to join "
-                  "(HOST:PORT, ray://HOST:10001 or auto); default: a local one of N CPUs"),
+              backend: Backend = "local",
+              ray_address: RayAddress = None,
               out: str = typer.Option(..., "--out", help="run folder (config, metrics, policy.pt)"),
               resume: bool = typer.Option(False, "--resume",
                                           help="continue the run in --out from its last checkpoint")):

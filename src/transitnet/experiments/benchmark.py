@@ -553,7 +553,7 @@ def run_benchmark(out_dir, settings: BenchmarkSettings, *, log=print, jobs: int 
     seed) as a Ray task (`ray_backend`: the driver alone writes DIR), on the cluster at
     `ray_address` or on a local one of `jobs` CPUs."""
     from transitnet.data.limits import MAX_JOBS, check_count
-    from transitnet.experiments.grid import check_backend
+    from transitnet.experiments.ray_backend import check_backend
 
     check_count("--jobs", jobs, 1, MAX_JOBS)
     check_backend(backend, ray_address)

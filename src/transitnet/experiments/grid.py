@@ -202,16 +202,6 @@ class ExperimentSettings:
                    if self.fleet_budget is not None else {})}
 
 
-def check_backend(backend: str, ray_address: str | None) -> None:
-    """--backend is local or ray; --ray-address only with ray (one line each)."""
-    from transitnet.experiments.ray_backend import BACKENDS
-
-    if backend not in BACKENDS:
-        raise TransitnetError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if ray_address is not None and backend != "ray":
-        raise TransitnetError("--ray-address needs --backend ray")
-
-
 @dataclass(frozen=True)
 class Job:
     designer: str
@@ -285,6 +275,8 @@ def check_settings(settings: ExperimentSettings) -> None:
     for seed in settings.sim_seeds:
         scenario_check("--sim-seed", lambda: validate_evaluation_seed(seed))
     check_count("--jobs", settings.jobs, 1, MAX_JOBS)
+    from transitnet.experiments.ray_backend import check_backend
+
     check_backend(settings.backend, settings.ray_address)
     # every genetic budget is finite and stated: at most a week, at most 10^8 simulations
     gs = check_budget("--ga-seconds", settings.ga_seconds, allow_inf=True)

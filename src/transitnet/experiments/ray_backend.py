@@ -47,6 +47,14 @@ BACKENDS = ("local", "ray")
 _session: dict = {}  # the cluster this process joined: {"address": …, "line": …}
 
 
+def check_backend(backend: str, ray_address: str | None) -> None:
+    """--backend is local or ray; --ray-address only with ray (one line each)."""
+    if backend not in BACKENDS:
+        raise TransitnetError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and backend != "ray":
+        raise TransitnetError("--ray-address needs --backend ray")
+
+
 # ----------------------------------------------------------------------------------------------
 # joining the cluster
 # ----------------------------------------------------------------------------------------------

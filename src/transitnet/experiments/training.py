@@ -126,10 +126,12 @@ def training_changes(old: dict, new: dict) -> list[str]:
 
 @holds_run_folder("train")  # one run per folder: a second `train --resume` is refused
 def train_in_folder(cfg, out_dir, *, resume: bool = False, city=None, reward=None,
-                    command: str | None = None, **train_options):
+                    command: str | None = None, ray_address: str | None = None,
+                    **train_options):
     """`learn.ppo.train` in a run folder of its own: the checks first (nothing is written when
     one fails), then config.json (every setting and the city's fingerprint) or, on --resume,
-    the refusal of other settings; `train_options` go to the trainer."""
+    the refusal of other settings; `train_options` go to the trainer. With rollout workers,
+    the Ray cluster at `ray_address` (else a local one) is joined before training."""
     from transitnet.env.reward import RewardConfig
     from transitnet.learn.ppo import prepare_training, run_config, train
 
@@ -150,6 +152,10 @@ def train_in_folder(cfg, out_dir, *, resume: bool = False, city=None, reward=Non
     config = run_config(cfg, model_cfg, reward, label, extra)
     out = Path(out_dir)
     open_training_folder(out, config, command, resume)
+    if cfg.rollout_workers:  # the cluster joined (and its nodes' transitnet checked) first
+        from transitnet.experiments.ray_backend import connect
+
+        connect(ray_address, cfg.rollout_workers)
     return train(cfg, out, resume=resume, city=cities, reward=reward, command=command,
                  **train_options)
 
@@ -226,7 +232,7 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     if out_path.exists() and not out_path.is_dir():
         raise TransitnetError(f"--out {out}: is a file, expected a run folder")
     check_kind(out_path, "train")  # an experiment's or benchmark's folder is not touched
-    from transitnet.experiments.grid import check_backend
+    from transitnet.experiments.ray_backend import check_backend
 
     check_backend(backend, ray_address)
     if rollout_workers and backend != "ray":

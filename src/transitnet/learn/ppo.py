@@ -280,14 +280,14 @@ def prepare_training(cfg: PPOConfig, city=None):
 
 def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: RewardConfig | None = None,
           command: str | None = None, progress=None, stop_after_updates: int | None = None,
-          tensorboard: bool = True, observer=None, ray_address: str | None = None) -> TrainResult:
+          tensorboard: bool = True, observer=None) -> TrainResult:
     """Train a policy; see the module docstring. `city` overrides `cfg.city` (a City object,
     e.g. a synthetic test city; `cfg.city` then only labels the run). `progress(row, done)` is
     called after every update. `stop_after_updates` ends the run early after that many updates
     in total, as if it had been killed right after its last checkpoint (for the resume test).
     `observer(model, row)` too is called after every update (e.g. to keep snapshots).
-    With `cfg.rollout_workers` N > 0 the envs step in N Ray actors (`learn.rollout_workers`;
-    `ray_address`: the cluster to join, else a local one of N CPUs).
+    With `cfg.rollout_workers` N > 0 the envs step in N Ray actors (`learn.rollout_workers`),
+    on the cluster this process joined, else on a local one of N CPUs.
     Exact resume needs one torch thread, which the caller sets (`torch.set_num_threads(1)`).
 
     The run folder's own rules (one kind, one running run, config.json and the refusal of a
@@ -319,7 +319,7 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     if cfg.rollout_workers:
         from transitnet.learn.rollout_workers import RayRollouts
 
-        workers = RayRollouts(cfg, reward, cities, ray_address=ray_address)
+        workers = RayRollouts(cfg, reward, cities)
         slots = []
     else:
         slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in range(cfg.n_envs)]

@@ -54,17 +54,15 @@ class RolloutActor:
     """One rollout worker: its env slots, its policy copy, its generator (a Ray actor class:
     `ray.remote(RolloutActor)`)."""
 
-    def __init__(self, cfg_dict: dict, reward_dict: dict, cities, slots: list[int],
-                 worker: int):
+    def __init__(self, cfg, reward, cities, slots: list[int], worker: int):
+        """`cfg`: the run's PPOConfig, `reward` its RewardConfig (as objects: this module does
+        not import the trainer that imports it)."""
         torch.set_num_threads(1)  # one CPU per actor; the rollout repeats exactly
         from transitnet.env.design_env import RouteDesignEnv
-        from transitnet.env.reward import RewardConfig
         from transitnet.learn.model import ActorCritic, ModelConfig
-        from transitnet.learn.ppo import PPOConfig
         from transitnet.learn.rollout import CityGraphs, EnvSlot
 
-        cfg = PPOConfig.from_dict(cfg_dict)
-        self.cfg, self.reward = cfg, RewardConfig(**reward_dict)
+        self.cfg, self.reward = cfg, reward
         model_cfg = ModelConfig.named(cfg.model)
         self.device = torch.device("cpu")
         self.model = ActorCritic(model_cfg)
@@ -134,20 +132,27 @@ class RolloutActor:
 class RayRollouts:
     """The driver's side: N actors, one rollout buffer gathered from their blocks."""
 
-    def __init__(self, cfg, reward, cities, *, ray_address: str | None = None):
-        from transitnet.experiments import ray_backend as rb
-
-        ray = rb.require_ray()
+    def __init__(self, cfg, reward, cities):
+        """On the cluster this process joined (`experiments.ray_backend.connect`, which
+        `train_in_folder` calls), else on a local one of N CPUs started here."""
+        try:
+            import ray
+        except ImportError:
+            raise TransitnetError("--rollout-workers needs Ray, an optional extra: "
+                                  "pip install 'transitnet[ray]'") from None
         n = cfg.rollout_workers
         if n > cfg.n_envs:
             raise TransitnetError(f"--rollout-workers {n}: more workers than --envs "
                                   f"{cfg.n_envs}")
-        rb.connect(ray_address, n)
+        if not ray.is_initialized():
+            import logging
+
+            ray.init(num_cpus=n, logging_level=logging.ERROR, log_to_driver=False)
         self.ray = ray
         self.blocks = slot_blocks(cfg.n_envs, n)
         actor = ray.remote(num_cpus=1, max_restarts=0)(RolloutActor)
         cities_ref = ray.put(cities)
-        self.actors = [actor.remote(cfg.to_dict(), reward.to_dict(), cities_ref, block, w)
+        self.actors = [actor.remote(cfg, reward, cities_ref, block, w)
                        for w, block in enumerate(self.blocks)]
         self.n_envs = cfg.n_envs
 

@@ -204,6 +204,31 @@ def test_the_tree_search_settings_are_part_of_the_fingerprint(policy, tmp_path, 
     assert not (tmp_path / "b").exists()
 
 
+def test_a_folder_that_recorded_every_tree_search_setting_resumes(policy, tmp_path, data_dir):
+    """Folders written before the mcts settings were recorded only where they differ from the
+    defaults hold every setting: at the defaults they resume; a setting that differs is still
+    refused."""
+    from dataclasses import asdict
+
+    from transitnet.designers.base import MCTSConfig
+
+    out = tmp_path / "m"
+    args = BASE + ["--designers", "mcts", "--designs", "1", "--policy", str(policy),
+                   "--sim-budget", "12", "--out", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    meta = out / "experiment.json"
+    fp = json.loads(meta.read_text())
+    assert "mcts_config" not in fp
+    full = {k: v for k, v in asdict(MCTSConfig()).items() if k != "max_evaluations"}
+    meta.write_text(json.dumps({**fp, "mcts_config": full}))  # the older record
+    again = runner.invoke(app, args)
+    assert again.exit_code == 0, again.output
+    assert "0 design(s) to run, 1 already in" in " ".join(again.output.split())
+    meta.write_text(json.dumps({**fp, "mcts_config": {**full, "c_puct": 2.5}}))
+    other = runner.invoke(app, args)
+    assert other.exit_code == 2 and "c_puct" in other.output, other.output
+
+
 def test_a_frontier_at_a_simulation_budget_runs_and_resumes(tmp_path, data_dir):
     """`--sim-budget N --fleet-budget B1 B2` with the real network: its real-world-only run
     (budget_existing) is not refused for a budget it does not use, and a rerun resumes (the

@@ -106,11 +106,29 @@ def check_resume(meta_path: Path, fp: dict, out: Path) -> None:
                               f"its rows match this run, use another --out folder")
     from transitnet.experiments.learned import learned_changes
 
+    old = _at_defaults_absent(old)
     changes = fingerprint_changes({k: v for k, v in old.items() if k != "learned"},
                                   json.loads(json.dumps({k: v for k, v in fp.items()
                                                          if k != "learned"})))
     changes += learned_changes(old.get("learned"), fp.get("learned"))
     refuse_changes(out, changes, "results of a different experiment")
+
+
+def _at_defaults_absent(old: dict) -> dict:
+    """A record as this version writes it: the tree search's settings at their defaults are
+    absent (a folder written when every setting was recorded resumes; any other value still
+    differs)."""
+    if not isinstance(old.get("mcts_config"), dict):
+        return old
+    from dataclasses import asdict
+
+    from transitnet.designers.base import MCTSConfig
+
+    default = json_safe(asdict(MCTSConfig()))
+    kept = {k: v for k, v in old["mcts_config"].items()  # the budget is sim_budget's
+            if k != "max_evaluations" and (k not in default or v != default[k])}
+    rest = {k: v for k, v in old.items() if k != "mcts_config"}
+    return {**rest, "mcts_config": kept} if kept else rest
 
 
 # ----------------------------------------------------------------------------------------------

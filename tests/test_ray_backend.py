@@ -294,3 +294,18 @@ def test_a_resume_with_another_worker_count_is_refused(tmp_path, data_dir):
     res = runner.invoke(app, [*base, "--resume", "--rollout-workers", "2", "--backend", "ray"])
     assert res.exit_code == 2, res.output
     assert "rollout_workers" in res.output and "different configuration" in res.output
+
+
+@pytest.mark.parametrize("address", ["a" * 300 + ":6379", "a..b:6379", "x" * 5000 + ":1",
+                                     "bad\x00host:6379"])
+def test_a_host_name_that_cannot_be_looked_up_is_one_line(tmp_path, data_dir, address):
+    """Host names that the resolver refuses before any lookup (a label over 63 characters, an
+    empty label, a NUL) are one line too, and a long address is shown cut."""
+    out = tmp_path / "exp"
+    res = runner.invoke(app, ["experiment", "--city", "mandl", "--alpha", "0.3", "--init",
+                              "random", "--designers", "random_walk", "--eval-mode", "fast",
+                              "--backend", "ray", "--ray-address", address, "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert "cannot reach a Ray cluster there" in res.output
+    assert len(res.output.strip().splitlines()) == 1 and len(res.output) < 400, res.output
+    assert not out.exists()

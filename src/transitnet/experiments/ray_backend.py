@@ -88,17 +88,19 @@ def check_address(address: str) -> None:
     address file)."""
     if address == "auto":
         return
+    shown = repr(address if len(address) <= 100 else address[:100] + "…")
     rest = address.removeprefix("ray://")
     host, sep, port = rest.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise TransitnetError(f"--ray-address {address!r}: expected HOST:PORT, "
+        raise TransitnetError(f"--ray-address {shown}: expected HOST:PORT, "
                               f"ray://HOST:PORT or auto")
     try:
         with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S):
             pass
-    except OSError as exc:
-        why = exc.strerror or type(exc).__name__
-        raise TransitnetError(f"--ray-address {address}: cannot reach a Ray cluster there "
+    except (OSError, UnicodeError, ValueError) as exc:  # a host name IDNA cannot encode too
+        why = getattr(exc, "strerror", None) or str(exc).splitlines()[0][:80] or \
+            type(exc).__name__
+        raise TransitnetError(f"--ray-address {shown}: cannot reach a Ray cluster there "
                               f"({why}); start one with `ray start --head` or check the "
                               f"address") from None
 

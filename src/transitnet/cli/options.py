@@ -35,8 +35,8 @@ CostPerVehicleKm = Annotated[float, typer.Option(
     "--cost-per-vehicle-km", help="operating cost of a vehicle-km (default 0: not costed)")]
 
 Backend = Annotated[str, typer.Option(
-    "--backend", help="local (this machine: --jobs processes) or ray (tasks on a Ray cluster; "
-    "pip install 'transitnet[ray]'; docs/cluster.md)")]
+    "--backend", help="local (this machine) or ray (a Ray cluster; pip install "
+    "'transitnet[ray]'; docs/cluster.md)")]
 RayAddress = Annotated[Optional[str], typer.Option(
     "--ray-address", help="with --backend ray: the cluster to join (HOST:PORT, "
     "ray://HOST:10001 or auto); default: start a local one")]

@@ -632,9 +632,9 @@ def _pool_run(args):
     """One run in a `--jobs` worker process (it writes its files; the parent records it)."""
     out, settings, (inst, designer, seed) = args
     if designer.startswith("learned"):
-        import torch
+        from transitnet.experiments.ray_backend import one_torch_thread
 
-        torch.set_num_threads(1)
+        one_torch_thread()
     rec = run_one(Path(out), settings, _load(inst), inst, designer, seed)
     return settings.key(inst, designer, seed), rec
 

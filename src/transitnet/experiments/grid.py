@@ -153,11 +153,7 @@ class ExperimentSettings:
 
     def _mcts_settings(self) -> dict:
         """The mcts settings that differ from `MCTSConfig`'s defaults (budget aside)."""
-        from transitnet.designers.base import MCTSConfig
-
-        default = asdict(MCTSConfig())
-        return json_safe({k: v for k, v in asdict(self.mcts_config()).items()
-                          if k != "max_evaluations" and v != default[k]})
+        return non_default_mcts(asdict(self.mcts_config()))
 
     def fingerprint(self, city=None) -> dict:
         """Everything that fixes what a row means (a resumed run must match it exactly).
@@ -200,6 +196,18 @@ class ExperimentSettings:
                                                   for a in self.alphas}
                                      if city is not None else None}}
                    if self.fleet_budget is not None else {})}
+
+
+def non_default_mcts(values: dict) -> dict:
+    """Of the tree search's settings `values` (`MCTSConfig` as a dict, or as an experiment.json
+    recorded it), those that differ from the defaults, JSON-safe; the budget (sim_budget's) is
+    never among them. The fingerprint records these, and a record that holds every setting is
+    read through this too, so both spell one configuration alike."""
+    from transitnet.designers.base import MCTSConfig
+
+    default = json_safe(asdict(MCTSConfig()))
+    return {k: v for k, v in json_safe(values).items()
+            if k != "max_evaluations" and (k not in default or v != default[k])}
 
 
 @dataclass(frozen=True)

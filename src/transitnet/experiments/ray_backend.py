@@ -362,18 +362,10 @@ def task_folder():
 def node_policy_files(policies: dict[str, bytes]) -> dict[str, str]:
     """{driver path: path on this node} of the policy files sent with the run, written once per
     node under the temporary folder, named by their SHA-256 (the same bytes, wherever)."""
-    from transitnet.atomic import atomic_path
-
     folder = Path(tempfile.gettempdir()) / "transitnet-ray-policies"
-    folder.mkdir(parents=True, exist_ok=True)
-    out = {}
-    for driver_path, data in policies.items():
-        path = folder / f"{hashlib.sha256(data).hexdigest()}.pt"
-        if not path.is_file() or path.stat().st_size != len(data):
-            with atomic_path(path) as tmp:
-                Path(tmp).write_bytes(data)
-        out[driver_path] = str(path)
-    return out
+    names = {p: f"{hashlib.sha256(data).hexdigest()}.pt" for p, data in policies.items()}
+    place_files(folder, {names[p]: data for p, data in policies.items()})
+    return {p: str(folder / name) for p, name in names.items()}
 
 
 def one_torch_thread() -> None:

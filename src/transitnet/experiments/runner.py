@@ -120,13 +120,9 @@ def _at_defaults_absent(old: dict) -> dict:
     differs)."""
     if not isinstance(old.get("mcts_config"), dict):
         return old
-    from dataclasses import asdict
+    from transitnet.experiments.grid import non_default_mcts
 
-    from transitnet.designers.base import MCTSConfig
-
-    default = json_safe(asdict(MCTSConfig()))
-    kept = {k: v for k, v in old["mcts_config"].items()  # the budget is sim_budget's
-            if k != "max_evaluations" and (k not in default or v != default[k])}
+    kept = non_default_mcts(old["mcts_config"])
     rest = {k: v for k, v in old.items() if k != "mcts_config"}
     return {**rest, "mcts_config": kept} if kept else rest
 

@@ -362,11 +362,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         # the value of the next observation); 3. the PPO update; 4. metrics, checkpoint
         ended: list[dict] = []
         if workers is not None:
-            t0 = time.perf_counter()
             finished, next_value, held = workers.collect(model, buf, normalizer, recent,
                                                          timings, ended)
-            timings["rollout_wall_s"] = (timings.get("rollout_wall_s", 0.0)
-                                         + time.perf_counter() - t0)
             graphs.add_missing(buf.key, lambda key: make_env(cities.city(key)))
         else:
             finished, static_emb = collect_rollout(model, graphs, slots, gen, normalizer,

@@ -22,6 +22,8 @@ N (tested), not equal to the single-process run.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import torch
 
@@ -140,10 +142,7 @@ class RayRollouts:
         except ImportError:
             raise TransitnetError("--rollout-workers needs Ray, an optional extra: "
                                   "pip install 'transitnet[ray]'") from None
-        n = cfg.rollout_workers
-        if n > cfg.n_envs:
-            raise TransitnetError(f"--rollout-workers {n}: more workers than --envs "
-                                  f"{cfg.n_envs}")
+        n = cfg.rollout_workers  # 1..n_envs (PPOConfig checks it)
         if not ray.is_initialized():
             import logging
 
@@ -154,10 +153,11 @@ class RayRollouts:
         cities_ref = ray.put(cities)
         self.actors = [actor.remote(cfg, reward, cities_ref, block, w)
                        for w, block in enumerate(self.blocks)]
-        self.n_envs = cfg.n_envs
+        # the actors hold a CPU each: they end with this object, also when training raises
+        self._finalizer = weakref.finalize(self, _kill_actors, ray, list(self.actors))
 
     def _get(self, refs):
-        from ray.exceptions import RayActorError
+        from ray.exceptions import RayActorError, RayTaskError
 
         try:
             return self.ray.get(refs)
@@ -165,6 +165,11 @@ class RayRollouts:
             raise TransitnetError(f"a rollout worker died ({str(exc).splitlines()[0][:120]}); "
                                   f"rerun with --resume to continue from the last "
                                   f"checkpoint") from None
+        except RayTaskError as exc:  # an error of the work (a damaged checkpoint's replay):
+            cause = getattr(exc, "cause", None)  # its own one line, not the remote traceback
+            if isinstance(cause, TransitnetError):
+                raise cause from None
+            raise
 
     def reset(self) -> list:
         return [x for xs in self._get([a.reset.remote() for a in self.actors]) for x in xs]
@@ -224,5 +229,10 @@ class RayRollouts:
         return float(sum(self._get([a.simulation_s.remote() for a in self.actors])))
 
     def close(self) -> None:
-        for a in self.actors:
-            self.ray.kill(a)
+        self._finalizer()
+
+
+def _kill_actors(ray, actors) -> None:
+    if ray.is_initialized():  # at the interpreter's exit Ray may have gone first
+        for a in actors:
+            ray.kill(a)

@@ -143,10 +143,15 @@ def car_link_table(city, alpha: float, seed: int, config: SimConfig = SimConfig(
             with open(tmp, "wb") as f:
                 np.savez(f, table=table, bin_s=bin_s)
         out = (table, bin_s)
-    _MEM[key] = out
+    _remember(key, out)
+    return out
+
+
+def _remember(key: str, value) -> None:
+    """Keep a table in the memory cache (the `_MEM_MAX` most recent)."""
+    _MEM[key] = value
     while len(_MEM) > _MEM_MAX:
         _MEM.popitem(last=False)
-    return out
 
 
 def table_entry(city, alpha: float, seed: int, config: SimConfig = SimConfig()):
@@ -159,9 +164,7 @@ def preload(entries: dict) -> None:
     """Put tables computed elsewhere (`table_entry`) into this process's memory cache."""
     for key, value in entries.items():
         if key not in _MEM:
-            _MEM[key] = value
-            while len(_MEM) > _MEM_MAX:
-                _MEM.popitem(last=False)
+            _remember(key, value)
 
 
 def _safe(name: str) -> str:

@@ -25,10 +25,12 @@ def train_cmd(city: Optional[str] = typer.Option(None, "--city", help="registry 
               init_from: Optional[str] = typer.Option(
                   None, "--init-from", help="start from this policy's weights (fine-tuning): a "
                   "shipped name, policy.pt or RUN_DIR; --model must be its model"),
-              alpha: float = typer.Option(..., "--alpha", help="modal split α of the simulations"),
+              alpha: str = typer.Option(
+                  ..., "--alpha", help="modal split α of the simulations; A1,A2 trains one "
+                  "policy for both (each env's episodes take them in turn; --model general_alpha)"),
               init: Literal[INITS] = typer.Option(..., "--init", help="route start: transit_center | random"),
               episodes: int = typer.Option(2000, "--episodes", help="training episodes"),
-              model: Literal[MODELS] = typer.Option("default", "--model", help="policy model: default | paper | general (size-free features, for --cities)"),
+              model: Literal[MODELS] = typer.Option("default", "--model", help="policy model: default | paper | general (size-free features, for --cities) | general_alpha (and α as an input)"),
               seed: int = typer.Option(0, "--seed", help="training seed"),
               device: Literal[DEVICES] = typer.Option("cpu", "--device", help="cpu | cuda"),
               envs: int = typer.Option(8, "--envs", help="environments stepped together"),

@@ -47,7 +47,7 @@ from gymnasium import spaces
 
 from transitnet.data.city import City
 from transitnet.env.construction import INITS, InvalidActionError, RouteBuilder
-from transitnet.env.features import N_FEATURES, FeatureState, edge_features
+from transitnet.env.features import FeatureState, edge_features, n_features
 from transitnet.env.reward import RewardConfig, sigma_tau
 from transitnet.errors import TransitnetError
 from transitnet.sim.scenario import validate_scenario
@@ -140,10 +140,10 @@ class RouteDesignEnv(gym.Env):
         n, m2 = c.n_nodes, 2 * c.n_links
         self._edge_index = np.asarray(c.directed_edges, dtype=np.int64)
         self._edge_attr = edge_features(c, feature_set)
-        self.features = FeatureState(c, feature_set)
+        self.features = FeatureState(c, feature_set, self.alpha)
         self.feature_set = feature_set
         self.observation_space = spaces.Dict({
-            "x": spaces.Box(0.0, 1.0, shape=(n, N_FEATURES), dtype=np.float32),
+            "x": spaces.Box(0.0, 1.0, shape=(n, n_features(feature_set)), dtype=np.float32),
             "edge_index": spaces.Box(0, max(n - 1, 0), shape=(2, m2), dtype=np.int64),
             "edge_attr": spaces.Box(0.0, 1.0, shape=(m2, 2), dtype=np.float32),
             "action_mask": spaces.MultiBinary(n),
@@ -241,7 +241,14 @@ class RouteDesignEnv(gym.Env):
     # ----- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """A new episode; `options={"routes": [...]}` starts from a partial network (those
-        routes built, the rest of K to build: a policy then completes or rebuilds a network)."""
+        routes built, the rest of K to build: a policy then completes or rebuilds a network);
+        `options={"alpha": a}` sets the modal split of this and later episodes (one env serves a
+        training run that mixes α; the α feature of `general_alpha` follows it)."""
+        if options and "alpha" in options:
+            from transitnet.network.service import validate_alpha
+
+            self.alpha = float(validate_alpha(options["alpha"]))
+            self.features.alpha = self.alpha
         super().reset(seed=seed)
         from transitnet.network.coverage import CoverageTracker, OverlapTracker
 

@@ -46,6 +46,11 @@ the same in a city of 50 or 800 nodes, for a policy trained on many cities (issu
   to (come from) those nodes, in [0, 1];
 - edge features: length / (length + 1 km), speed / (speed + 15 m/s).
 Positions stay min-max (a relative layout), the indicator columns are unchanged.
+
+`"general_alpha"` is `"general"` plus a 17th column, the scenario's modal split α (the same in
+every row): one policy for every α (issue 21), which the α of each training episode and of
+each design tells what the network is for. The environment sets it (`FeatureState.alpha`, from
+its own α and `reset(options={"alpha": …})`).
 """
 
 from __future__ import annotations
@@ -57,9 +62,10 @@ import numpy as np
 from transitnet.data.city import City
 
 N_FEATURES = 16
-FEATURE_SETS = ("paper", "general")
+FEATURE_SETS = ("paper", "general", "general_alpha")
 """The scalings of the 16 columns (module docstring): the paper's per-city ones, or fixed ones
-that mean the same in every city."""
+that mean the same in every city; `general_alpha` adds α as column 16."""
+ALPHA_COLUMN = 16
 DEGREE_SCALE = 4.0
 LENGTH_SCALE_M = 1000.0
 SPEED_SCALE_MPS = 15.0
@@ -69,6 +75,20 @@ FEATURE_NAMES = (
     "a_all_to_cur", "a_all_from_cur", "a_all_to_cmp", "a_all_from_cmp",
     "in_current", "completed_fraction", "valid_next",
 )
+
+
+def n_features(feature_set: str) -> int:
+    """Columns of X_t under a feature set: 16, or 17 with α."""
+    return N_FEATURES + 1 if check_feature_set(feature_set) == "general_alpha" else N_FEATURES
+
+
+def reads_alpha(feature_set: str) -> bool:
+    """Whether a policy on this feature set sees the modal split α."""
+    return check_feature_set(feature_set) == "general_alpha"
+
+
+def _size_free(feature_set: str) -> bool:
+    return check_feature_set(feature_set) in ("general", "general_alpha")
 
 
 def minmax(v: np.ndarray) -> np.ndarray:
@@ -108,7 +128,7 @@ def check_feature_set(feature_set: str) -> str:
 def edge_features(city: City, feature_set: str = "paper") -> np.ndarray:
     """(2m, 2) float32 (length, free-flow speed), rows in `city.directed_edges` order: min-max
     scaled (`paper`) or by fixed constants (`general`)."""
-    if check_feature_set(feature_set) == "general":
+    if _size_free(feature_set):
         z = np.stack([squash(city.link_length, LENGTH_SCALE_M),
                       squash(city.link_speed, SPEED_SCALE_MPS)], axis=1)
     else:
@@ -119,15 +139,18 @@ def edge_features(city: City, feature_set: str = "paper") -> np.ndarray:
 class FeatureState:
     """Incremental state behind X_t: route membership and demand sums over V_cur, V_cmp, V_core."""
 
-    def __init__(self, city: City, feature_set: str = "paper"):
+    def __init__(self, city: City, feature_set: str = "paper", alpha: float = 0.3):
         self.city = city
         self.feature_set = check_feature_set(feature_set)
+        self.size_free = _size_free(feature_set)
+        self.n_columns = n_features(feature_set)
+        self.alpha = float(alpha)  # column 16 of `general_alpha` (the env keeps it current)
         n = city.n_nodes
         d = np.array(city.demand, dtype=float)  # zero diagonal (City enforces it)
         self.static = np.zeros((n, 5), dtype=float)
         self.static[:, 0] = minmax(city.xy[:, 0])
         self.static[:, 1] = minmax(city.xy[:, 1])
-        if self.feature_set == "general":
+        if self.size_free:
             total = float(d.sum())
             # demand in units of the mean OD cell: Σ over a set of m average nodes is about m
             self._dn = d * (n * n / total) if total > 0 else np.zeros_like(d)
@@ -145,7 +168,8 @@ class FeatureState:
         self._dn_t = np.ascontiguousarray(self._dn.T)
         self.reset()
 
-    _SHARED = ("city", "feature_set", "static", "_dn", "_row_total", "_col_total", "_dn_t")
+    _SHARED = ("city", "feature_set", "size_free", "n_columns", "static", "_dn", "_row_total",
+               "_col_total", "_dn_t")
 
     def clone(self) -> "FeatureState":
         """An independent copy of the episode's sums (the city's static arrays shared)."""
@@ -203,13 +227,14 @@ class FeatureState:
         self.from_cur[:] = 0.0
 
     def matrix(self, cand_mask: np.ndarray) -> np.ndarray:
-        """X_t as a fresh (n, 16) float32 array for the admissible set given by `cand_mask`."""
+        """X_t as a fresh (n, 16) float32 array (17 with α) for the admissible set given by
+        `cand_mask`."""
         n = self.city.n_nodes
-        x = np.empty((n, N_FEATURES), dtype=np.float64)
+        x = np.empty((n, self.n_columns), dtype=np.float64)
         x[:, 0:5] = self.static
         c = cand_mask.astype(np.float64)
         core = self.in_core.astype(np.float64)
-        if self.feature_set == "general":
+        if self.size_free:
             to_cur, from_cur = squash(self.to_cur), squash(self.from_cur)
             to_core, from_core = self.to_core / self._row_total, self.from_core / self._col_total
             to_cmp, from_cmp = self.to_cmp / self._row_total, self.from_cmp / self._col_total
@@ -228,5 +253,7 @@ class FeatureState:
         x[:, 13] = self.in_cur
         x[:, 14] = self.cmp_count / self.n_completed if self.n_completed else 0.0
         x[:, 15] = c
+        if self.n_columns > N_FEATURES:
+            x[:, ALPHA_COLUMN] = self.alpha
         np.clip(x, 0.0, 1.0, out=x)  # guards float round-off of the running sums
         return x.astype(np.float32)

@@ -59,7 +59,7 @@ def train_command_line(cfg, out, *, preset: str = DEFAULT_PRESET,
 
     paper = PPOConfig()
     where = ["--cities", cfg.cities] if cfg.cities else ["--city", cfg.city]
-    args = ["transitnet", "train", *where, "--alpha", f"{cfg.alpha:g}", "--init",
+    args = ["transitnet", "train", *where, "--alpha", cfg.alphas or f"{cfg.alpha:g}", "--init",
             cfg.init, "--episodes", str(cfg.episodes), "--model", cfg.model, "--seed",
             str(cfg.seed), "--device", cfg.device, "--envs", str(cfg.n_envs), "--preset", preset]
     if cfg.cities and cfg.episodes_per_city != paper.episodes_per_city:
@@ -191,6 +191,21 @@ def _progress(console, episodes: int):
     return bar, started, on_update
 
 
+def parse_alpha_option(text) -> tuple[float, str]:
+    """`train --alpha A` or `--alpha A1,A2[,…]` (one policy for several α): (the first α,
+    the canonical list or "" for one α). Each value is checked by the one α rule."""
+    from transitnet.sim.scenario import validate_alpha
+
+    items = [t.strip() for t in str(text).split(",")]
+    try:
+        values = [validate_alpha(t) for t in items]
+    except TransitnetError as exc:
+        raise TransitnetError(f"--alpha {text}: {exc}") from None
+    if len(values) == 1:
+        return values[0], ""
+    return values[0], ",".join(f"{v:g}" for v in values)
+
+
 def run_training(console, *, city, alpha, init, episodes, out, resume=False, model="default",
                  seed=0, device="cpu", envs=8, preset=DEFAULT_PRESET, update_epochs=None,
                  minibatch_size=None, rollout_steps=None, mask_rule="paper", gamma=0.99,
@@ -205,6 +220,7 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
     from transitnet.experiments.run_folder import check_kind
     from transitnet.learn.ppo import PPOConfig
 
+    alpha, alphas = parse_alpha_option(alpha)
     check_scenario_options(alpha=alpha, seed=seed)
     if (city is None) == (cities is None):
         raise TransitnetError("give --city CITY or --cities SPEC[,SPEC...], not both"
@@ -249,6 +265,8 @@ def run_training(console, *, city, alpha, init, episodes, out, resume=False, mod
         more["init_from"] = init_from
     if rollout_workers:
         more["rollout_workers"] = rollout_workers
+    if alphas:
+        more["alphas"] = alphas
     cfg = PPOConfig(city=city if city is not None else "", alpha=alpha, init=init,
                     episodes=episodes, seed=seed, model=model, device=device, n_envs=envs,
                     mask_rule=mask_rule, gamma=gamma, gae_lambda=gae_lambda, **shape, **more)

@@ -120,6 +120,11 @@ class ModelConfig:
                                   f"must be distinct columns 0..{self.node_features - 1}")
         if len(self.static_features) == self.node_features:
             raise TransitnetError("ModelConfig: static_features leaves no route-dependent column")
+        from transitnet.env.features import ALPHA_COLUMN, reads_alpha
+
+        if reads_alpha(self.features) and ALPHA_COLUMN in self.static_features:
+            raise TransitnetError(f"ModelConfig: column {ALPHA_COLUMN} (α) cannot be static: "
+                                  f"states of one city may differ in α")
 
     @property
     def split(self) -> bool:
@@ -132,7 +137,8 @@ class ModelConfig:
 
     @classmethod
     def named(cls, name: str) -> "ModelConfig":
-        """`paper` (the paper's model) or `default` (the CPU-fast model, see BENCHMARKS.md)."""
+        """`paper` (the paper's model), `default` (the CPU-fast model, see BENCHMARKS.md),
+        `general` (its size-free features) or `general_alpha` (those and α)."""
         if name not in NAMED_MODELS:
             raise TransitnetError(f"unknown model {name!r}; choose one of {', '.join(NAMED_MODELS)}")
         return NAMED_MODELS[name]
@@ -164,6 +170,11 @@ NAMED_MODELS = {
     # the default architecture on the size-free features: one policy for many cities (issue 21)
     "general": ModelConfig(name="general", static_features=(0, 1, 2, 3, 4), critic_progress=True,
                            features="general"),
+    # the same reading α as a 17th column: one policy for every modal split (issue 21). α is a
+    # dynamic column (not in the GATv2 stack's static ones): a batch may mix α on one city
+    "general_alpha": ModelConfig(name="general_alpha", node_features=17,
+                                 static_features=(0, 1, 2, 3, 4), critic_progress=True,
+                                 features="general_alpha"),
 }
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from transitnet.atomic import atomic_path
-from transitnet.env.features import N_FEATURES
+from transitnet.env.features import n_features
 from transitnet.errors import TransitnetError
 from transitnet.learn.model import ActorCritic, ModelConfig
 
@@ -81,10 +81,11 @@ def load_policy(path, device="cpu") -> LoadedPolicy:
         state = payload["state_dict"]
     except (KeyError, TypeError, ValueError, TransitnetError) as exc:
         raise PolicyError(f"{p}: corrupt policy file ({exc})") from None
-    if cfg.node_features != N_FEATURES or cfg.edge_features != EDGE_FEATURES:
+    columns = n_features(cfg.features)
+    if cfg.node_features != columns or cfg.edge_features != EDGE_FEATURES:
         raise PolicyError(
             f"{p}: the policy was trained with {cfg.node_features} node and {cfg.edge_features} "
-            f"edge features; this environment has {N_FEATURES} and {EDGE_FEATURES}")
+            f"edge features; its feature set {cfg.features!r} has {columns} and {EDGE_FEATURES}")
     model = ActorCritic(cfg)
     try:
         model.load_state_dict(state)

@@ -108,6 +108,15 @@ class PPOConfig:
     # rollouts in N Ray actors (learn.rollout_workers; 0: in this process). Part of the run's
     # identity: a seeded run repeats for the same N, not across N
     rollout_workers: int = 0
+    # one policy for several modal splits (`train --alpha 0.3,1.0`, issue 21): the α of every
+    # episode in turn (`rollout.episode_alpha`; "" = every episode at `alpha`, which is then
+    # the first of them); the model must read α (`--model general_alpha`)
+    alphas: str = ""
+
+    @property
+    def alpha_choices(self) -> tuple[float, ...]:
+        """The α of a run that mixes them (() for a run at one α)."""
+        return tuple(float(a) for a in self.alphas.split(",")) if self.alphas else ()
 
     def __post_init__(self):
         if self.init not in INITS:
@@ -142,6 +151,28 @@ class PPOConfig:
         if self.cities:
             parse_city_specs(self.cities)  # a malformed spec is refused before anything runs
         check_count("--rollout-workers", self.rollout_workers, 0, self.n_envs)
+        self._check_alphas()
+
+    def _check_alphas(self) -> None:
+        from transitnet.env.features import reads_alpha
+        from transitnet.sim.scenario import validate_alpha
+
+        if not self.alphas:
+            return
+        try:
+            choices = [validate_alpha(a) for a in self.alphas.split(",")]
+        except TransitnetError as exc:
+            raise TransitnetError(f"--alpha {self.alphas}: {exc}") from None
+        if len(set(choices)) != len(choices) or len(choices) < 2:
+            raise TransitnetError(f"--alpha {self.alphas}: give two or more different values "
+                                  f"to mix, or one α")
+        if self.alpha != choices[0]:
+            raise TransitnetError(f"alpha {self.alpha:g} must be the first of alphas "
+                                  f"{self.alphas}")
+        if not reads_alpha(ModelConfig.named(self.model).features):
+            raise TransitnetError(f"--alpha {self.alphas} trains one policy for several α: "
+                                  f"its model must see α (--model general_alpha, not "
+                                  f"{self.model})")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -211,9 +242,7 @@ ROLLOUT_MEMORY_LIMIT = 8 << 30
 def _check_rollout_memory(cfg: "PPOConfig", n_nodes: int) -> None:
     """Refuse a batch shape whose rollout buffers would not fit, before anything is allocated:
     they hold rollout_steps × nodes × (features + mask) numbers (float32 + bool)."""
-    from transitnet.env.features import N_FEATURES
-
-    need = int(cfg.rollout_steps) * int(n_nodes) * (4 * N_FEATURES + 1)
+    need = int(cfg.rollout_steps) * int(n_nodes) * (4 * ModelConfig.named(cfg.model).node_features + 1)
     if need > ROLLOUT_MEMORY_LIMIT:
         raise TransitnetError(
             f"--rollout-steps {cfg.rollout_steps} on {n_nodes} nodes needs "
@@ -322,7 +351,8 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
         workers = RayRollouts(cfg, reward, cities)
         slots = []
     else:
-        slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in range(cfg.n_envs)]
+        slots = [EnvSlot(cities, make_env, i, cfg.seed, cfg.alpha_choices)
+                 for i in range(cfg.n_envs)]
     graphs = CityGraphs(device)
     multi = isinstance(cities, TrainingCities)
     normalizer = RewardNormalizer(cfg.n_envs, cfg.gamma, cfg.norm_reward)
@@ -409,12 +439,13 @@ def train(cfg: PPOConfig, out_dir, *, resume: bool = False, city=None, reward: R
     timings["env_step_s"] -= timings["simulation_s"]  # env steps without their simulations
     policy_path = out / "policy.pt"
     if episodes_done >= cfg.episodes:
-        meta = {"city": cfg.city if not multi else f"cities:{cfg.cities}", "alpha": cfg.alpha,
+        meta = {"city": cfg.city if not multi else f"cities:{cfg.cities}",
+                "alpha": cfg.alphas or cfg.alpha,
                 "init": cfg.init, "episodes": episodes_done,
                 "updates": update, "steps": global_step, "seed": cfg.seed, "model": cfg.model,
                 "command": command, "ppo": cfg.to_dict(), "reward": reward.to_dict()}
         save_policy(policy_path, model, model_cfg, meta)
-        write_curve(out / "curve.png", rows, title=f"{meta['city']} α={cfg.alpha} {cfg.init}")
+        write_curve(out / "curve.png", rows, title=f"{meta['city']} α={meta['alpha']} {cfg.init}")
     return TrainResult(out, policy_path, update, episodes_done, global_step,
                        wall_offset + time.perf_counter() - t_start, timings, model)
 

@@ -34,6 +34,13 @@ def masked_log_softmax_dense(logits: torch.Tensor, mask: torch.Tensor) -> torch.
     return torch.log_softmax(logits.masked_fill(~mask, MASKED_LOGIT), dim=1)
 
 
+def episode_alpha(alphas: tuple, index: int, episode: int) -> float:
+    """The α of env `index`'s episode `episode` in a run that mixes α (`train --alpha
+    0.3,1.0`): the choices in turn, shifted by the env, so that every rollout holds each α in
+    about equal parts and the schedule is a pure function of (env, episode): a resume replays it."""
+    return float(alphas[(int(index) + int(episode)) % len(alphas)])
+
+
 class EnvSlot:
     """One environment of the rollout and the bookkeeping that makes resume exact.
 
@@ -41,8 +48,9 @@ class EnvSlot:
     `make_env(city)` builds its environment; an env whose next episode is on another city is
     replaced at that reset."""
 
-    def __init__(self, cities, make_env, index: int, seed: int):
+    def __init__(self, cities, make_env, index: int, seed: int, alphas: tuple = ()):
         self.cities, self.make_env, self.index, self.seed = cities, make_env, index, seed
+        self.alphas = tuple(float(a) for a in alphas)  # a run mixing α: `episode_alpha`
         self.episode = 0  # episodes started by this env
         self.actions: list[int] = []  # of the unfinished episode
         self.ep_return = 0.0
@@ -65,11 +73,15 @@ class EnvSlot:
 
     @property
     def city_label(self) -> str:
-        return self.cities.label(self.key)
+        label = self.cities.label(self.key)
+        return f"{label}@alpha={self.env.alpha:g}" if self.alphas else label
 
     def reset(self) -> None:
         self._use_city(self.cities.key_for(self.episode))
-        self.obs, _ = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+        options = ({"alpha": episode_alpha(self.alphas, self.index, self.episode)}
+                   if self.alphas else None)
+        self.obs, _ = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode),
+                                     options=options)
         self.actions = []
         self.ep_return = 0.0
 

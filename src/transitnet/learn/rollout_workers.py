@@ -75,7 +75,7 @@ class RolloutActor:
                                   sim_seed=cfg.sim_seed, reward=self.reward,
                                   mask_rule=cfg.mask_rule, feature_set=model_cfg.features)
 
-        self.slots = [EnvSlot(cities, make_env, i, cfg.seed) for i in slots]
+        self.slots = [EnvSlot(cities, make_env, i, cfg.seed, cfg.alpha_choices) for i in slots]
         self.graphs = CityGraphs(self.device)
 
     def reset(self) -> list:

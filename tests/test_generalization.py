@@ -99,3 +99,32 @@ def test_bad_choices_are_one_error(tmp_path, data_dir):
     with pytest.raises(TransitnetError, match="not the São Paulo city of the evaluation set"):
         evaluation_cities(tmp_path, sao_paulo=str(data_dir / "sioux_falls"),
                           only=("sao_paulo",))
+
+
+def test_two_policies_compared_greedy_only_with_their_labels(tmp_path, data_dir):
+    """`--no-search --label --baseline-label`: a policy reading α against a per-α one, greedy
+    designs only (the comparison of issue 21's α question)."""
+    alpha_pol = make_policy(tmp_path / "alpha.pt", seed=3, config=ModelConfig(**{
+        **TINY.to_dict(), "name": "tiny-alpha", "features": "general_alpha",
+        "node_features": 17}))
+    per_alpha = make_policy(tmp_path / "general.pt", seed=1, config=ModelConfig(**{
+        **TINY.to_dict(), "name": "tiny-general", "features": "general"}))
+    out = tmp_path / "cmp"
+    res = runner.invoke(app, ["generalization", "--policy", str(alpha_pol), "--label", "alpha",
+                              "--baseline-policy", str(per_alpha), "--baseline-label",
+                              "general", "--no-search", "--alpha", "0.3", "--designs", "2",
+                              "--sim-budget", "24", "--only", "mandl", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in (out / "mandl").iterdir()) == [
+        "baseline", "baselines", "genetic", "learned"]
+    rows = list(csv.DictReader((out / "generalization.csv").open()))
+    assert {r["designer"] for r in rows} == {"random_walk", "greedy_demand", "greedy_shortest",
+                                             "genetic", "alpha greedy", "general greedy"}
+    md = (out / "generalization.md").read_text()
+    assert "| alpha greedy | general greedy |" in md and "alpha best-of-N" not in md
+    for opts, msg in ((["--label", "general"], "name them apart"),
+                      (["--label", "a|b"], "give a short name")):
+        bad = runner.invoke(app, ["generalization", "--policy", str(alpha_pol), *opts,
+                                  "--baseline-label", "general", "--alpha", "0.3",
+                                  "--only", "mandl", "--out", str(tmp_path / "bad")])
+        assert bad.exit_code == 2 and msg in bad.output, bad.output

@@ -53,7 +53,7 @@ def test_bad_files(tmp_path):
     with pytest.raises(PolicyError, match="corrupt"):
         load_policy(_write(tmp_path / "c.pt", bad))
     other = ModelConfig(node_features=12)
-    with pytest.raises(PolicyError, match="12 node and 2 edge features; this environment has 16"):
+    with pytest.raises(PolicyError, match="12 node and 2 edge features; its feature set .paper. has 16"):
         load_policy(_write(tmp_path / "dims.pt", _good_payload(other)))
     wrong = _good_payload()
     wrong["state_dict"] = ActorCritic(ModelConfig.named("paper")).state_dict()

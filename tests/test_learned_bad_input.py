@@ -70,7 +70,7 @@ def test_corrupt_policy_file(tmp_path, policy, data_dir, damage):
                                          ({"edge_features": 3}, "16 node and 3 edge features")])
 def test_policy_trained_with_other_feature_dimensions(tmp_path, data_dir, dims, words):
     other = make_policy(tmp_path / "other.pt", config=replace(TINY, **dims))
-    _fails(tmp_path, other, f"the policy was trained with {words}; this environment has 16 and 2")
+    _fails(tmp_path, other, f"the policy was trained with {words}; its feature set 'paper' has 16 and 2")
 
 
 def test_city_the_policy_cannot_read(tmp_path, policy, data_dir):

@@ -21,6 +21,11 @@ def generalization_cmd(
             "walk, greedy, genetic), e.g. while the policy trains; a later run resumes them"),
         baseline_policy: Optional[str] = typer.Option(
             None, "--baseline-policy", help="a one-city policy to compare (e.g. bloomington-a0.3-random)"),
+        label: str = typer.Option("general", "--label", help="the policy's name in the table"),
+        baseline_label: str = typer.Option("bloomington", "--baseline-label",
+                                           help="the baseline policy's name in the table"),
+        no_search: bool = typer.Option(False, "--no-search",
+                                       help="leave out the policy's best-of-N (greedy designs only)"),
         alpha: float = typer.Option(..., "--alpha", help="modal split α"),
         init: Literal[INITS] = typer.Option("random", "--init", help="route start"),
         designs: int = typer.Option(3, "--designs", help="design seeds of the quick designers (baselines, greedy policies)"),
@@ -54,6 +59,15 @@ def generalization_cmd(
         from transitnet.errors import TransitnetError
 
         raise TransitnetError(f"--only {only!r}: name at least one city of the evaluation set")
+    for opt, text in (("--label", label), ("--baseline-label", baseline_label)):
+        if not text.strip() or len(text) > 40 or "|" in text or "\n" in text:
+            from transitnet.errors import TransitnetError
+
+            raise TransitnetError(f"{opt} {text!r}: give a short name (1-40 characters, no '|')")
+    if label == baseline_label:
+        from transitnet.errors import TransitnetError
+
+        raise TransitnetError(f"--label and --baseline-label are both {label!r}: name them apart")
     if policy is None and not baselines_only:
         from transitnet.errors import TransitnetError
 
@@ -62,7 +76,8 @@ def generalization_cmd(
                             init=init, designs=designs, search_designs=search_designs,
                             sim_seed=sim_seed, sim_budget=sim_budget,
                             jobs=jobs, sao_paulo=sao_paulo, only=names, console=console,
-                            policies=not baselines_only, report_only=report_only)
+                            policies=not baselines_only, report_only=report_only,
+                            labels=(label, baseline_label), search=not no_search)
     if md is not None:
         sys.stdout.write(md.read_text())
 

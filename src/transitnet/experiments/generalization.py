@@ -103,11 +103,14 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
                        init: str, designs: int = 3, search_designs: int = 1, sim_seed: int = 1,
                        sim_budget: int = SIM_BUDGET, jobs: int = 1, sao_paulo: str | None = None,
                        only=None, labels=("general", "bloomington"), console=None,
-                       policies: bool = True, report_only: bool = False) -> Path | None:
+                       policies: bool = True, report_only: bool = False,
+                       search: bool = True) -> Path | None:
     """Run (or resume) every city's experiments into OUT/<city>/ and write the table and the
     figure; returns OUT/generalization.md (None with `policies=False`: the policy-free
     experiments only, no table). `report_only`: no experiment is run; the table is made of
-    the cities whose experiments are all finished."""
+    the cities whose experiments are all finished. `search=False` leaves out the policy's
+    best-of-N (a greedy comparison of two policies, e.g. one reading α against one per α);
+    `labels` name the policy and the baseline policy in the table."""
     from transitnet.experiments.grid import ExperimentSettings
     from transitnet.experiments.runner import run_experiment
     from transitnet.sim.scenario import check_scenario_options
@@ -126,10 +129,12 @@ def run_generalization(out, *, policy: str, baseline_policy: str | None, alpha: 
                  ("genetic", dict(designers=("genetic",), n_designs=search_designs,
                                   ga_seconds=float("inf"), ga_evaluations=sim_budget), labels[0])]
         if policies:
-            parts += [("learned", dict(designers=("learned",), n_designs=designs,
-                                       policy=policy), labels[0]),
-                      ("search", dict(designers=("learned_best_of_n",), n_designs=search_designs,
-                                      policy=policy, learned_samples=samples), labels[0])]
+            parts.append(("learned", dict(designers=("learned",), n_designs=designs,
+                                          policy=policy), labels[0]))
+            if search:
+                parts.append(("search", dict(designers=("learned_best_of_n",),
+                                             n_designs=search_designs, policy=policy,
+                                             learned_samples=samples), labels[0]))
             if baseline_policy is not None:
                 parts.append(("baseline", dict(designers=("learned",), n_designs=designs,
                                                policy=baseline_policy), labels[1]))
@@ -229,8 +234,9 @@ def goals(table: list[dict], labels=("general", "bloomington")) -> list[str]:
     bl = cities.get("bloomington", {})
     if f"{g} greedy" in bl and f"{b} greedy" in bl:
         a, c = bl[f"{g} greedy"]["r_final"], bl[f"{b} greedy"]["r_final"]
+        goal = "; goal ≥ 95 %" if b == "bloomington" else ""
         lines.append(f"- on Bloomington the {g} greedy design reaches {100 * a / c:.1f} % of "
-                     f"the {b} policy's R_final ({a:.2f} vs {c:.2f}; goal ≥ 95 %)")
+                     f"the {b} policy's R_final ({a:.2f} vs {c:.2f}{goal})")
     big = [d[f"{g} greedy"] for d in unseen.values()
            if f"{g} greedy" in d and 400 <= d[f"{g} greedy"]["nodes"] <= 600]
     if big:

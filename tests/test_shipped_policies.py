@@ -5,6 +5,7 @@ command), and it designs a valid Bloomington network greedily — the same netwo
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -64,15 +65,27 @@ def test_the_general_policies_record_their_cities_and_none_is_held_out(name):
     folder = SHIPPED_DIR / name
     pol = load_policy(resolve_policy(name))
     assert pol.model_config.features == "general" and pol.meta["episodes"] >= 2000
-    command = (folder / "command.txt").read_text().strip()
-    assert command == pol.meta["command"]
-    assert "--cities generated:40-400,bloomington" in command and "--model general" in command
-    cfg = json.loads((folder / "config.json").read_text())["run"]
-    sched = cfg["city_schedule"]
-    assert sched == TrainingCities(cfg["ppo"]["cities"], 0, 4).schedule(len(sched))
+    # command.txt: the command of each stage (two for a policy continued with --init-from, the
+    # first stage's config.json then shipped as init_config.json), the last is the policy's own
+    commands = (folder / "command.txt").read_text().strip().splitlines()
+
+    def without_init_from(command):  # the start policy's path: where the first stage wrote it
+        return re.sub(r" --init-from \S+", "", command)
+
+    assert without_init_from(commands[-1]) == without_init_from(pol.meta["command"])
+    configs = [json.loads((folder / "config.json").read_text())["run"]]
+    if (folder / "init_config.json").exists():
+        configs.insert(0, json.loads((folder / "init_config.json").read_text())["run"])
+        assert configs[1]["ppo"]["init_from"] and configs[1]["init_from"]["sha256"]
+    assert len(commands) == len(configs)
     held = {r["name"] for r in heldout_cities()}
-    assert not held & {r["city"] for r in sched}
-    assert all(r["seed"] >= 1_000_000 for r in sched if "seed" in r)
+    for command, cfg in zip(commands, configs):
+        assert "--cities generated:40-400,bloomington" in command and "--model general" in command
+        sched = cfg["city_schedule"]
+        assert sched == TrainingCities(cfg["ppo"]["cities"], cfg["ppo"]["seed"],
+                                       4).schedule(len(sched))
+        assert not held & {r["city"] for r in sched}
+        assert all(r["seed"] >= 1_000_000 for r in sched if "seed" in r)
 
 
 def test_a_general_policy_designs_an_unseen_city(city_named):

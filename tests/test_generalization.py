@@ -123,8 +123,13 @@ def test_two_policies_compared_greedy_only_with_their_labels(tmp_path, data_dir)
     md = (out / "generalization.md").read_text()
     assert "| alpha greedy | general greedy |" in md and "alpha best-of-N" not in md
     for opts, msg in ((["--label", "general"], "name them apart"),
-                      (["--label", "a|b"], "give a short name")):
+                      (["--label", "a|b"], "give a short name"),
+                      (["--label", "<script>x</script>"], "give a short name"),
+                      (["--label", "x" * 41], "give a short name"),
+                      (["--label", " lead"], "give a short name"),
+                      (["--label", "x" * 100_000], "give a short name")):
         bad = runner.invoke(app, ["generalization", "--policy", str(alpha_pol), *opts,
                                   "--baseline-label", "general", "--alpha", "0.3",
                                   "--only", "mandl", "--out", str(tmp_path / "bad")])
         assert bad.exit_code == 2 and msg in bad.output, bad.output
+        assert len(bad.output) < 600  # a huge value is shown cut

@@ -100,9 +100,13 @@ def test_the_alpha_option_and_its_refusals():
     assert parse_alpha_option(" 0.3 , 1.0") == (0.3, "0.3,1")
     assert MIXED.alpha_choices == (0.3, 1.0) and PPOConfig().alpha_choices == ()
     for text, msg in (("0.3,0", "alpha must lie in"), ("0.3,,1", "alpha must be a number"),
-                      ("x", "alpha must be a number")):
-        with pytest.raises(TransitnetError, match=msg):
+                      ("x", "alpha must be a number"), ("", "alpha must be a number"),
+                      ("0.3,nan", "alpha must lie in"), ("0.5,0.50", "two or more different"),
+                      (",".join(["0.5"] * 17), "at most 16 values, got 17"),
+                      ("0.3," * 200_000, "at most 16 values")):
+        with pytest.raises(TransitnetError, match=msg) as err:
             parse_alpha_option(text)
+        assert len(str(err.value)) < 300  # the option is shown cut, whatever its size
     base = MIXED.to_dict()
     for change, msg in (({"model": "general"}, "--model general_alpha"),
                         ({"alphas": "0.3,0.3", "alpha": 0.3}, "two or more different"),

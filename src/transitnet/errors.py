@@ -11,6 +11,13 @@ def plain_value(v) -> str:
     return repr(v)
 
 
+def shown_text(text, limit: int = 100) -> str:
+    """An option's text for a message: its repr (control characters escaped), cut to `limit`
+    characters, so a megabyte of input is not echoed back."""
+    text = str(text)
+    return repr(text if len(text) <= limit else text[:limit] + "…")
+
+
 class TransitnetError(Exception):
     """Base class of every error the CLI reports to the user (exit code 2)."""
 

@@ -4,6 +4,7 @@ the baselines, the genetic algorithm and a one-city policy (the work is
 
 from __future__ import annotations
 
+import re
 from typing import Literal, Optional
 
 import typer
@@ -11,6 +12,10 @@ import typer
 from transitnet.cli.errors import user_errors
 from transitnet.cli.options import INITS
 from transitnet.cli.support import console
+from transitnet.errors import TransitnetError, shown_text
+
+LABEL = re.compile(r"[\w.+()-][\w .+()-]{0,39}")
+"""A policy's name in the table (`--label`, `--baseline-label`)."""
 
 
 @user_errors
@@ -56,21 +61,15 @@ def generalization_cmd(
     check_count("--sim-budget", sim_budget, 1, 10 ** 7)
     names = None if only is None else tuple(t.strip() for t in only.split(",") if t.strip())
     if names == ():
-        from transitnet.errors import TransitnetError
-
-        raise TransitnetError(f"--only {only!r}: name at least one city of the evaluation set")
+        raise TransitnetError(f"--only {shown_text(only)}: name at least one city of the evaluation "
+                              f"set")
     for opt, text in (("--label", label), ("--baseline-label", baseline_label)):
-        if not text.strip() or len(text) > 40 or "|" in text or "\n" in text:
-            from transitnet.errors import TransitnetError
-
-            raise TransitnetError(f"{opt} {text!r}: give a short name (1-40 characters, no '|')")
+        if not LABEL.fullmatch(text):  # a table cell and a legend entry: no markup, no '|'
+            raise TransitnetError(f"{opt} {shown_text(text)}: give a short name (1-40 characters: "
+                                  f"letters, digits, space, . _ + - ( ))")
     if label == baseline_label:
-        from transitnet.errors import TransitnetError
-
         raise TransitnetError(f"--label and --baseline-label are both {label!r}: name them apart")
     if policy is None and not baselines_only:
-        from transitnet.errors import TransitnetError
-
         raise TransitnetError("--policy is needed (or --baselines-only)")
     md = run_generalization(out, policy=policy, baseline_policy=baseline_policy, alpha=alpha,
                             init=init, designs=designs, search_designs=search_designs,

@@ -34,6 +34,7 @@ MAX_WIDTH = 4_096              # a policy's channels / hidden units per layer
 MAX_HEADS = 64                 # a policy's attention heads per layer
 MAX_LAYERS = 64                # a policy's GATv2 layers, MLP layers
 MAX_PARAMETERS = 50_000_000    # a policy's weights (the paper's model has 655k)
+MAX_ALPHAS = 16                # train --alpha A1,A2,…: modal splits one policy is trained for
 
 
 def check_count(option: str, value, low: int = 1, high: int | None = None) -> int:

@@ -79,7 +79,7 @@ FEATURE_NAMES = (
 
 def n_features(feature_set: str) -> int:
     """Columns of X_t under a feature set: 16, or 17 with α."""
-    return N_FEATURES + 1 if check_feature_set(feature_set) == "general_alpha" else N_FEATURES
+    return N_FEATURES + 1 if reads_alpha(feature_set) else N_FEATURES
 
 
 def reads_alpha(feature_set: str) -> bool:

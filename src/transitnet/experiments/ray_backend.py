@@ -29,7 +29,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from transitnet.errors import ExperimentInterrupted, TransitnetError
+from transitnet.errors import ExperimentInterrupted, TransitnetError, shown_text
 
 TASK_RETRIES = 3
 """Times Ray reruns a task whose worker process or node died (system failures only)."""
@@ -88,7 +88,7 @@ def check_address(address: str) -> None:
     address file)."""
     if address == "auto":
         return
-    shown = repr(address if len(address) <= 100 else address[:100] + "…")
+    shown = shown_text(address)
     rest = address.removeprefix("ray://")
     host, sep, port = rest.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:

@@ -192,15 +192,11 @@ def _progress(console, episodes: int):
 
 
 def parse_alpha_option(text) -> tuple[float, str]:
-    """`train --alpha A` or `--alpha A1,A2[,…]` (one policy for several α): (the first α,
-    the canonical list or "" for one α). Each value is checked by the one α rule."""
-    from transitnet.sim.scenario import validate_alpha
+    """`train --alpha A` or `--alpha A1,A2[,…]` (one policy for several α,
+    `learn.ppo.parse_alphas`): (the first α, the canonical list or "" for one α)."""
+    from transitnet.learn.ppo import parse_alphas
 
-    items = [t.strip() for t in str(text).split(",")]
-    try:
-        values = [validate_alpha(t) for t in items]
-    except TransitnetError as exc:
-        raise TransitnetError(f"--alpha {text}: {exc}") from None
+    values = parse_alphas(text)
     if len(values) == 1:
         return values[0], ""
     return values[0], ",".join(f"{v:g}" for v in values)

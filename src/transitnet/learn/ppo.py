@@ -46,7 +46,7 @@ from transitnet.atomic import atomic_path, atomic_write_text
 from transitnet.env.construction import INITS, MASK_RULES
 from transitnet.env.design_env import RouteDesignEnv, resolve_city
 from transitnet.env.reward import RewardConfig
-from transitnet.errors import TransitnetError
+from transitnet.errors import TransitnetError, shown_text
 from transitnet.learn.curves import write_curve
 from transitnet.learn.model import ActorCritic, ModelConfig
 from transitnet.learn.policy_file import save_policy
@@ -116,7 +116,7 @@ class PPOConfig:
     @property
     def alpha_choices(self) -> tuple[float, ...]:
         """The α of a run that mixes them (() for a run at one α)."""
-        return tuple(float(a) for a in self.alphas.split(",")) if self.alphas else ()
+        return parse_alphas(self.alphas) if self.alphas else ()
 
     def __post_init__(self):
         if self.init not in INITS:
@@ -155,23 +155,19 @@ class PPOConfig:
 
     def _check_alphas(self) -> None:
         from transitnet.env.features import reads_alpha
-        from transitnet.sim.scenario import validate_alpha
 
         if not self.alphas:
             return
-        try:
-            choices = [validate_alpha(a) for a in self.alphas.split(",")]
-        except TransitnetError as exc:
-            raise TransitnetError(f"--alpha {self.alphas}: {exc}") from None
-        if len(set(choices)) != len(choices) or len(choices) < 2:
-            raise TransitnetError(f"--alpha {self.alphas}: give two or more different values "
-                                  f"to mix, or one α")
+        choices = parse_alphas(self.alphas)
+        if len(choices) < 2:
+            raise TransitnetError(f"--alpha {shown_text(self.alphas)}: give two or more different "
+                                  f"values to mix, or one α")
         if self.alpha != choices[0]:
             raise TransitnetError(f"alpha {self.alpha:g} must be the first of alphas "
-                                  f"{self.alphas}")
+                                  f"{shown_text(self.alphas)}")
         if not reads_alpha(ModelConfig.named(self.model).features):
-            raise TransitnetError(f"--alpha {self.alphas} trains one policy for several α: "
-                                  f"its model must see α (--model general_alpha, not "
+            raise TransitnetError(f"--alpha {shown_text(self.alphas)} trains one policy for several "
+                                  f"α: its model must see α (--model general_alpha, not "
                                   f"{self.model})")
 
     def to_dict(self) -> dict:
@@ -189,6 +185,27 @@ class PPOConfig:
             raise TransitnetError(f"unknown PPO preset {name!r}; choose one of "
                                   f"{', '.join(PPO_PRESETS)}")
         return cls(**{**PPO_PRESETS[name], **overrides})
+
+
+def parse_alphas(text) -> tuple[float, ...]:
+    """`--alpha A` or `A1,A2,…` as the α it names, each checked by the one α rule, at most
+    `MAX_ALPHAS`, none twice; every error is one line that shows the option cut to 100
+    characters."""
+    from transitnet.data.limits import MAX_ALPHAS
+    from transitnet.sim.scenario import validate_alpha
+
+    items = str(text).split(",")
+    if len(items) > MAX_ALPHAS:
+        raise TransitnetError(f"--alpha {shown_text(text)}: at most {MAX_ALPHAS} values, got "
+                              f"{len(items):,}")
+    try:
+        values = tuple(validate_alpha(t.strip()) for t in items)
+    except TransitnetError as exc:
+        raise TransitnetError(f"--alpha {shown_text(text)}: {exc}") from None
+    if len(set(values)) != len(values):
+        raise TransitnetError(f"--alpha {shown_text(text)}: give two or more different values to "
+                              f"mix, or one α")
+    return values
 
 
 PPO_PRESETS = {  # the one table of batch shapes: commands, messages and experiments read it
@@ -242,7 +259,8 @@ ROLLOUT_MEMORY_LIMIT = 8 << 30
 def _check_rollout_memory(cfg: "PPOConfig", n_nodes: int) -> None:
     """Refuse a batch shape whose rollout buffers would not fit, before anything is allocated:
     they hold rollout_steps × nodes × (features + mask) numbers (float32 + bool)."""
-    need = int(cfg.rollout_steps) * int(n_nodes) * (4 * ModelConfig.named(cfg.model).node_features + 1)
+    columns = ModelConfig.named(cfg.model).node_features
+    need = int(cfg.rollout_steps) * int(n_nodes) * (4 * columns + 1)
     if need > ROLLOUT_MEMORY_LIMIT:
         raise TransitnetError(
             f"--rollout-steps {cfg.rollout_steps} on {n_nodes} nodes needs "

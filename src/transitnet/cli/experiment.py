@@ -68,6 +68,11 @@ def experiment_cmd(
             "for all; sets --ga-evaluations N and --learned-samples ⌊N / K⌋; several "
             "(--sim-budget 500 2000 8000) run one experiment each in OUT/sim_budget_<N>/ and "
             "draw the anytime curve (OUT/anytime.md, anytime.png)"),
+        max_travel_time: Optional[float] = typer.Option(
+            None, "--max-travel-time", help="a travel-time standard (minutes) in every "
+            "search's objective and the reward column: R_final loses 5 per minute that the "
+            "boarded riders' mean travel time (the reward's τ) lies above it; rows gain "
+            "travel_time_excess_min"),
         mcts_start_draws: int = typer.Option(
             1, "--mcts-start-draws", help="mcts with random starts: root the tree at the best "
             "of D start draws by their greedy networks (D counted simulations; 1: the design "
@@ -82,6 +87,7 @@ def experiment_cmd(
     every setting a row depends on they are recorded in experiment.json, and a resume with other
     values is refused. So does the fleet budget: the designers optimise under it."""
     from transitnet.cli.support import parse_fleet_budget, sim_config_from_options
+    from transitnet.env.reward import RewardConfig
     from transitnet.experiments import ExperimentSettings, run_experiment
 
     if train_episodes is not None:  # it trains policies: one torch thread, as `train` does
@@ -114,7 +120,9 @@ def experiment_cmd(
         backend=backend, ray_address=ray_address,
         policy=policy, policies=policies, train_episodes=train_episodes,
         learned_samples=learned_samples, mcts_start_draws=mcts_start_draws,
-        sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None)
+        sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None,
+        **({} if max_travel_time is None
+           else {"reward": RewardConfig(max_travel_time_min=max_travel_time)}))
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 

@@ -4,7 +4,11 @@
   plus the partial route);
 - a route that ends short of L_max adds −β2 (1 − |r_k| / L_max);
 - at each route end R_final = β3 Ψ + β4 σ − β5 τ − β6 ω from a simulation of the routes built so
-  far: σ = service rate (fraction), τ = min(mean travel time of boarded passengers / 3600 s, 1).
+  far: σ = service rate (fraction), τ = min(mean travel time of boarded passengers / 3600 s, 1);
+- optionally a service standard on travel time (`max_travel_time_min`, off by default): R_final
+  loses `beta_travel_cap` per minute that 60 τ lies above it. β5 alone prices a minute at 0.25,
+  less than the service and coverage a longer network buys, so a search under a fleet budget
+  trades travel time away; the standard is a penalty method that makes it a near-constraint.
 
 No normalisation here: online reward normalisation belongs to the learner. `terminal_reward`
 is also the objective of the genetic designer and the `reward` column of the experiments.
@@ -29,6 +33,8 @@ class RewardConfig:
     beta4: float = 15.0  # σ in R_final
     beta5: float = 15.0  # τ in R_final
     beta6: float = 10.0  # ω in R_final
+    max_travel_time_min: float | None = None  # travel-time standard on 60 τ (None: none)
+    beta_travel_cap: float = 5.0  # R_final lost per minute above the standard
 
     def partial(self, psi: float, omega: float) -> float:
         return self.beta0 * psi - self.beta1 * omega
@@ -38,10 +44,24 @@ class RewardConfig:
         return self.beta2 * max(0.0, 1.0 - n_nodes / max_nodes)
 
     def final(self, psi: float, sigma: float, tau: float, omega: float) -> float:
-        return self.beta3 * psi + self.beta4 * sigma - self.beta5 * tau - self.beta6 * omega
+        value = self.beta3 * psi + self.beta4 * sigma - self.beta5 * tau - self.beta6 * omega
+        if self.max_travel_time_min is None:
+            return value
+        return value - self.beta_travel_cap * self.travel_excess_min(tau)
+
+    def travel_excess_min(self, tau: float) -> float:
+        """Minutes by which the travel time behind τ exceeds the standard (0 without one)."""
+        if self.max_travel_time_min is None:
+            return 0.0
+        return max(0.0, 60.0 * float(tau) - float(self.max_travel_time_min))
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The coefficients; the standard's two entries only when one is set, so that records
+        written before it existed (experiment.json, training configs) compare equal."""
+        d = asdict(self)
+        if self.max_travel_time_min is None:
+            del d["max_travel_time_min"], d["beta_travel_cap"]
+        return d
 
 
 def sigma_tau(result) -> tuple[float, float]:

@@ -315,12 +315,25 @@ def check_settings(settings: ExperimentSettings) -> None:
     if not isinstance(settings.reward, RewardConfig):
         raise TransitnetError(f"reward settings must be a RewardConfig, got "
                               f"{type(settings.reward).__name__}")
-    for k, v in asdict(settings.reward).items():
-        if not math.isfinite(float(v)):
-            raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v}")
+    check_reward(settings.reward)
     from transitnet.experiments.learned import check_learned_settings
 
     check_learned_settings(settings)
+
+
+def check_reward(reward: RewardConfig) -> None:
+    """Finite coefficients; a travel-time standard in (0, 60] minutes (τ saturates at an
+    hour, so a larger one could never bind) with a non-negative penalty."""
+    for k, v in reward.to_dict().items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise TransitnetError(f"RewardConfig.{k} must be a finite number, got {v!r}")
+    cap = reward.max_travel_time_min
+    if cap is not None and not 0 < cap <= 60:
+        raise TransitnetError(f"--max-travel-time must be in (0, 60] minutes (the reward's τ "
+                              f"saturates at 60), got {cap:g}")
+    if cap is not None and reward.beta_travel_cap < 0:
+        raise TransitnetError(f"RewardConfig.beta_travel_cap must be ≥ 0 (a penalty), got "
+                              f"{reward.beta_travel_cap:g}")
 
 
 def check_budget(settings: ExperimentSettings, city) -> None:

@@ -6,7 +6,7 @@ the general policies on the 26 unseen cities and Bloomington, at each α, from t
 
 Reads RUNS/cross_a{α} (the other α's per-α policy, labelled `general-a<other>`, against the
 per-α policy, `general`), RUNS/alpha_a{α} (`alpha-input`), RUNS/cont_a{α} (`general-4k`) and
-RUNS/cont10_a1.0 (`general-a1.0-4k`), the folders and labels of the README's commands. Per
+RUNS/cont10_a1.0 (`general-a1.0-4k`) and RUNS/ft_a1.0 (`general-a1.0-ft`), the folders and labels of the README's commands. Per
 policy: mean R_final and demand served over the unseen cities, the mean paired R_final
 difference to the per-α policy with a normal 95 % confidence interval over the cities, the
 cities where it is ahead, and Bloomington's row. Prints Markdown.
@@ -28,9 +28,9 @@ def load(path: Path) -> dict:
 
 def table(runs: Path, alpha: str, other: str) -> str:
     base = load(runs / f"cross_a{alpha}" / "generalization.csv")
-    rows = [(f"general-a{alpha}-random (2,000 ep., trained at α = {alpha})", base,
+    rows = [(f"general-a{alpha}-random as first shipped (2,000 ep., α = {alpha})", base,
              "general greedy"),
-            (f"general-a{other}-random (2,000 ep., trained at α = {other})", base,
+            (f"general-a{other}-random as first shipped (2,000 ep., α = {other})", base,
              f"general-a{other} greedy"),
             ("α as an input (2,000 ep., both α)",
              load(runs / f"alpha_a{alpha}" / "generalization.csv"), "alpha-input greedy"),
@@ -39,6 +39,9 @@ def table(runs: Path, alpha: str, other: str) -> str:
     if alpha == "1.0":
         rows.append(("general-a1.0-random continued (4,000 ep., α = 1.0)",
                      load(runs / "cont10_a1.0" / "generalization.csv"), "general-a1.0-4k greedy"))
+        rows.append(("general-a0.3-random (4,000 ep.) fine-tuned at α = 1.0 (+1,500 ep.; "
+                     "shipped as general-a1.0-random)",
+                     load(runs / "ft_a1.0" / "generalization.csv"), "general-a1.0-ft greedy"))
     cities = sorted({c for c, _ in base if c != "bloomington"})
     ref = np.array([float(base[c, "general greedy"]["r_final"]) for c in cities])
     out = [f"α = {alpha}", "",

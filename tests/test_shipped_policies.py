@@ -64,20 +64,24 @@ def test_the_general_policies_record_their_cities_and_none_is_held_out(name):
 
     folder = SHIPPED_DIR / name
     pol = load_policy(resolve_policy(name))
-    assert pol.model_config.features == "general" and pol.meta["episodes"] >= 2000
-    # command.txt: the command of each stage (two for a policy continued with --init-from, the
-    # first stage's config.json then shipped as init_config.json), the last is the policy's own
+    assert pol.model_config.features == "general"
+    # command.txt: the command of each stage (one line per stage for a policy continued with
+    # --init-from; the earlier stages' config.json shipped as init_config.json, then
+    # init_config_2.json, …), the last is the policy's own
     commands = (folder / "command.txt").read_text().strip().splitlines()
 
     def without_init_from(command):  # the start policy's path: where the first stage wrote it
         return re.sub(r" --init-from \S+", "", command)
 
     assert without_init_from(commands[-1]) == without_init_from(pol.meta["command"])
-    configs = [json.loads((folder / "config.json").read_text())["run"]]
-    if (folder / "init_config.json").exists():
-        configs.insert(0, json.loads((folder / "init_config.json").read_text())["run"])
-        assert configs[1]["ppo"]["init_from"] and configs[1]["init_from"]["sha256"]
+    earlier = [folder / "init_config.json"] + [folder / f"init_config_{k}.json"
+                                               for k in range(2, len(commands))]
+    configs = [json.loads(f.read_text())["run"] for f in earlier if f.exists()]
+    configs.append(json.loads((folder / "config.json").read_text())["run"])
     assert len(commands) == len(configs)
+    for cfg in configs[1:]:  # every later stage started from a recorded policy
+        assert cfg["ppo"]["init_from"] and cfg["init_from"]["sha256"]
+    assert sum(c["ppo"]["episodes"] for c in configs) >= 2000
     held = {r["name"] for r in heldout_cities()}
     for command, cfg in zip(commands, configs):
         assert "--cities generated:40-400,bloomington" in command and "--model general" in command

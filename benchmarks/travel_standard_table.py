@@ -10,6 +10,7 @@ than the real network's, both in UXsim on the experiment's simulation seed."""
 from __future__ import annotations
 
 import csv
+import re
 import statistics
 import sys
 from pathlib import Path
@@ -24,12 +25,18 @@ def _rows(folder: Path) -> list[dict]:
 
 
 def main(root: Path) -> None:
+    if not (root / "b2000_fleet" / "results.csv").is_file():
+        sys.exit(f"{root / 'b2000_fleet'}: no results.csv (run the README's real-fleet "
+                 f"experiment first)")
     folders = [("none", root / "b2000_fleet")]
-    caps = sorted((float(p.name.removeprefix("b2000_fleet_tt")), p)
-                  for p in root.glob("b2000_fleet_tt*") if (p / "results.csv").is_file())
+    caps = sorted((float(m.group(1)), p) for p in root.glob("b2000_fleet_tt*")
+                  if (m := re.fullmatch(r"b2000_fleet_tt(\d+(?:\.\d+)?)", p.name))
+                  and (p / "results.csv").is_file())
     folders += [(f"{c:g} min", p) for c, p in caps]
-    real = next(r for r in _rows(root / "b2000_fleet")
-                if r["designer"] == "real_world" and r["alpha"] == ALPHA)
+    real = next((r for r in _rows(root / "b2000_fleet")
+                 if r["designer"] == "real_world" and r["alpha"] == ALPHA), None)
+    if real is None:
+        sys.exit(f"{root / 'b2000_fleet'}: no real_world row at α = {ALPHA}")
     real_tt = float(real["travel_time_min"])
     print(f"real network: {float(real['demand_served']):.1f} % served, {real_tt:.2f} min\n")
     print("| standard on τ | R_final (UXsim, under the standard) | demand served | travel time "

@@ -63,7 +63,7 @@ def test_records_without_a_standard_are_unchanged():
     (RewardConfig(beta3=float("nan")), "finite"),
 ])
 def test_bad_standards_are_refused(reward, needle):
-    with pytest.raises(TransitnetError, match=None) as e:
+    with pytest.raises(TransitnetError) as e:
         check_reward(reward)
     assert needle in str(e.value)
 

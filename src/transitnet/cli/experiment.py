@@ -121,8 +121,7 @@ def experiment_cmd(
         policy=policy, policies=policies, train_episodes=train_episodes,
         learned_samples=learned_samples, mcts_start_draws=mcts_start_draws,
         sim_budget=sim_budgets[0] if len(sim_budgets) == 1 else None,
-        **({} if max_travel_time is None
-           else {"reward": RewardConfig(max_travel_time_min=max_travel_time)}))
+        reward=RewardConfig(max_travel_time_min=max_travel_time))  # None: the paper's reward
     budgets = [parse_fleet_budget(b) for b in dict.fromkeys(budgets)]
     from pathlib import Path
 

@@ -193,15 +193,14 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
     if check:
         r = cfg_d.resolved(city)
         net.validate(DesignConstraints(r.n_routes, r.min_nodes, r.max_nodes))
-    per_seed, rewards = [], []
+    per_seed, rewards, excess = [], [], []
     t1 = time.perf_counter()
-    results = []
     for s in settings.sim_seeds:
         res = evaluate(city, net, alpha=float(job.alpha), mode=settings.eval_mode, seed=int(s),
                        config=sim)
-        results.append(res)
         sigma, tau = sigma_tau(res)
         rewards.append(settings.reward.final(res.psi, sigma, tau, res.omega))
+        excess.append(settings.reward.travel_excess_min(tau))
         per_seed.append(flatten_metrics(res.to_json()))
     eval_s = time.perf_counter() - t1
     row = {"designer": job.designer, "alpha": fmt_alpha(job.alpha), "init": job.init,
@@ -211,8 +210,7 @@ def run_job(city, settings: ExperimentSettings, job: Job, out: Path) -> dict:
         for s, r in zip(settings.sim_seeds, rewards):
             row[f"reward.sim_seed_{int(s)}"] = r
     if settings.reward.max_travel_time_min is not None:  # the standard's share of `reward`
-        row["travel_time_excess_min"] = sum(
-            settings.reward.travel_excess_min(sigma_tau(r)[1]) for r in results) / len(results)
+        row["travel_time_excess_min"] = sum(excess) / len(excess)
     row["design_s"] = design_s
     row["simulations"] = _design_simulations(info_path)
     row["eval_s"] = eval_s
